@@ -1,0 +1,402 @@
+//! The command line: argument definitions and one handler per subcommand.
+
+use std::fmt::Write as _;
+use std::fs;
+use std::io::{self, BufRead, BufReader, BufWriter, IsTerminal as _, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::formats::{self, ResultRecord, Status};
+use crate::intrinsics_io::{self, ExportFormat};
+use crate::session;
+use crate::solver::{Profile, Solver};
+use crate::synth::{self, Noise, Scene, TruthRecord};
+
+/// deskrange: 3D positions of objects on and above a table from one RGB camera.
+#[derive(Debug, Parser)]
+#[command(name = "deskrange", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do; without one, the embedded demo runs.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Solve the embedded demo workspace and compare with its ground truth.
+    Demo,
+    /// Solve detections (JSONL) with a profile into results (JSONL).
+    Solve(SolveArgs),
+    /// Check, convert and export profiles.
+    #[command(subcommand)]
+    Profile(ProfileCommand),
+    /// Render a synthetic workspace: PNG frames, profile, detections and ground truth.
+    Synth(SynthArgs),
+}
+
+/// `deskrange solve`.
+#[derive(Debug, Args)]
+pub struct SolveArgs {
+    /// The calibration profile (TOML).
+    #[arg(long)]
+    pub profile: PathBuf,
+    /// Detections, one frame per line; `-` reads standard input.
+    #[arg(long)]
+    pub detections: PathBuf,
+    /// Results file; standard output when absent.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+}
+
+/// `deskrange profile …`.
+#[derive(Debug, Subcommand)]
+pub enum ProfileCommand {
+    /// Validate a profile and print what the solver derives from it.
+    Validate {
+        /// The profile.
+        profile: PathBuf,
+    },
+    /// Put intrinsics from a ROS camera_info YAML, an OpenCV YAML or JSON into a profile.
+    ImportIntrinsics {
+        /// The intrinsics file.
+        file: PathBuf,
+        /// The profile to update (its other sections are kept).
+        #[arg(long)]
+        profile: PathBuf,
+        /// Write the updated profile here instead of over `--profile`.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+    /// Write a profile (or its intrinsics) in another format.
+    Export {
+        /// The profile.
+        #[arg(long)]
+        profile: PathBuf,
+        /// The format.
+        #[arg(long, value_enum)]
+        format: ExportFormat,
+        /// Output file; standard output when absent.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+}
+
+/// `deskrange synth`.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// The scene (TOML, `deskrange/scene@1`); the embedded demo scene when absent.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Output folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write `support` hints into the detections.
+    #[arg(long)]
+    pub hints: bool,
+    /// σ of the marker clicks, pixels.
+    #[arg(long, default_value_t = 0.0)]
+    pub click_noise_px: f64,
+    /// σ of each box edge, pixels.
+    #[arg(long, default_value_t = 0.0)]
+    pub box_noise_px: f64,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Skip the PNG frames.
+    #[arg(long)]
+    pub no_images: bool,
+}
+
+/// Run a parsed command line.
+///
+/// # Errors
+/// Whatever the subcommand reports; `main` prints it with its causes.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command.unwrap_or(Command::Demo) {
+        Command::Demo => demo(),
+        Command::Solve(args) => solve(&args),
+        Command::Profile(cmd) => profile(cmd),
+        Command::Synth(args) => synth_cmd(&args),
+    }
+}
+
+fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    if !io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_owned());
+    bar
+}
+
+fn open_output(path: Option<&Path>) -> Result<Box<dyn Write>> {
+    Ok(match path {
+        None => Box::new(BufWriter::new(io::stdout().lock())),
+        Some(p) => Box::new(BufWriter::with_capacity(
+            1 << 16,
+            fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+    })
+}
+
+fn solve(args: &SolveArgs) -> Result<()> {
+    let (_, calibration) = session::load_profile(&args.profile)?;
+    let mut solver = Solver::new(calibration);
+    let (input, total): (Box<dyn BufRead>, u64) = if args.detections == Path::new("-") {
+        (Box::new(BufReader::new(io::stdin().lock())), 0)
+    } else {
+        let file = fs::File::open(&args.detections)
+            .with_context(|| format!("opening detections {}", args.detections.display()))?;
+        let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+        (Box::new(BufReader::with_capacity(1 << 16, file)), len)
+    };
+    let output = open_output(args.output.as_deref())?;
+    let bar = if total > 0 {
+        progress_bar(total, "solving")
+    } else {
+        ProgressBar::hidden()
+    };
+    let summary = formats::solve_stream(&mut solver, input, output, |bytes| {
+        if bytes & 0xFFFF < 256 {
+            bar.set_position(bytes);
+        }
+    })
+    .with_context(|| format!("solving {}", args.detections.display()))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "solved {} detections in {} frames: {} ok, {} errors",
+        summary.detections, summary.frames, summary.ok, summary.errors
+    );
+    Ok(())
+}
+
+fn write_text(path: Option<&Path>, text: &str) -> Result<()> {
+    match path {
+        Some(p) => session::write_atomic(p, text.as_bytes()),
+        None => {
+            let mut out = io::stdout().lock();
+            out.write_all(text.as_bytes())?;
+            out.flush()?;
+            Ok(())
+        }
+    }
+}
+
+fn profile(cmd: ProfileCommand) -> Result<()> {
+    match cmd {
+        ProfileCommand::Validate { profile } => {
+            let (_, cal) = session::load_profile(&profile)?;
+            let m = cal.marker();
+            let mut out = String::new();
+            let _ = writeln!(out, "{}: valid", profile.display());
+            let _ = writeln!(out, "  L (Eq. 13)            {:.4} m", cal.l_m());
+            let _ = writeln!(
+                out,
+                "  marker Δu_mark        {:.3} px (undistorted)",
+                m.width_px
+            );
+            let _ = writeln!(
+                out,
+                "  marker v_mark         {:.3} px (undistorted)",
+                m.bottom_v_px
+            );
+            let _ = writeln!(
+                out,
+                "  marker depth L·cos θ  {:.4} m",
+                cal.l_m() * cal.tilt_rad().cos()
+            );
+            let _ = match cal.intrinsics() {
+                Some(k) => writeln!(
+                    out,
+                    "  intrinsics            {}×{} px, fx {} fy {}, distortion {:?}",
+                    k.width_px,
+                    k.height_px,
+                    k.fx_px,
+                    k.fy_px,
+                    k.distortion.to_array()
+                ),
+                None => writeln!(
+                    out,
+                    "  intrinsics            none (distances only, no 3D points)"
+                ),
+            };
+            write_text(None, &out)
+        }
+        ProfileCommand::ImportIntrinsics {
+            file,
+            profile,
+            output,
+        } => {
+            let mut p = session::read_profile(&profile)?;
+            let text = fs::read_to_string(&file)
+                .with_context(|| format!("reading intrinsics {}", file.display()))?;
+            let fallback = p.camera.as_ref().map(|c| (c.width_px, c.height_px));
+            let (camera, format) = intrinsics_io::import_intrinsics(&text, fallback)
+                .with_context(|| format!("importing intrinsics from {}", file.display()))?;
+            p.camera = Some(camera);
+            // The profile must stay loadable with the new intrinsics (the marker is undistorted
+            // with them).
+            p.validate().with_context(|| {
+                format!("{} with these intrinsics is refused", profile.display())
+            })?;
+            let target = output.as_deref().unwrap_or(&profile);
+            session::save_profile(target, &p)?;
+            eprintln!(
+                "imported {format:?} intrinsics from {} into {}",
+                file.display(),
+                target.display()
+            );
+            Ok(())
+        }
+        ProfileCommand::Export {
+            profile,
+            format,
+            output,
+        } => {
+            let p = session::read_profile(&profile)?;
+            let text = intrinsics_io::export_profile(&p, format)
+                .with_context(|| format!("exporting {}", profile.display()))?;
+            write_text(output.as_deref(), &text)
+        }
+    }
+}
+
+fn synth_cmd(args: &SynthArgs) -> Result<()> {
+    let scene = match &args.scene {
+        Some(path) => Scene::from_toml_str(
+            &fs::read_to_string(path)
+                .with_context(|| format!("reading scene {}", path.display()))?,
+        )
+        .with_context(|| format!("scene {}", path.display()))?,
+        None => Scene::demo()?,
+    };
+    for (name, v) in [
+        ("--click-noise-px", args.click_noise_px),
+        ("--box-noise-px", args.box_noise_px),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            bail!("{name} must be a finite number >= 0, got {v}");
+        }
+    }
+    let noise = Noise {
+        click_px: args.click_noise_px,
+        box_px: args.box_noise_px,
+        seed: args.seed,
+    };
+    let bar = progress_bar(scene.frame_count() as u64, "rendering");
+    let out = synth::write_dir(
+        &scene,
+        &noise,
+        args.hints,
+        !args.no_images,
+        &args.out,
+        |done, _| {
+            bar.set_position(done as u64);
+        },
+    )?;
+    bar.finish_and_clear();
+    eprintln!(
+        "wrote {} frames, {} detections to {}",
+        out.frames.len(),
+        out.truth.len(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// The embedded demo: `assets/demo/{profile.toml, detections.jsonl, truth.jsonl}`.
+pub const DEMO_PROFILE: &str = include_str!("../assets/demo/profile.toml");
+/// The demo's detections.
+pub const DEMO_DETECTIONS: &str = include_str!("../assets/demo/detections.jsonl");
+/// The demo's ground truth.
+pub const DEMO_TRUTH: &str = include_str!("../assets/demo/truth.jsonl");
+
+fn demo() -> Result<()> {
+    let (_, calibration) = Profile::load_str(DEMO_PROFILE).context("the embedded demo profile")?;
+    let mut solver = Solver::new(calibration);
+    let mut results = Vec::new();
+    formats::solve_stream(
+        &mut solver,
+        DEMO_DETECTIONS.as_bytes(),
+        &mut results,
+        |_| {},
+    )?;
+    let truth: Vec<TruthRecord> = DEMO_TRUTH
+        .lines()
+        .map(serde_json::from_str)
+        .collect::<Result<_, _>>()
+        .context("the embedded demo truth")?;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "deskrange demo: the embedded synthetic workspace (assets/demo), solved from its"
+    );
+    let _ = writeln!(
+        out,
+        "profile and detections alone, against the scene's ground truth."
+    );
+    let _ = writeln!(
+        out,
+        "(The desktop app arrives with the app issue; this is the command-line placeholder.)\n"
+    );
+    let _ = writeln!(
+        out,
+        "{:>5} {:>5} {:<7} {:<5} {:>9} {:>8} {:>9} {:>10}  point_in_world_m",
+        "frame", "track", "label", "where", "depth_m", "±σ_mm", "truth_m", "error_mm"
+    );
+    for (line, t) in results
+        .split(|b| *b == b'\n')
+        .filter(|l| !l.is_empty())
+        .zip(&truth)
+    {
+        let r: ResultRecord = serde_json::from_slice(line)?;
+        if r.status == Status::Error {
+            let _ = writeln!(
+                out,
+                "{:>5} {:>5?} error: {}",
+                r.frame,
+                r.track_id,
+                r.error.unwrap_or_default()
+            );
+            continue;
+        }
+        let depth = r.depth_m.unwrap_or(f64::NAN);
+        let support = r.support.map_or("?", |s| {
+            if s == formats::SupportRecord::Desk {
+                "desk"
+            } else {
+                "air"
+            }
+        });
+        let p = r.point_in_world_m.unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "{:>5} {:>5} {:<7} {:<5} {:>9.4} {:>8.1} {:>9.4} {:>10.6}  [{:.3}, {:.3}, {:.3}]",
+            r.frame,
+            r.track_id.unwrap_or_default(),
+            r.label.as_deref().unwrap_or(""),
+            support,
+            depth,
+            1000.0 * r.sigma_depth_m.unwrap_or_default(),
+            t.depth_m,
+            1000.0 * (depth - t.depth_m),
+            p[0],
+            p[1],
+            p[2]
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nNext: `deskrange solve --profile assets/demo/profile.toml --detections assets/demo/detections.jsonl`"
+    );
+    write_text(None, &out)
+}

@@ -1,0 +1,285 @@
+//! The JSON Lines formats of the file contract: detections in (one frame per line) and results
+//! out (one line per detection, in input order), and the streaming solve between them.
+
+use std::io::{BufRead, Write};
+
+use anyhow::{Context as _, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::solver::{Detection, DetectionError, Solution, Solver, Support};
+
+/// `support` as written in the files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SupportRecord {
+    /// On the table.
+    Desk,
+    /// Lifted.
+    Air,
+}
+
+impl From<SupportRecord> for Support {
+    fn from(s: SupportRecord) -> Self {
+        match s {
+            SupportRecord::Desk => Self::Desk,
+            SupportRecord::Air => Self::Air,
+        }
+    }
+}
+
+impl From<Support> for SupportRecord {
+    fn from(s: Support) -> Self {
+        match s {
+            Support::Desk => Self::Desk,
+            Support::Air => Self::Air,
+        }
+    }
+}
+
+/// One line of a detections file: a frame and its boxes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// Frame number.
+    pub frame: u64,
+    /// Frame time, seconds (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// The boxes of this frame.
+    pub detections: Vec<DetectionRecord>,
+}
+
+/// One box of a detections file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectionRecord {
+    /// Track id (the same object over frames).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_id: Option<u64>,
+    /// Class label.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    /// Detector score.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<f64>,
+    /// `[x0, y0, x1, y1]`, raw image pixels.
+    pub bbox_xyxy_px: [f64; 4],
+    /// Desk/air hint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub support: Option<SupportRecord>,
+}
+
+impl DetectionRecord {
+    /// The solver's view of this box.
+    pub fn to_detection(&self) -> Detection {
+        Detection {
+            track_id: self.track_id,
+            bbox_xyxy_px: self.bbox_xyxy_px,
+            support: self.support.map(Support::from),
+        }
+    }
+}
+
+/// `"ok"` or `"error"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Solved.
+    Ok,
+    /// Not solved; `error` says why.
+    Error,
+}
+
+/// One line of a results file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResultRecord {
+    /// Frame number (from the detections).
+    pub frame: u64,
+    /// Frame time, seconds, when the detections gave one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// Track id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_id: Option<u64>,
+    /// Class label.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    /// Detector score.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<f64>,
+    /// Solved or not.
+    pub status: Status,
+    /// Desk or air (ok rows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub support: Option<SupportRecord>,
+    /// Distance to the camera plane (camera z), metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_m: Option<f64>,
+    /// Distance to the camera centre, metres (needs intrinsics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_m: Option<f64>,
+    /// Contact point in the camera frame (RDF), metres (needs intrinsics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_in_camera_m: Option<[f64; 3]>,
+    /// Contact point in the world frame, metres (needs intrinsics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_in_world_m: Option<[f64; 3]>,
+    /// First-order standard deviation of `depth_m`, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_depth_m: Option<f64>,
+    /// Why this detection has no result (error rows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+impl ResultRecord {
+    /// The result row of one detection of one frame.
+    pub fn new(
+        frame: &FrameRecord,
+        detection: &DetectionRecord,
+        outcome: &Result<Solution, DetectionError>,
+    ) -> Self {
+        let mut row = Self {
+            frame: frame.frame,
+            time_s: frame.time_s,
+            track_id: detection.track_id,
+            label: detection.label.clone(),
+            score: detection.score,
+            status: Status::Ok,
+            support: None,
+            depth_m: None,
+            range_m: None,
+            point_in_camera_m: None,
+            point_in_world_m: None,
+            sigma_depth_m: None,
+            error: None,
+        };
+        match outcome {
+            Ok(solution) => {
+                row.support = Some(solution.support.into());
+                row.depth_m = Some(solution.depth.depth_m);
+                row.sigma_depth_m = Some(solution.depth.sigma_depth_m);
+                if let Some(p) = &solution.position {
+                    row.range_m = Some(p.range_m);
+                    row.point_in_camera_m = Some(p.point_in_camera_m);
+                    row.point_in_world_m = Some(p.point_in_world_m);
+                }
+            }
+            Err(e) => {
+                row.status = Status::Error;
+                row.error = Some(e.to_string());
+            }
+        }
+        row
+    }
+}
+
+/// Parse one detections line. `line_number` is 1-based and goes into the error.
+///
+/// # Errors
+/// A message naming the line when it is not a frame record.
+pub fn parse_frame_line(line: &str, line_number: u64) -> Result<FrameRecord> {
+    serde_json::from_str(line).map_err(|_| {
+        // Parse again, slowly, to say where in the record it went wrong.
+        let mut de = serde_json::Deserializer::from_str(line);
+        let (path, e) = match serde_path_to_error::deserialize::<_, FrameRecord>(&mut de) {
+            Err(e) => (e.path().to_string(), e.into_inner()),
+            Ok(_) => return anyhow::anyhow!("detections line {line_number} is malformed"),
+        };
+        let message = e.to_string();
+        let reason = message
+            .rsplit_once(" at line ")
+            .map_or(message.as_str(), |(reason, _)| reason);
+        let place = if path.is_empty() || path == "." {
+            String::new()
+        } else {
+            format!(" at {path}")
+        };
+        anyhow::anyhow!(
+            "detections line {line_number} is malformed{place} (column {}): {reason}",
+            e.column()
+        )
+    })
+}
+
+/// What a solve run did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SolveSummary {
+    /// Frame lines read.
+    pub frames: u64,
+    /// Detections solved or refused.
+    pub detections: u64,
+    /// Detections with a result.
+    pub ok: u64,
+    /// Detections refused (each with an error row).
+    pub errors: u64,
+}
+
+/// Stream detections JSONL through the solver into results JSONL, in input order, line by line
+/// (constant memory). `on_progress` gets the bytes read so far after each line.
+///
+/// # Errors
+/// A malformed line stops the run with an error naming its line number; I/O errors likewise.
+/// Per-detection failures are `status: "error"` rows, not errors.
+pub fn solve_stream<R: BufRead, W: Write>(
+    solver: &mut Solver,
+    mut input: R,
+    mut output: W,
+    mut on_progress: impl FnMut(u64),
+) -> Result<SolveSummary> {
+    let mut summary = SolveSummary::default();
+    let mut line = String::new();
+    let mut line_number = 0_u64;
+    let mut bytes = 0_u64;
+    let mut out = Vec::with_capacity(512);
+    loop {
+        line.clear();
+        let n = input
+            .read_line(&mut line)
+            .with_context(|| format!("reading detections line {}", line_number + 1))?;
+        if n == 0 {
+            break;
+        }
+        line_number += 1;
+        bytes += n as u64;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let frame = parse_frame_line(&line, line_number)?;
+        summary.frames += 1;
+        for detection in &frame.detections {
+            let outcome = solver.solve(&detection.to_detection());
+            summary.detections += 1;
+            if outcome.is_ok() {
+                summary.ok += 1;
+            } else {
+                summary.errors += 1;
+            }
+            out.clear();
+            serde_json::to_writer(&mut out, &ResultRecord::new(&frame, detection, &outcome))?;
+            out.push(b'\n');
+            output.write_all(&out).context("writing results")?;
+        }
+        on_progress(bytes);
+    }
+    output.flush().context("writing results")?;
+    Ok(summary)
+}
+
+/// Read a whole detections file (small files: the app, tests).
+///
+/// # Errors
+/// The first malformed line, by number.
+pub fn read_frames<R: BufRead>(input: R) -> Result<Vec<FrameRecord>> {
+    let mut frames = Vec::new();
+    for (i, line) in input.lines().enumerate() {
+        let line_number = i as u64 + 1;
+        let line = line.with_context(|| format!("reading detections line {line_number}"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        frames.push(parse_frame_line(&line, line_number)?);
+    }
+    if frames.is_empty() {
+        bail!("the detections file has no frame lines");
+    }
+    Ok(frames)
+}

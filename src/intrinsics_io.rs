@@ -1,0 +1,282 @@
+//! Intrinsics in the formats other tools read and write: ROS `camera_info` YAML (ROS 1
+//! `camera_calibration_parsers` layout and ROS 2 message dumps, `plumb_bob`), OpenCV FileStorage
+//! YAML (`!!opencv-matrix`), and JSON (a deskrange profile as JSON, or its `camera` object).
+
+use std::fmt::Write as _;
+
+use anyhow::{Context as _, Result, anyhow, bail};
+use serde_yaml::Value;
+
+use crate::solver::profile::{CameraSection, Profile};
+
+/// The export formats of `deskrange profile export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// The profile itself, TOML.
+    Toml,
+    /// ROS `camera_info` YAML (ROS 1 calibration file layout, `plumb_bob`).
+    Ros,
+    /// OpenCV FileStorage YAML.
+    Opencv,
+    /// The whole profile as JSON.
+    Json,
+}
+
+/// Which format an imported file was in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImportedFormat {
+    /// ROS `camera_info` YAML.
+    Ros,
+    /// OpenCV FileStorage YAML.
+    Opencv,
+    /// JSON.
+    Json,
+}
+
+fn untag(value: Value) -> Value {
+    match value {
+        Value::Tagged(t) => untag(t.value),
+        Value::Mapping(m) => Value::Mapping(m.into_iter().map(|(k, v)| (k, untag(v))).collect()),
+        Value::Sequence(s) => Value::Sequence(s.into_iter().map(untag).collect()),
+        other => other,
+    }
+}
+
+fn number(value: &Value, what: &str) -> Result<f64> {
+    let n = match value {
+        Value::Number(n) => n.as_f64(),
+        Value::String(s) => s.trim().parse::<f64>().ok(),
+        _ => None,
+    };
+    match n {
+        Some(v) if v.is_finite() => Ok(v),
+        _ => bail!("{what} must be a finite number, got {value:?}"),
+    }
+}
+
+fn numbers(value: &Value, what: &str) -> Result<Vec<f64>> {
+    let Value::Sequence(items) = value else {
+        bail!("{what} must be a list of numbers");
+    };
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, v)| number(v, &format!("{what}[{i}]")))
+        .collect()
+}
+
+fn get<'a>(map: &'a Value, keys: &[&str]) -> Option<(&'a Value, String)> {
+    keys.iter()
+        .find_map(|k| map.get(*k).map(|v| (v, (*k).to_owned())))
+}
+
+/// A matrix node: `{rows, cols, data}` (ROS 1, OpenCV) or a bare list (ROS 2 `k`, `d`).
+fn matrix(value: &Value, what: &str) -> Result<Vec<f64>> {
+    match value {
+        Value::Sequence(_) => numbers(value, what),
+        Value::Mapping(_) => {
+            let data = value
+                .get("data")
+                .with_context(|| format!("{what} has no data"))?;
+            let data = numbers(data, &format!("{what}.data"))?;
+            if let (Some(r), Some(c)) = (value.get("rows"), value.get("cols")) {
+                let (r, c) = (number(r, "rows")?, number(c, "cols")?);
+                if (r * c) as usize != data.len() {
+                    bail!("{what} says {r}×{c} but holds {} numbers", data.len());
+                }
+            }
+            Ok(data)
+        }
+        _ => bail!("{what} must be a matrix"),
+    }
+}
+
+fn size(doc: &Value, keys: &[&str]) -> Result<Option<u32>> {
+    let Some((v, key)) = get(doc, keys) else {
+        return Ok(None);
+    };
+    let n = number(v, &key)?;
+    if n < 1.0 || n.fract() != 0.0 || n > f64::from(u32::MAX) {
+        bail!("{key} must be a positive whole number of pixels, got {n}");
+    }
+    Ok(Some(n as u32))
+}
+
+fn distortion_list(coefficients: &[f64], what: &str) -> Result<Vec<f64>> {
+    match coefficients.len() {
+        0 => Ok(vec![0.0; 5]),
+        4 | 5 => Ok(coefficients.to_vec()),
+        n if n > 5 => {
+            if coefficients.iter().skip(5).all(|c| *c == 0.0) {
+                Ok(coefficients.iter().take(5).copied().collect())
+            } else {
+                bail!(
+                    "{what} has {n} coefficients with non-zero terms beyond k3: deskrange uses the 5-term plumb_bob model (k1 k2 p1 p2 k3)"
+                )
+            }
+        }
+        n => bail!("{what} must have 4 or 5 coefficients (k1 k2 p1 p2 [k3]), got {n}"),
+    }
+}
+
+fn camera_from_k(
+    k: &[f64],
+    distortion: Vec<f64>,
+    size: (u32, u32),
+    what: &str,
+) -> Result<CameraSection> {
+    let [fx, s, cx, z0, fy, cy, z1, z2, one] = <[f64; 9]>::try_from(k)
+        .map_err(|_| anyhow!("{what} must have 9 numbers (3×3), got {}", k.len()))?;
+    if s != 0.0 || z0 != 0.0 || z1 != 0.0 || z2 != 0.0 || (one - 1.0).abs() > 1e-12 {
+        bail!("{what} must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew), got {k:?}");
+    }
+    Ok(CameraSection {
+        width_px: size.0,
+        height_px: size.1,
+        fx_px: fx,
+        fy_px: fy,
+        cx_px: cx,
+        cy_px: cy,
+        distortion: Some(distortion),
+    })
+}
+
+/// Read intrinsics from ROS or OpenCV YAML, or from JSON (a profile or its `camera` object).
+/// `fallback_size` supplies the image size when the file has none.
+///
+/// # Errors
+/// A message naming the key that is missing or wrong.
+pub fn import_intrinsics(
+    text: &str,
+    fallback_size: Option<(u32, u32)>,
+) -> Result<(CameraSection, ImportedFormat)> {
+    let trimmed = text.trim_start();
+    if trimmed.starts_with('{') {
+        let value: serde_json::Value =
+            serde_json::from_str(text).context("the JSON is malformed")?;
+        let camera = value.get("camera").unwrap_or(&value);
+        let camera: CameraSection = serde_json::from_value(camera.clone())
+            .context("the JSON has no valid deskrange camera object (width_px, height_px, fx_px, fy_px, cx_px, cy_px, distortion)")?;
+        return Ok((camera, ImportedFormat::Json));
+    }
+    // OpenCV writes `%YAML:1.0`, which YAML 1.1/1.2 parsers refuse: drop directive lines.
+    let is_opencv = trimmed.starts_with("%YAML") || text.contains("!!opencv-matrix");
+    let body: String = text
+        .lines()
+        .filter(|l| !l.starts_with('%'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let doc: Value = serde_yaml::from_str(&body).context("the YAML is malformed")?;
+    let doc = untag(doc);
+    if !doc.is_mapping() {
+        bail!("the file is not a YAML mapping of camera parameters");
+    }
+    let format = if is_opencv {
+        ImportedFormat::Opencv
+    } else {
+        ImportedFormat::Ros
+    };
+    if let Some((model, key)) = get(&doc, &["distortion_model"]) {
+        let model = model.as_str().unwrap_or_default();
+        if !(model == "plumb_bob" || model == "rational_polynomial") {
+            bail!("{key} \"{model}\" is not supported: deskrange uses plumb_bob (k1 k2 p1 p2 k3)");
+        }
+    }
+    let (k_node, k_key) = get(&doc, &["camera_matrix", "cameraMatrix", "K", "k"])
+        .context("no camera_matrix (or K / k) in the file")?;
+    let k = matrix(k_node, &k_key)?;
+    let d = match get(
+        &doc,
+        &[
+            "distortion_coefficients",
+            "distCoeffs",
+            "dist_coeffs",
+            "D",
+            "d",
+        ],
+    ) {
+        Some((node, key)) => distortion_list(&matrix(node, &key)?, &key)?,
+        None => vec![0.0; 5],
+    };
+    let width = size(&doc, &["image_width", "width", "imageWidth"])?;
+    let height = size(&doc, &["image_height", "height", "imageHeight"])?;
+    let size = match (width, height, fallback_size) {
+        (Some(w), Some(h), _) => (w, h),
+        (_, _, Some(fallback)) => fallback,
+        _ => bail!(
+            "no image_width / image_height in the file, and the profile has no [camera] size to keep"
+        ),
+    };
+    Ok((camera_from_k(&k, d, size, &k_key)?, format))
+}
+
+fn list(values: &[f64]) -> String {
+    let items: Vec<String> = values.iter().map(|v| format!("{v:?}")).collect();
+    format!("[{}]", items.join(", "))
+}
+
+fn camera_of(profile: &Profile) -> Result<&CameraSection> {
+    profile
+        .camera
+        .as_ref()
+        .context("the profile has no [camera] intrinsics to export")
+}
+
+fn k_and_d(c: &CameraSection) -> ([f64; 9], Vec<f64>) {
+    let k = [c.fx_px, 0.0, c.cx_px, 0.0, c.fy_px, c.cy_px, 0.0, 0.0, 1.0];
+    let mut d = c.distortion.clone().unwrap_or_else(|| vec![0.0; 5]);
+    d.resize(5, 0.0);
+    (k, d)
+}
+
+/// Write a profile in one of the export formats.
+///
+/// # Errors
+/// ROS and OpenCV need `[camera]`.
+pub fn export_profile(profile: &Profile, format: ExportFormat) -> Result<String> {
+    match format {
+        ExportFormat::Toml => Ok(profile.to_toml_string()?),
+        ExportFormat::Json => Ok(serde_json::to_string_pretty(profile)? + "\n"),
+        ExportFormat::Ros => {
+            let c = camera_of(profile)?;
+            let (k, d) = k_and_d(c);
+            let p = [
+                c.fx_px, 0.0, c.cx_px, 0.0, 0.0, c.fy_px, c.cy_px, 0.0, 0.0, 0.0, 1.0, 0.0,
+            ];
+            let name = profile.name.as_deref().unwrap_or("camera");
+            let mut out = String::new();
+            let _ = write!(
+                out,
+                "image_width: {}\nimage_height: {}\ncamera_name: {}\n\
+                 camera_matrix:\n  rows: 3\n  cols: 3\n  data: {}\n\
+                 distortion_model: plumb_bob\n\
+                 distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: {}\n\
+                 rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\n\
+                 projection_matrix:\n  rows: 3\n  cols: 4\n  data: {}\n",
+                c.width_px,
+                c.height_px,
+                serde_json::to_string(name)?,
+                list(&k),
+                list(&d),
+                list(&p)
+            );
+            Ok(out)
+        }
+        ExportFormat::Opencv => {
+            let c = camera_of(profile)?;
+            let (k, d) = k_and_d(c);
+            let mut out = String::new();
+            let _ = write!(
+                out,
+                "%YAML:1.0\n---\nimage_width: {}\nimage_height: {}\n\
+                 camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: {}\n\
+                 distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: {}\n",
+                c.width_px,
+                c.height_px,
+                list(&k),
+                list(&d)
+            );
+            Ok(out)
+        }
+    }
+}

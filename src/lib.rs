@@ -1,0 +1,27 @@
+//! deskrange: the 3D position of objects on and above a table from one RGB camera and a marker of
+//! known width (the method of Sect. 3 of the seed paper, with its Eq. 11 erratum corrected).
+//!
+//! The centre is the pure [`solver`] (no UI, no I/O, no threads); around it, one module per
+//! concern, each depending only inward on `solver`:
+//!
+//! - `formats`: detections JSONL in, results JSONL out, the streaming solve.
+//! - `session`: profiles on disk, atomic writes.
+//! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
+//! - `synth`: the synthetic workspace generator.
+//! - `cli`: the command line.
+//! - `ui`: the desktop app (the app issue).
+
+pub mod solver;
+
+#[cfg(feature = "cli")]
+pub mod cli;
+#[cfg(feature = "cli")]
+pub mod formats;
+#[cfg(feature = "cli")]
+pub mod intrinsics_io;
+#[cfg(feature = "cli")]
+pub mod session;
+#[cfg(feature = "cli")]
+pub mod synth;
+#[cfg(feature = "gui")]
+pub mod ui;

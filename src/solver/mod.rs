@@ -1,0 +1,26 @@
+//! The pure geometry core of deskrange.
+//!
+//! Everything here takes plain data and returns plain data or a typed error: no UI, no Rerun, no
+//! threads, no files. Frames, units and formulas follow `docs/geometry.md` (the project's copy of
+//! the file contract) and the seed paper's Sect. 3:
+//!
+//! - [`camera`]: the pinhole camera with OpenCV Brown–Conrady distortion and its iterative inverse.
+//! - [`profile`]: the calibration profile (`deskrange/profile@1`) as read from and written to TOML,
+//!   and its validation.
+//! - [`calibration`]: a validated profile with every derived quantity precomputed: Eq. 13 (L from
+//!   L′), Eq. 7 (on-desk distance), Eq. 11 corrected (in-air distance), Eq. 12 (pixel → 3D) and the
+//!   first-order uncertainty of each distance.
+//! - [`track`]: the per-track desk/air state and the stateful [`track::Solver`] that turns one
+//!   detection box into one result.
+
+pub mod calibration;
+pub mod camera;
+pub mod error;
+pub mod profile;
+pub mod track;
+
+pub use calibration::Calibration;
+pub use camera::{Distortion, Intrinsics, UndistortedPixel};
+pub use error::{DetectionError, ProfileError};
+pub use profile::{PROFILE_SCHEMA, Profile};
+pub use track::{Detection, Solution, Solver, Support};

@@ -1,0 +1,179 @@
+//! The calibration profile, `schema = "deskrange/profile@1"`, exactly as the file contract
+//! (`docs/geometry.md`) defines it. Lengths in metres, angles in degrees, pixels in `_px`.
+//!
+//! [`Profile`] is the file's content; [`Profile::validate`] turns it into a
+//! [`Calibration`](crate::solver::Calibration) or refuses it naming the field and the rule.
+//! Reading and writing files is not done here (see `session`): this module parses and prints text.
+
+use serde::{Deserialize, Serialize};
+
+use crate::solver::calibration::Calibration;
+use crate::solver::error::ProfileError;
+
+/// The one schema this version reads and writes.
+pub const PROFILE_SCHEMA: &str = "deskrange/profile@1";
+
+/// A calibration profile as stored in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    /// Always [`PROFILE_SCHEMA`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schema: Option<String>,
+    /// A name for the workspace (free text).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Intrinsics: needed for 3D points, undistortion and `fx/fy`; optional for distances.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraSection>,
+    /// The operator's measurements of the workspace (required).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub workspace: Option<WorkspaceSection>,
+    /// The marker's bottom edge in the image (required).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker: Option<MarkerSection>,
+    /// An explicit camera pose; default: the World frame of the file contract.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_from_camera: Option<WorldFromCameraSection>,
+    /// Standard deviations of the operator's inputs, for `sigma_depth_m`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintySection>,
+}
+
+/// `[camera]`: intrinsics of the raw image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// Focal length along u, pixels.
+    pub fx_px: f64,
+    /// Focal length along v, pixels.
+    pub fy_px: f64,
+    /// Principal point column, pixels.
+    pub cx_px: f64,
+    /// Principal point row, pixels.
+    pub cy_px: f64,
+    /// `k1 k2 p1 p2 k3` (OpenCV order); 4 values mean `k3 = 0`. Absent: no distortion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<DistortionList>,
+}
+
+/// The distortion list as written in the file (4 or 5 values are valid).
+pub type DistortionList = Vec<f64>;
+
+/// `[workspace]`: what the operator measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceSection {
+    /// H: height of the camera centre above the table top, metres.
+    pub camera_height_m: f64,
+    /// θ: tilt of the optical axis below horizontal, degrees, in (0°, 90°).
+    pub camera_tilt_deg: f64,
+    /// W: true width of the marker's bottom edge, metres.
+    pub marker_width_m: f64,
+    /// L′: horizontal distance from the world Y-O-Z plane to the marker's bottom edge, metres.
+    pub marker_distance_m: f64,
+    /// X_camera: horizontal distance from the world Y-O-Z plane to the camera centre, metres.
+    #[serde(default)]
+    pub camera_offset_m: f64,
+}
+
+/// `[marker]`: either the two clicked ends of the bottom edge (raw pixels) or the paper's
+/// `Pix_mark` directly (already undistorted).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MarkerSection {
+    /// Left end of the bottom edge, raw pixels `[u, v]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_px: Option<[f64; 2]>,
+    /// Right end of the bottom edge, raw pixels `[u, v]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right_px: Option<[f64; 2]>,
+    /// Δu_mark directly, undistorted pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width_px: Option<f64>,
+    /// v_mark directly, undistorted pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bottom_v_px: Option<f64>,
+}
+
+/// `[world_from_camera]`: a rigid 4×4 transform, row-major, metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldFromCameraSection {
+    /// 16 numbers, row-major; the last row must be `0 0 0 1`.
+    pub matrix: Vec<f64>,
+}
+
+/// `[uncertainty]`: one standard deviation of each input. All optional.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UncertaintySection {
+    /// σ of H, metres.
+    pub camera_height_m: f64,
+    /// σ of θ, degrees.
+    pub camera_tilt_deg: f64,
+    /// σ of W, metres.
+    pub marker_width_m: f64,
+    /// σ of L′, metres.
+    pub marker_distance_m: f64,
+    /// σ of X_camera, metres.
+    pub camera_offset_m: f64,
+    /// σ of each box edge, pixels (default 1).
+    pub box_edge_px: f64,
+    /// σ of each coordinate of each marker click, pixels (default 1).
+    pub click_px: f64,
+}
+
+impl Default for UncertaintySection {
+    fn default() -> Self {
+        Self {
+            camera_height_m: 0.0,
+            camera_tilt_deg: 0.0,
+            marker_width_m: 0.0,
+            marker_distance_m: 0.0,
+            camera_offset_m: 0.0,
+            box_edge_px: 1.0,
+            click_px: 1.0,
+        }
+    }
+}
+
+impl Profile {
+    /// Parse TOML text (syntax and types only; call [`Profile::validate`] for the rules).
+    ///
+    /// # Errors
+    /// [`ProfileError::Syntax`] with the TOML parser's message (it names the line and the key).
+    pub fn from_toml_str(text: &str) -> Result<Self, ProfileError> {
+        toml::from_str(text).map_err(|e| ProfileError::Syntax(e.to_string().trim_end().to_owned()))
+    }
+
+    /// Parse and validate in one step.
+    ///
+    /// # Errors
+    /// Any [`ProfileError`].
+    pub fn load_str(text: &str) -> Result<(Self, Calibration), ProfileError> {
+        let profile = Self::from_toml_str(text)?;
+        let calibration = profile.validate()?;
+        Ok((profile, calibration))
+    }
+
+    /// Print as TOML (the schema line first).
+    ///
+    /// # Errors
+    /// Only if a value cannot be represented in TOML (never for a validated profile).
+    pub fn to_toml_string(&self) -> Result<String, ProfileError> {
+        toml::to_string(self).map_err(|e| ProfileError::Syntax(e.to_string()))
+    }
+
+    /// Check every rule and precompute what the solver needs.
+    ///
+    /// # Errors
+    /// The first broken rule, naming the field.
+    pub fn validate(&self) -> Result<Calibration, ProfileError> {
+        Calibration::from_profile(self)
+    }
+}

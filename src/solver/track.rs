@@ -1,0 +1,293 @@
+//! Desk or air: the per-track state and the stateful solver that turns one detection into one
+//! result.
+//!
+//! A detection may say where it is (`support`). Without it the solver decides: a track's first
+//! observation is on the desk; later, the Eq. 7 reading of its box bottom is compared with the
+//! width reading from its desk reference (Eq. 11). When they disagree by more than
+//! [`AIR_THRESHOLD_REL`] of the width reading — or by more than [`AIR_THRESHOLD_SIGMAS`] standard
+//! deviations of the width ratio's box-edge noise, whichever is larger — the object is in the
+//! air; otherwise it is on the desk and its desk reference is refreshed. A box bottom above the
+//! table horizon with a desk reference is in the air.
+//!
+//! The desk reference keeps what Eq. 9 says is invariant, `Δu_desk · D_desk` (= fx · W_object),
+//! averaged over the track's last [`REFERENCE_MEMORY`] desk observations, with the last desk width.
+//! An object sliding along the table keeps the invariant; averaging keeps one borderline frame (a
+//! lift still below the threshold) from dragging the reference with it. A lift smaller than the
+//! threshold reads as "desk" — give `support` hints where such lifts matter.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use crate::solver::calibration::{Calibration, DepthReading, Position};
+use crate::solver::error::DetectionError;
+
+/// Relative disagreement between the Eq. 7 and Eq. 11 readings above which a track is in the air.
+pub const AIR_THRESHOLD_REL: f64 = 0.03;
+/// The same threshold in standard deviations of the width ratio (box-edge noise), when larger.
+pub const AIR_THRESHOLD_SIGMAS: f64 = 2.0;
+/// How many desk observations the desk reference averages (a running mean, then exponential).
+pub const REFERENCE_MEMORY: u32 = 30;
+
+/// Where an object is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Support {
+    /// Resting on the table: Eq. 7 from its box bottom.
+    Desk,
+    /// Lifted: Eq. 11 from how much wider its box got than on the desk.
+    Air,
+}
+
+impl Support {
+    /// `"desk"` or `"air"`, as in the file contract.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Desk => "desk",
+            Self::Air => "air",
+        }
+    }
+}
+
+/// One detection box as the solver needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// The track this box belongs to (in-air distances need the same track's desk reference).
+    pub track_id: Option<u64>,
+    /// `[x0, y0, x1, y1]`, raw image pixels.
+    pub bbox_xyxy_px: [f64; 4],
+    /// A hint from the detector or the operator; `None` lets the solver decide.
+    pub support: Option<Support>,
+}
+
+/// One solved detection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solution {
+    /// Desk or air, as hinted or decided.
+    pub support: Support,
+    /// `depth_m` (camera-frame z, the paper's D) and `sigma_depth_m`.
+    pub depth: DepthReading,
+    /// Eq. 12; `None` when the profile has no intrinsics.
+    pub position: Option<Position>,
+}
+
+/// A track's desk reference: what Eq. 11 needs of its on-desk observations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeskReference {
+    /// The last desk observation's Eq. 7 reading (its σ is carried, relatively, into Eq. 11).
+    pub last_depth: DepthReading,
+    /// Δu_desk: the last desk observation's undistorted bottom-edge width, pixels.
+    pub width_px: f64,
+    /// Variance of that width, px².
+    pub var_width_px2: f64,
+    /// The invariant `Δu_desk · D_desk` (pixel·metres), averaged.
+    pub size_px_m: f64,
+    /// How many desk observations the average holds (at most [`REFERENCE_MEMORY`]).
+    pub observations: u32,
+}
+
+impl DeskReference {
+    fn new(depth: DepthReading, width_px: f64, var_width_px2: f64) -> Self {
+        Self {
+            last_depth: depth,
+            width_px,
+            var_width_px2,
+            size_px_m: depth.depth_m * width_px,
+            observations: 1,
+        }
+    }
+
+    fn refresh(&mut self, depth: DepthReading, width_px: f64, var_width_px2: f64) {
+        let n = (self.observations + 1).min(REFERENCE_MEMORY);
+        self.size_px_m += (depth.depth_m * width_px - self.size_px_m) / f64::from(n);
+        self.observations = n;
+        self.last_depth = depth;
+        self.width_px = width_px;
+        self.var_width_px2 = var_width_px2;
+    }
+
+    /// The desk reading paired with `width_px` for Eq. 11: `D_desk = size_px_m / width_px`, with
+    /// the last desk observation's relative σ.
+    pub fn depth(&self) -> DepthReading {
+        let depth_m = self.size_px_m / self.width_px;
+        DepthReading {
+            depth_m,
+            sigma_depth_m: self.last_depth.sigma_depth_m * depth_m / self.last_depth.depth_m,
+        }
+    }
+}
+
+/// A hasher for track ids: one multiply (Fibonacci hashing) instead of SipHash. Track ids come
+/// from the operator's own detector, not from an adversary.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TrackIdHasher(u64);
+
+impl Hasher for TrackIdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ u64::from(*b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+
+    fn write_u64(&mut self, id: u64) {
+        self.0 = (self.0 ^ id).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+/// The stateful solver: a calibration and the desk references of the tracks seen so far.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    calibration: Calibration,
+    references: HashMap<u64, DeskReference, BuildHasherDefault<TrackIdHasher>>,
+}
+
+impl Solver {
+    /// A solver with no tracks seen yet.
+    pub fn new(calibration: Calibration) -> Self {
+        Self {
+            calibration,
+            references: HashMap::default(),
+        }
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> &Calibration {
+        &self.calibration
+    }
+
+    /// The desk reference of a track, if it was seen on the desk.
+    pub fn desk_reference(&self, track_id: u64) -> Option<&DeskReference> {
+        self.references.get(&track_id)
+    }
+
+    /// Forget every track (a new sequence starts).
+    pub fn reset(&mut self) {
+        self.references.clear();
+    }
+
+    /// Solve one detection, updating its track's desk reference when it is on the desk.
+    ///
+    /// # Errors
+    /// A [`DetectionError`] for this detection only; the solver stays usable.
+    pub fn solve(&mut self, detection: &Detection) -> Result<Solution, DetectionError> {
+        let cal = &self.calibration;
+        let m = cal.measure_box(detection.bbox_xyxy_px)?;
+        let reference = detection
+            .track_id
+            .and_then(|id| self.references.get(&id))
+            .copied();
+        let on_desk = || cal.depth_on_desk(m.contact_px[1], m.var_contact_v_px2);
+        let in_air = |r: &DeskReference| {
+            Calibration::depth_in_air(
+                r.depth(),
+                r.width_px,
+                r.var_width_px2,
+                m.bottom_width_px,
+                m.var_bottom_width_px2,
+            )
+        };
+        let no_reference = || DetectionError::NoDeskReference {
+            track: detection
+                .track_id
+                .map_or_else(|| "none".to_owned(), |id| id.to_string()),
+        };
+        let (support, depth) = match (detection.support, reference) {
+            (Some(Support::Desk), _) | (None, None) => (Support::Desk, on_desk()?),
+            (Some(Support::Air), None) => return Err(no_reference()),
+            (Some(Support::Air), Some(r)) => (Support::Air, in_air(&r)?),
+            (None, Some(r)) => {
+                let air = in_air(&r)?;
+                match on_desk() {
+                    Err(DetectionError::AboveHorizon { .. }) => (Support::Air, air),
+                    Err(other) => return Err(other),
+                    Ok(desk) => {
+                        let rel_sigma = (r.var_width_px2 / (r.width_px * r.width_px)
+                            + m.var_bottom_width_px2 / (m.bottom_width_px * m.bottom_width_px))
+                            .sqrt();
+                        let threshold =
+                            air.depth_m * AIR_THRESHOLD_REL.max(AIR_THRESHOLD_SIGMAS * rel_sigma);
+                        if (desk.depth_m - air.depth_m).abs() > threshold {
+                            (Support::Air, air)
+                        } else {
+                            (Support::Desk, desk)
+                        }
+                    }
+                }
+            }
+        };
+        let position = cal.position(m.contact_px, depth.depth_m);
+        if support == Support::Desk
+            && let Some(id) = detection.track_id
+        {
+            match self.references.get_mut(&id) {
+                Some(r) => r.refresh(depth, m.bottom_width_px, m.var_bottom_width_px2),
+                None => {
+                    self.references.insert(
+                        id,
+                        DeskReference::new(depth, m.bottom_width_px, m.var_bottom_width_px2),
+                    );
+                }
+            }
+        }
+        Ok(Solution {
+            support,
+            depth,
+            position,
+        })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)]
+mod tests {
+    use super::*;
+    use crate::solver::Profile;
+
+    fn solver() -> Solver {
+        let text = "schema = \"deskrange/profile@1\"\n[workspace]\ncamera_height_m = 0.6\ncamera_tilt_deg = 35.0\n\
+                    marker_width_m = 0.1\nmarker_distance_m = 0.9\n[marker]\nwidth_px = 83.2\nbottom_v_px = 378.9\n";
+        let (_, cal) = Profile::load_str(text).unwrap();
+        Solver::new(cal)
+    }
+
+    fn det(bbox: [f64; 4]) -> Detection {
+        Detection {
+            track_id: Some(5),
+            bbox_xyxy_px: bbox,
+            support: None,
+        }
+    }
+
+    #[test]
+    fn first_sighting_is_desk_and_a_wider_higher_box_is_air() {
+        let mut s = solver();
+        let desk = s.solve(&det([600.0, 450.0, 680.0, 500.0])).unwrap();
+        assert_eq!(desk.support, Support::Desk);
+        assert_eq!(s.desk_reference(5).unwrap().observations, 1);
+        // Twice as wide, bottom far up the image: lifted towards the camera.
+        let air = s.solve(&det([560.0, 300.0, 720.0, 420.0])).unwrap();
+        assert_eq!(air.support, Support::Air);
+        assert!((air.depth.depth_m - 0.5 * desk.depth.depth_m).abs() < 1e-12);
+        // The reference did not move while in the air.
+        assert_eq!(s.desk_reference(5).unwrap().observations, 1);
+        s.reset();
+        assert!(s.desk_reference(5).is_none());
+    }
+
+    #[test]
+    fn the_reference_averages_the_size_invariant() {
+        let mut s = solver();
+        s.solve(&det([600.0, 450.0, 680.0, 500.0])).unwrap();
+        let first = *s.desk_reference(5).unwrap();
+        // The same object 1 % wider on the same row (box noise): still desk, the invariant moves
+        // by half of the difference (two observations), not all of it.
+        s.solve(&det([600.0, 450.0, 680.8, 500.0])).unwrap();
+        let second = *s.desk_reference(5).unwrap();
+        assert_eq!(second.observations, 2);
+        let expected = 0.5 * (first.size_px_m + first.last_depth.depth_m * 80.8);
+        assert!((second.size_px_m - expected).abs() < 1e-12);
+        assert!((second.depth().depth_m * second.width_px - second.size_px_m).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,529 @@
+//! `deskrange synth`: a synthetic workspace on the solver's own camera model.
+//!
+//! A scene (TOML, `schema = "deskrange/scene@1"`) places a camera over a table, a marker on it and
+//! objects on or above it over a sequence of frames. Each object is a flat card of known width and
+//! height standing on its bottom edge and facing the camera (its plane perpendicular to the optical
+//! axis), so its bottom edge lies at one depth: its box bottom is the table row of its contact
+//! point, and its box width scales exactly with 1/depth when it is lifted — the two facts the
+//! paper's Eq. 7 and Eq. 11 rest on. Without lens distortion the solver must reproduce the truth to
+//! rounding; with distortion, box corners are distorted projections and agreement is ~1e-3.
+//!
+//! Outputs: one PNG per frame, `profile.toml`, `detections.jsonl` (the true boxes, optionally
+//! perturbed), `truth.jsonl` (true depth and 3D points per detection).
+
+pub mod render;
+pub mod rng;
+
+use anyhow::{Context as _, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::formats::{DetectionRecord, FrameRecord, SupportRecord};
+use crate::solver::calibration::RigidTransform;
+use crate::solver::profile::{
+    CameraSection, MarkerSection, PROFILE_SCHEMA, Profile, WorkspaceSection,
+};
+use crate::solver::{Distortion, Intrinsics};
+use rng::Rng;
+
+/// The one scene schema.
+pub const SCENE_SCHEMA: &str = "deskrange/scene@1";
+
+/// The embedded demo scene (`assets/demo/scene.toml`).
+pub const DEMO_SCENE_TOML: &str = include_str!("../../assets/demo/scene.toml");
+
+/// A synthetic workspace.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Always [`SCENE_SCHEMA`].
+    pub schema: String,
+    /// Name, copied into the profile.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Number of frames; default: the longest object path.
+    #[serde(default)]
+    pub frames: Option<usize>,
+    /// Frame rate for `time_s`, Hz.
+    #[serde(default = "default_rate")]
+    pub frame_rate_hz: f64,
+    /// Intrinsics (profile `[camera]` layout).
+    pub camera: CameraSection,
+    /// The camera pose over the table.
+    pub workspace: SceneWorkspace,
+    /// The marker on the table.
+    pub marker: SceneMarker,
+    /// Colours and table extent.
+    #[serde(default)]
+    pub render: RenderSection,
+    /// The objects.
+    #[serde(default, rename = "object")]
+    pub objects: Vec<SceneObject>,
+}
+
+fn default_rate() -> f64 {
+    30.0
+}
+
+/// Camera pose: H, θ, X_camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneWorkspace {
+    /// H, metres.
+    pub camera_height_m: f64,
+    /// θ, degrees.
+    pub camera_tilt_deg: f64,
+    /// X_camera, metres.
+    #[serde(default)]
+    pub camera_offset_m: f64,
+}
+
+/// A flat marker lying on the table; its bottom (near) edge is what the operator clicks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneMarker {
+    /// W: width of the bottom edge, metres.
+    pub width_m: f64,
+    /// L′: world x of the bottom edge, metres.
+    pub distance_m: f64,
+    /// World y of the marker's centre, metres (left positive).
+    #[serde(default)]
+    pub lateral_m: f64,
+    /// Extent away from the camera, metres (visual only).
+    #[serde(default = "default_marker_depth")]
+    pub depth_m: f64,
+}
+
+fn default_marker_depth() -> f64 {
+    0.03
+}
+
+/// Colours (RGB) and the table's extent in world x and y, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderSection {
+    /// Table top colour.
+    pub table_rgb: [u8; 3],
+    /// Colour above and beside the table.
+    pub wall_rgb: [u8; 3],
+    /// Marker colour.
+    pub marker_rgb: [u8; 3],
+    /// Table extent along world x, metres.
+    pub table_x_m: [f64; 2],
+    /// Table extent along world y, metres.
+    pub table_y_m: [f64; 2],
+    /// Spacing of the faint grid on the table, metres (0: none).
+    pub grid_m: f64,
+}
+
+impl Default for RenderSection {
+    fn default() -> Self {
+        Self {
+            table_rgb: [196, 160, 118],
+            wall_rgb: [200, 205, 212],
+            marker_rgb: [25, 25, 30],
+            table_x_m: [-1.0, 2.5],
+            table_y_m: [-0.9, 0.9],
+            grid_m: 0.1,
+        }
+    }
+}
+
+/// A card standing on its bottom edge, facing the camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneObject {
+    /// Track id in the detections.
+    pub track_id: u64,
+    /// Label in the detections.
+    #[serde(default = "default_label")]
+    pub label: String,
+    /// Width of the bottom edge (along world y), metres.
+    pub width_m: f64,
+    /// Height (in its plane), metres.
+    pub height_m: f64,
+    /// Colour.
+    #[serde(default = "default_object_rgb")]
+    pub rgb: [u8; 3],
+    /// Per frame: world `[x, y, lift]` of the bottom-edge centre, metres. The last entry holds
+    /// for later frames.
+    pub path: Vec<[f64; 3]>,
+}
+
+fn default_label() -> String {
+    "object".to_owned()
+}
+
+fn default_object_rgb() -> [u8; 3] {
+    [200, 60, 50]
+}
+
+/// Noise added to what the operator and the detector report (the truth stays exact).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Noise {
+    /// σ of each coordinate of each marker click, pixels.
+    pub click_px: f64,
+    /// σ of each box edge, pixels.
+    pub box_px: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+/// The truth of one detection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthRecord {
+    /// Frame number.
+    pub frame: u64,
+    /// Track id.
+    pub track_id: u64,
+    /// Label.
+    pub label: String,
+    /// Desk (lift 0) or air.
+    pub support: SupportRecord,
+    /// Depth of the contact point (camera z), metres.
+    pub depth_m: f64,
+    /// Contact point, camera frame, metres.
+    pub point_in_camera_m: [f64; 3],
+    /// Contact point, world frame, metres.
+    pub point_in_world_m: [f64; 3],
+    /// The noise-free box, raw pixels.
+    pub bbox_xyxy_px: [f64; 4],
+}
+
+/// Everything a scene produces except the images.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Synth {
+    /// The profile an operator would have made (clicks perturbed by the noise).
+    pub profile: Profile,
+    /// The detections, one record per frame.
+    pub frames: Vec<FrameRecord>,
+    /// The truth, one record per detection, in the same order.
+    pub truth: Vec<TruthRecord>,
+}
+
+/// The scene's camera: intrinsics and pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneCamera {
+    /// K and distortion.
+    pub intrinsics: Intrinsics,
+    /// The default World frame pose.
+    pub world_from_camera: RigidTransform,
+}
+
+impl SceneCamera {
+    /// A world point in the camera frame.
+    pub fn camera_from_world(&self, p: [f64; 3]) -> [f64; 3] {
+        let r = &self.world_from_camera.rotation;
+        let t = &self.world_from_camera.translation_m;
+        let d = [p[0] - t[0], p[1] - t[1], p[2] - t[2]];
+        [
+            r[0][0] * d[0] + r[1][0] * d[1] + r[2][0] * d[2],
+            r[0][1] * d[0] + r[1][1] * d[1] + r[2][1] * d[2],
+            r[0][2] * d[0] + r[1][2] * d[1] + r[2][2] * d[2],
+        ]
+    }
+
+    /// A world point to a raw pixel (`None` behind the camera).
+    pub fn project_world(&self, p: [f64; 3]) -> Option<[f64; 2]> {
+        self.intrinsics.project_to_raw_px(self.camera_from_world(p))
+    }
+}
+
+impl Scene {
+    /// Parse a scene from TOML.
+    ///
+    /// # Errors
+    /// TOML errors, an unknown schema.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let scene: Self = toml::from_str(text).context("the scene is not valid")?;
+        if scene.schema != SCENE_SCHEMA {
+            bail!(
+                "unknown scene schema \"{}\": this deskrange reads \"{SCENE_SCHEMA}\"",
+                scene.schema
+            );
+        }
+        Ok(scene)
+    }
+
+    /// The embedded demo scene.
+    ///
+    /// # Errors
+    /// Never for the shipped file (a test checks it).
+    pub fn demo() -> Result<Self> {
+        Self::from_toml_str(DEMO_SCENE_TOML)
+    }
+
+    /// Number of frames.
+    pub fn frame_count(&self) -> usize {
+        self.frames
+            .unwrap_or_else(|| self.objects.iter().map(|o| o.path.len()).max().unwrap_or(1))
+    }
+
+    /// The camera, validated through the same rules as a profile.
+    ///
+    /// # Errors
+    /// Invalid intrinsics or pose, naming the field.
+    pub fn camera(&self) -> Result<SceneCamera> {
+        let profile = self.profile_template(MarkerSection {
+            width_px: Some(1.0),
+            bottom_v_px: Some(0.0),
+            ..MarkerSection::default()
+        });
+        let calibration = profile
+            .validate()
+            .context("the scene's camera is not valid")?;
+        let intrinsics = *calibration
+            .intrinsics()
+            .context("the scene needs [camera] intrinsics")?;
+        Ok(SceneCamera {
+            intrinsics,
+            world_from_camera: *calibration.world_from_camera(),
+        })
+    }
+
+    fn profile_template(&self, marker: MarkerSection) -> Profile {
+        Profile {
+            schema: Some(PROFILE_SCHEMA.to_owned()),
+            name: self.name.clone(),
+            camera: Some(self.camera.clone()),
+            workspace: Some(WorkspaceSection {
+                camera_height_m: self.workspace.camera_height_m,
+                camera_tilt_deg: self.workspace.camera_tilt_deg,
+                marker_width_m: self.marker.width_m,
+                marker_distance_m: self.marker.distance_m,
+                camera_offset_m: self.workspace.camera_offset_m,
+            }),
+            marker: Some(marker),
+            world_from_camera: None,
+            uncertainty: None,
+        }
+    }
+
+    /// Where object `index` is at `frame`: world `[x, y, lift]`.
+    pub fn object_position(&self, index: usize, frame: usize) -> Option<[f64; 3]> {
+        let object = self.objects.get(index)?;
+        object
+            .path
+            .get(frame)
+            .or_else(|| object.path.last())
+            .copied()
+    }
+
+    /// The object's card in the camera frame at `frame`: `(x_left, x_right, y_top, y_bottom, z)`.
+    pub fn card_in_camera(
+        &self,
+        camera: &SceneCamera,
+        index: usize,
+        frame: usize,
+    ) -> Option<[f64; 5]> {
+        let object = self.objects.get(index)?;
+        let [x, y, lift] = self.object_position(index, frame)?;
+        let c = camera.camera_from_world([x, y, lift]);
+        let half = 0.5 * object.width_m;
+        Some([c[0] - half, c[0] + half, c[1] - object.height_m, c[1], c[2]])
+    }
+
+    /// Generate profile, detections and truth (no images).
+    ///
+    /// # Errors
+    /// An object or the marker outside the image or behind the camera, invalid sizes.
+    pub fn generate(&self, noise: &Noise, hints: bool) -> Result<Synth> {
+        let camera = self.camera()?;
+        let k = camera.intrinsics;
+        let (w, h) = (f64::from(k.width_px), f64::from(k.height_px));
+        let inside = |p: [f64; 2]| p[0] >= 0.0 && p[0] <= w - 1.0 && p[1] >= 0.0 && p[1] <= h - 1.0;
+        let mut rng = Rng::new(noise.seed);
+        let m = &self.marker;
+        if !(m.width_m > 0.0 && m.depth_m > 0.0) {
+            bail!("marker.width_m and marker.depth_m must be > 0");
+        }
+        let left_w = [m.distance_m, m.lateral_m + 0.5 * m.width_m, 0.0];
+        let right_w = [m.distance_m, m.lateral_m - 0.5 * m.width_m, 0.0];
+        let (Some(left), Some(right)) =
+            (camera.project_world(left_w), camera.project_world(right_w))
+        else {
+            bail!("the marker is behind the camera");
+        };
+        if !(inside(left) && inside(right)) {
+            bail!("the marker's bottom edge leaves the image: {left:?} .. {right:?}");
+        }
+        let mut click = |p: [f64; 2]| {
+            [
+                p[0] + noise.click_px * rng.gaussian(),
+                p[1] + noise.click_px * rng.gaussian(),
+            ]
+        };
+        let marker = MarkerSection {
+            left_px: Some(click(left)),
+            right_px: Some(click(right)),
+            ..MarkerSection::default()
+        };
+        let profile = self.profile_template(marker);
+        profile
+            .validate()
+            .context("the generated profile is not valid")?;
+
+        let mut frames = Vec::new();
+        let mut truth = Vec::new();
+        for frame in 0..self.frame_count() {
+            let mut record = FrameRecord {
+                frame: frame as u64,
+                time_s: Some(frame as f64 / self.frame_rate_hz),
+                detections: Vec::new(),
+            };
+            for (index, object) in self.objects.iter().enumerate() {
+                if !(object.width_m > 0.0 && object.height_m > 0.0) {
+                    bail!(
+                        "object {} must have width_m and height_m > 0",
+                        object.track_id
+                    );
+                }
+                let Some([x, y, lift]) = self.object_position(index, frame) else {
+                    continue;
+                };
+                if lift < 0.0 {
+                    bail!(
+                        "object {} is below the table at frame {frame}",
+                        object.track_id
+                    );
+                }
+                let Some(card) = self.card_in_camera(&camera, index, frame) else {
+                    continue;
+                };
+                let [xl, xr, yt, yb, z] = card;
+                if z <= 0.0 {
+                    bail!(
+                        "object {} is behind the camera at frame {frame}",
+                        object.track_id
+                    );
+                }
+                let bbox = card_box(&k, [xl, xr, yt, yb, z]);
+                if !(inside([bbox[0], bbox[1]]) && inside([bbox[2], bbox[3]])) {
+                    bail!(
+                        "object {} leaves the image at frame {frame}: box {bbox:?}",
+                        object.track_id
+                    );
+                }
+                let support = if lift > 0.0 {
+                    SupportRecord::Air
+                } else {
+                    SupportRecord::Desk
+                };
+                let noisy = bbox.map(|v| v + noise.box_px * rng.gaussian());
+                let point_in_world_m = [x, y, lift];
+                let point_in_camera_m = camera.camera_from_world(point_in_world_m);
+                record.detections.push(DetectionRecord {
+                    track_id: Some(object.track_id),
+                    label: Some(object.label.clone()),
+                    score: None,
+                    bbox_xyxy_px: noisy,
+                    support: hints.then_some(support),
+                });
+                truth.push(TruthRecord {
+                    frame: frame as u64,
+                    track_id: object.track_id,
+                    label: object.label.clone(),
+                    support,
+                    depth_m: point_in_camera_m[2],
+                    point_in_camera_m,
+                    point_in_world_m,
+                    bbox_xyxy_px: bbox,
+                });
+            }
+            frames.push(record);
+        }
+        Ok(Synth {
+            profile,
+            frames,
+            truth,
+        })
+    }
+}
+
+/// The raw-image box of a fronto-parallel card `(x_left, x_right, y_top, y_bottom, z)` (camera
+/// frame): exact without distortion, the hull of densely sampled distorted edges with it.
+pub fn card_box(k: &Intrinsics, card: [f64; 5]) -> [f64; 4] {
+    let [xl, xr, yt, yb, z] = card;
+    let project = |x: f64, y: f64| {
+        let (xd, yd) = k.distortion.distort(x / z, y / z);
+        [k.fx_px * xd + k.cx_px, k.fy_px * yd + k.cy_px]
+    };
+    if k.distortion == Distortion::default() {
+        let a = project(xl, yt);
+        let b = project(xr, yb);
+        return [a[0], a[1], b[0], b[1]];
+    }
+    const SAMPLES: usize = 256;
+    let mut bbox = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for i in 0..=SAMPLES {
+        let t = i as f64 / SAMPLES as f64;
+        let x = xl + (xr - xl) * t;
+        let y = yt + (yb - yt) * t;
+        for p in [
+            project(x, yt),
+            project(x, yb),
+            project(xl, y),
+            project(xr, y),
+        ] {
+            bbox[0] = bbox[0].min(p[0]);
+            bbox[1] = bbox[1].min(p[1]);
+            bbox[2] = bbox[2].max(p[0]);
+            bbox[3] = bbox[3].max(p[1]);
+        }
+    }
+    bbox
+}
+
+fn jsonl<T: Serialize>(records: &[T]) -> Result<String> {
+    let mut text = String::new();
+    for r in records {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    Ok(text)
+}
+
+/// Generate a scene into `out`: `frame_NNNN.png` (unless `images` is false), `profile.toml`,
+/// `detections.jsonl`, `truth.jsonl`. `on_frame(done, total)` reports rendering progress.
+///
+/// # Errors
+/// As [`Scene::generate`], and I/O errors naming the file.
+pub fn write_dir(
+    scene: &Scene,
+    noise: &Noise,
+    hints: bool,
+    images: bool,
+    out: &std::path::Path,
+    mut on_frame: impl FnMut(usize, usize),
+) -> Result<Synth> {
+    let synth = scene.generate(noise, hints)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    crate::session::save_profile(&out.join("profile.toml"), &synth.profile)?;
+    crate::session::write_atomic(
+        &out.join("detections.jsonl"),
+        jsonl(&synth.frames)?.as_bytes(),
+    )?;
+    crate::session::write_atomic(&out.join("truth.jsonl"), jsonl(&synth.truth)?.as_bytes())?;
+    if images {
+        let camera = scene.camera()?;
+        let total = scene.frame_count();
+        for frame in 0..total {
+            let image = render::render_frame(scene, &camera, frame);
+            let path = out.join(format!("frame_{frame:04}.png"));
+            let mut bytes = Vec::new();
+            image
+                .write_to(
+                    &mut std::io::Cursor::new(&mut bytes),
+                    image::ImageFormat::Png,
+                )
+                .with_context(|| format!("encoding {}", path.display()))?;
+            crate::session::write_atomic(&path, &bytes)?;
+            on_frame(frame + 1, total);
+        }
+    }
+    Ok(synth)
+}

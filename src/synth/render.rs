@@ -1,0 +1,95 @@
+//! Rendering a scene frame: one ray per pixel through the (distorted) camera, hitting the table,
+//! the marker and the cards.
+
+use image::RgbImage;
+
+use super::{Scene, SceneCamera};
+
+fn shade(rgb: [u8; 3], factor: f64) -> [u8; 3] {
+    rgb.map(|c| (f64::from(c) * factor).round().clamp(0.0, 255.0) as u8)
+}
+
+/// Render frame `frame` of `scene` (pixel centres at integer coordinates, one ray each).
+pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbImage {
+    let k = &camera.intrinsics;
+    let r = camera.world_from_camera.rotation;
+    let c = camera.world_from_camera.translation_m;
+    let style = &scene.render;
+    let marker = &scene.marker;
+    // Cards far to near, so nearer ones paint over farther ones.
+    let mut cards: Vec<([f64; 5], [u8; 3])> = (0..scene.objects.len())
+        .filter_map(|i| {
+            let card = scene.card_in_camera(camera, i, frame)?;
+            let rgb = scene.objects.get(i)?.rgb;
+            (card[4] > 0.0).then_some((card, rgb))
+        })
+        .collect();
+    cards.sort_by(|a, b| b.0[4].total_cmp(&a.0[4]));
+    let mut image = RgbImage::new(k.width_px, k.height_px);
+    for (u, v, pixel) in image.enumerate_pixels_mut() {
+        let raw = [f64::from(u), f64::from(v)];
+        let xd = (raw[0] - k.cx_px) / k.fx_px;
+        let yd = (raw[1] - k.cy_px) / k.fy_px;
+        let Some(((x, y), _)) = (if k.distortion.is_zero() {
+            Some(((xd, yd), [[1.0, 0.0], [0.0, 1.0]]))
+        } else {
+            k.distortion.undistort(xd, yd)
+        }) else {
+            pixel.0 = [0, 0, 0];
+            continue;
+        };
+        // The background: wall, table, marker.
+        let ray_world = [
+            r[0][0] * x + r[0][1] * y + r[0][2],
+            r[1][0] * x + r[1][1] * y + r[1][2],
+            r[2][0] * x + r[2][1] * y + r[2][2],
+        ];
+        let mut rgb = shade(
+            style.wall_rgb,
+            1.0 - 0.15 * (f64::from(v) / f64::from(k.height_px)),
+        );
+        if ray_world[2] < 0.0 {
+            let t = -c[2] / ray_world[2];
+            let px = c[0] + t * ray_world[0];
+            let py = c[1] + t * ray_world[1];
+            let on_table = px >= style.table_x_m[0]
+                && px <= style.table_x_m[1]
+                && py >= style.table_y_m[0]
+                && py <= style.table_y_m[1];
+            if on_table {
+                rgb = style.table_rgb;
+                if style.grid_m > 0.0 {
+                    let near_line = |q: f64| {
+                        let f = (q / style.grid_m).rem_euclid(1.0);
+                        !(0.01..=0.99).contains(&f)
+                    };
+                    if near_line(px) || near_line(py) {
+                        rgb = shade(rgb, 0.93);
+                    }
+                }
+                let on_marker = px >= marker.distance_m
+                    && px <= marker.distance_m + marker.depth_m
+                    && (py - marker.lateral_m).abs() <= 0.5 * marker.width_m;
+                if on_marker {
+                    rgb = style.marker_rgb;
+                }
+            }
+        }
+        // The cards: each is the rectangle [xl, xr] × [yt, yb] at depth z in the camera frame.
+        for ([xl, xr, yt, yb, z], card_rgb) in &cards {
+            let (cx, cy) = (x * z, y * z);
+            if cx >= *xl && cx <= *xr && cy >= *yt && cy <= *yb {
+                let border = 0.004;
+                let edge =
+                    cx - xl < border || xr - cx < border || cy - yt < border || yb - cy < border;
+                rgb = if edge {
+                    shade(*card_rgb, 0.6)
+                } else {
+                    *card_rgb
+                };
+            }
+        }
+        pixel.0 = rgb;
+    }
+    image
+}
