@@ -19,7 +19,7 @@ use crate::synth::{self, Noise, Scene, TruthRecord};
 #[derive(Debug, Parser)]
 #[command(name = "deskrange", version, about, long_about = None)]
 pub struct Cli {
-    /// What to do; without one, the embedded demo runs.
+    /// What to do; without one, the app opens on the embedded demo (`demo` without the app).
     #[command(subcommand)]
     pub command: Option<Command>,
 }
@@ -27,8 +27,11 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Solve the embedded demo workspace and compare with its ground truth.
+    /// Solve the embedded demo workspace on the command line and compare with its ground truth.
     Demo,
+    /// Open the desktop app (on the embedded demo when given nothing to open).
+    #[cfg(feature = "gui")]
+    Gui(GuiArgs),
     /// Solve detections (JSONL) with a profile into results (JSONL).
     Solve(SolveArgs),
     /// Check, convert and export profiles.
@@ -36,6 +39,30 @@ pub enum Command {
     Profile(ProfileCommand),
     /// Render a synthetic workspace: PNG frames, profile, detections and ground truth.
     Synth(SynthArgs),
+}
+
+/// `deskrange gui`.
+#[cfg(feature = "gui")]
+#[derive(Debug, Args, Default)]
+pub struct GuiArgs {
+    /// A profile to open.
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
+    /// Images: a file, a folder or a glob (quote it).
+    #[arg(long)]
+    pub images: Option<String>,
+    /// Detections (JSONL) for those images (frame N is the N-th image).
+    #[arg(long)]
+    pub detections: Option<PathBuf>,
+    /// A session folder to reopen.
+    #[arg(long)]
+    pub session: Option<PathBuf>,
+    /// Start playing the sequence.
+    #[arg(long)]
+    pub play: bool,
+    /// Play for this many seconds, print the measured frame rates to stderr and quit.
+    #[arg(long, value_name = "SECONDS")]
+    pub measure_fps: Option<f64>,
 }
 
 /// `deskrange solve`.
@@ -116,8 +143,21 @@ pub struct SynthArgs {
 /// # Errors
 /// Whatever the subcommand reports; `main` prints it with its causes.
 pub fn run(cli: Cli) -> Result<()> {
-    match cli.command.unwrap_or(Command::Demo) {
+    #[cfg(feature = "gui")]
+    let default = Command::Gui(GuiArgs::default());
+    #[cfg(not(feature = "gui"))]
+    let default = Command::Demo;
+    match cli.command.unwrap_or(default) {
         Command::Demo => demo(),
+        #[cfg(feature = "gui")]
+        Command::Gui(args) => crate::ui::run(crate::ui::AppArgs {
+            profile: args.profile,
+            images: args.images,
+            detections: args.detections,
+            session: args.session,
+            play: args.play,
+            measure_fps_s: args.measure_fps,
+        }),
         Command::Solve(args) => solve(&args),
         Command::Profile(cmd) => profile(cmd),
         Command::Synth(args) => synth_cmd(&args),
@@ -346,7 +386,7 @@ fn demo() -> Result<()> {
     );
     let _ = writeln!(
         out,
-        "(The desktop app arrives with the app issue; this is the command-line placeholder.)\n"
+        "(`deskrange` alone opens the same workspace in the desktop app.)\n"
     );
     let _ = writeln!(
         out,

@@ -283,3 +283,37 @@ pub fn read_frames<R: BufRead>(input: R) -> Result<Vec<FrameRecord>> {
     }
     Ok(frames)
 }
+
+/// The outcome of each detection of one frame.
+pub type FrameOutcomes = Vec<Result<Solution, DetectionError>>;
+
+/// Solve a whole sequence of frames in order with a fresh solver (the app, sessions).
+pub fn solve_frames(
+    calibration: &crate::solver::Calibration,
+    frames: &[FrameRecord],
+) -> Vec<FrameOutcomes> {
+    let mut solver = Solver::new(calibration.clone());
+    frames
+        .iter()
+        .map(|f| {
+            f.detections
+                .iter()
+                .map(|d| solver.solve(&d.to_detection()))
+                .collect()
+        })
+        .collect()
+}
+
+/// The result rows of a solved sequence, in input order.
+pub fn result_records(frames: &[FrameRecord], outcomes: &[FrameOutcomes]) -> Vec<ResultRecord> {
+    frames
+        .iter()
+        .zip(outcomes)
+        .flat_map(|(f, o)| {
+            f.detections
+                .iter()
+                .zip(o)
+                .map(move |(d, outcome)| ResultRecord::new(f, d, outcome))
+        })
+        .collect()
+}

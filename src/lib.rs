@@ -9,7 +9,8 @@
 //! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
 //! - `synth`: the synthetic workspace generator.
 //! - `cli`: the command line.
-//! - `ui`: the desktop app (the app issue).
+//! - `source`: frame sources behind one trait, decoded on a worker thread.
+//! - `ui`: the desktop app.
 
 pub mod solver;
 
@@ -21,6 +22,8 @@ pub mod formats;
 pub mod intrinsics_io;
 #[cfg(feature = "cli")]
 pub mod session;
+#[cfg(feature = "gui")]
+pub mod source;
 #[cfg(feature = "cli")]
 pub mod synth;
 #[cfg(feature = "gui")]

@@ -81,3 +81,171 @@ pub fn save_profile(path: &Path, profile: &Profile) -> Result<()> {
     let text = profile.to_toml_string()?;
     write_atomic(path, text.as_bytes())
 }
+
+/// The session schema.
+pub const SESSION_SCHEMA: &str = "deskrange/session@1";
+
+/// Saved work: `sessions/<name>/` with `session.toml`, `profile.toml`, `frames.txt` (one frame
+/// locator per line), `detections.jsonl` and `results.jsonl`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Session {
+    /// The session's name (its folder's name).
+    pub name: String,
+    /// The profile as it was.
+    pub profile: Profile,
+    /// Where the frames come from (file paths), in order.
+    pub frames: Vec<String>,
+    /// The detections.
+    pub detections: Vec<crate::formats::FrameRecord>,
+    /// The results as they were computed.
+    pub results: Vec<crate::formats::ResultRecord>,
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SessionFile {
+    schema: String,
+    name: String,
+    frames: usize,
+    detections: usize,
+}
+
+fn jsonl<T: serde::Serialize>(records: &[T]) -> Result<String> {
+    let mut text = String::new();
+    for r in records {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    Ok(text)
+}
+
+/// A session name must be a plain folder name.
+///
+/// # Errors
+/// Empty names, path separators, leading dots.
+pub fn check_session_name(name: &str) -> Result<()> {
+    let ok = !name.is_empty()
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_alphanumeric() || matches!(c, '-' | '_' | '.' | ' '));
+    if ok {
+        Ok(())
+    } else {
+        anyhow::bail!(
+            "session name \"{name}\" must be a plain folder name (letters, digits, - _ . and spaces)"
+        )
+    }
+}
+
+/// Save a session into `root/<name>/`, atomically as a whole: it is written into a temporary
+/// folder beside it and renamed into place, replacing an older session of that name.
+///
+/// # Errors
+/// A bad name, I/O errors naming the path.
+pub fn save_session(root: &Path, session: &Session) -> Result<std::path::PathBuf> {
+    check_session_name(&session.name)?;
+    fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
+    let target = root.join(&session.name);
+    let stamp = format!(
+        "{}-{}",
+        std::process::id(),
+        TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
+    );
+    let temp = root.join(format!(".{}.tmp-{stamp}", session.name));
+    fs::create_dir(&temp).with_context(|| format!("creating {}", temp.display()))?;
+    let write = || -> Result<()> {
+        let header = SessionFile {
+            schema: SESSION_SCHEMA.to_owned(),
+            name: session.name.clone(),
+            frames: session.frames.len(),
+            detections: session.results.len(),
+        };
+        write_atomic(
+            &temp.join("session.toml"),
+            toml::to_string(&header)?.as_bytes(),
+        )?;
+        save_profile(&temp.join("profile.toml"), &session.profile)?;
+        let mut frames = session.frames.join("\n");
+        frames.push('\n');
+        write_atomic(&temp.join("frames.txt"), frames.as_bytes())?;
+        write_atomic(
+            &temp.join("detections.jsonl"),
+            jsonl(&session.detections)?.as_bytes(),
+        )?;
+        write_atomic(
+            &temp.join("results.jsonl"),
+            jsonl(&session.results)?.as_bytes(),
+        )?;
+        Ok(())
+    };
+    if let Err(e) = write() {
+        let _ = fs::remove_dir_all(&temp);
+        return Err(e);
+    }
+    let old = root.join(format!(".{}.old-{stamp}", session.name));
+    if target.exists() {
+        fs::rename(&target, &old)
+            .with_context(|| format!("moving the older {} aside", target.display()))?;
+    }
+    if let Err(e) = fs::rename(&temp, &target) {
+        // Put the older session back.
+        let _ = fs::rename(&old, &target);
+        return Err(e).with_context(|| format!("renaming {} into place", temp.display()));
+    }
+    let _ = fs::remove_dir_all(&old);
+    if let Ok(d) = fs::File::open(root) {
+        let _ = d.sync_all();
+    }
+    Ok(target)
+}
+
+/// Open a session folder.
+///
+/// # Errors
+/// A missing or malformed file, naming it.
+pub fn load_session(dir: &Path) -> Result<Session> {
+    let header_path = dir.join("session.toml");
+    let header: SessionFile = toml::from_str(
+        &fs::read_to_string(&header_path)
+            .with_context(|| format!("reading {}", header_path.display()))?,
+    )
+    .with_context(|| format!("{} is not a session file", header_path.display()))?;
+    if header.schema != SESSION_SCHEMA {
+        anyhow::bail!(
+            "{}: unknown schema \"{}\": this deskrange reads \"{SESSION_SCHEMA}\"",
+            header_path.display(),
+            header.schema
+        );
+    }
+    let profile = read_profile(&dir.join("profile.toml"))?;
+    let frames_path = dir.join("frames.txt");
+    let frames = fs::read_to_string(&frames_path)
+        .with_context(|| format!("reading {}", frames_path.display()))?
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(str::to_owned)
+        .collect();
+    let det_path = dir.join("detections.jsonl");
+    let detections = crate::formats::read_frames(std::io::BufReader::new(
+        fs::File::open(&det_path).with_context(|| format!("opening {}", det_path.display()))?,
+    ))
+    .with_context(|| format!("{}", det_path.display()))?;
+    let res_path = dir.join("results.jsonl");
+    let results = fs::read_to_string(&res_path)
+        .with_context(|| format!("reading {}", res_path.display()))?
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .with_context(|| format!("{} line {} is malformed", res_path.display(), i + 1))
+        })
+        .collect::<Result<_>>()?;
+    Ok(Session {
+        name: header.name,
+        profile,
+        frames,
+        detections,
+        results,
+    })
+}

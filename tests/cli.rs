@@ -607,7 +607,7 @@ fn synth_then_solve_reproduces_the_truth() {
 
 #[test]
 fn the_demo_runs_and_matches_its_truth() {
-    let stdout = ok(&[]);
+    let stdout = ok(&["demo"]);
     assert!(stdout.contains("deskrange demo"), "{stdout}");
     // 48 detections, each within a micrometre of the truth.
     let rows: Vec<&str> = stdout
@@ -619,5 +619,4 @@ fn the_demo_runs_and_matches_its_truth() {
         let err_mm: f64 = row.split_whitespace().nth(7).unwrap().parse().unwrap();
         assert!(err_mm.abs() < 1e-3, "{row}");
     }
-    assert_eq!(ok(&["demo"]), stdout);
 }

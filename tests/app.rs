@@ -1,0 +1,399 @@
+//! The real app driven through egui_kittest: the demo calibrated by hand (clicks on the marker's
+//! ends, typed H, θ, W, L'), the distances that appear, save/reopen of profiles and sessions, a
+//! corrupt image in a folder, unsaved-changes protection and the re-marking flow.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::float_cmp
+)]
+
+use std::time::Duration;
+
+use deskrange::solver::Profile;
+use deskrange::ui::{App, AppArgs, Command, Level, State};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable as _;
+
+fn harness(args: AppArgs, state: State) -> Harness<'static, App> {
+    Harness::builder()
+        .with_size(egui::vec2(1400.0, 860.0))
+        .build_eframe(move |cc| App::with_state(cc.egui_ctx.clone(), state, &args))
+}
+
+/// Step until the frame asked for is on screen (decoding runs on the worker thread).
+fn wait_for_frame(h: &mut Harness<'_, App>, index: usize) {
+    for _ in 0..400 {
+        h.step();
+        if h.state()
+            .work
+            .shown
+            .as_ref()
+            .is_some_and(|f| f.index == index)
+        {
+            h.step();
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    panic!("frame {index} never arrived");
+}
+
+fn click_at(h: &mut Harness<'_, App>, pos: egui::Pos2) {
+    h.event(egui::Event::PointerMoved(pos));
+    h.step();
+    h.event(egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.step();
+    h.event(egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+}
+
+fn type_into(h: &mut Harness<'_, App>, label: &str, text: &str) {
+    h.get_by_label(label).click();
+    h.step();
+    h.get_by_label(label).type_text(text);
+    h.step();
+    h.step();
+}
+
+/// The demo's true marker ends (the generated profile the start profile lacks).
+fn true_marker() -> ([f64; 2], [f64; 2]) {
+    let (p, _) = Profile::load_str(include_str!("../assets/demo/profile.toml")).unwrap();
+    let m = p.marker.unwrap();
+    (m.left_px.unwrap(), m.right_px.unwrap())
+}
+
+fn calibrate_demo(h: &mut Harness<'_, App>) {
+    wait_for_frame(h, 0);
+    assert!(
+        h.state().work.eval.calibration.is_err(),
+        "the demo starts half-finished"
+    );
+    h.get_by_label("Pick marker ends").click();
+    h.step();
+    let (l, r) = true_marker();
+    let pl = h.state().screen_pos_of_image_px(l);
+    click_at(h, pl);
+    let pr = h.state().screen_pos_of_image_px(r);
+    click_at(h, pr);
+    type_into(h, "Camera height H", "60 cm");
+    type_into(h, "Camera tilt θ", "35");
+    type_into(h, "Marker width W", "100 mm");
+    type_into(h, "Marker distance L'", "0.9 m");
+    h.run_steps(3);
+}
+
+#[test]
+fn the_demo_is_calibrated_by_hand_and_distances_appear() {
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    let app = h.state();
+    let (l, r) = true_marker();
+    let got_l = app.work.form.marker_left_px.unwrap();
+    let got_r = app.work.form.marker_right_px.unwrap();
+    // Clicks land where they were aimed, to a fraction of a pixel (screen points are f32).
+    for (g, t) in [(got_l, l), (got_r, r)] {
+        assert!(
+            (g[0] - t[0]).abs() < 0.01 && (g[1] - t[1]).abs() < 0.01,
+            "{g:?} vs {t:?}"
+        );
+    }
+    let cal = app.work.eval.calibration.as_ref().expect("calibrated");
+    let m = cal.marker();
+    assert!(
+        (m.width_px - (r[0] - l[0])).abs() < 0.02,
+        "Δu_mark {}",
+        m.width_px
+    );
+    assert!(
+        (m.bottom_v_px - 0.5 * (l[1] + r[1])).abs() < 0.01,
+        "v_mark {}",
+        m.bottom_v_px
+    );
+    // Track 1 (the red box) on frame 0 is at 0.8356 m: the table shows it.
+    let (record, outcomes) = app.current_detections().unwrap();
+    let i = record
+        .detections
+        .iter()
+        .position(|d| d.track_id == Some(1))
+        .unwrap();
+    let depth = outcomes.unwrap()[i].as_ref().unwrap().depth.depth_m;
+    assert!((depth - 0.835_637).abs() < 1e-4, "{depth}");
+    assert!(
+        h.query_by_label("0.8356").is_some(),
+        "the results table shows 0.8356 m"
+    );
+    assert!(h.query_by_label_contains("Calibrated").is_some());
+    // Typed units were read as SI: 60 cm → 0.6 m.
+    assert!((cal.camera_height_m() - 0.6).abs() < 1e-12);
+    assert!(h.state().is_dirty());
+}
+
+#[test]
+fn a_bad_value_is_shown_next_to_its_field() {
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    type_into(&mut h, "Camera tilt θ", "0"); // "35" + "0" = 350°
+    h.run_steps(2);
+    let e = h.state().work.eval.calibration.as_ref().unwrap_err();
+    assert_eq!(e.field, "workspace.camera_tilt_deg");
+    assert!(
+        !h.query_all_by_label_contains("workspace.camera_tilt_deg must be in (0°, 90°)")
+            .collect::<Vec<_>>()
+            .is_empty()
+    );
+}
+
+#[test]
+fn profiles_and_sessions_save_and_reopen_with_the_same_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = State {
+        sessions_root: dir.path().join("sessions"),
+        ..State::default()
+    };
+    let mut h = harness(AppArgs::default(), state.clone());
+    calibrate_demo(&mut h);
+    let profile_path = dir.path().join("bench.toml");
+    h.state_mut()
+        .run_command(Command::SaveProfileAs(profile_path.clone()));
+    h.step();
+    assert!(!h.state().is_dirty());
+    let saved = std::fs::read_to_string(&profile_path).unwrap();
+    let (reloaded, _) = Profile::load_str(&saved).unwrap();
+    assert_eq!(reloaded, h.state().work.eval.profile);
+    h.state_mut()
+        .run_command(Command::SaveSession("demo run".to_owned()));
+    h.step();
+    let session_dir = dir.path().join("sessions/demo run");
+    for f in [
+        "session.toml",
+        "profile.toml",
+        "frames.txt",
+        "detections.jsonl",
+        "results.jsonl",
+    ] {
+        assert!(session_dir.join(f).is_file(), "{f}");
+    }
+    let results_before = std::fs::read_to_string(session_dir.join("results.jsonl")).unwrap();
+    assert_eq!(results_before.lines().count(), 48);
+    let outcomes_before = h.state().work.outcomes.clone();
+
+    // A fresh app opening the profile: not dirty, same calibration.
+    let mut h2 = harness(
+        AppArgs {
+            profile: Some(profile_path),
+            ..AppArgs::default()
+        },
+        state.clone(),
+    );
+    h2.step();
+    assert!(!h2.state().is_dirty());
+    assert_eq!(h2.state().work.eval.profile, reloaded);
+
+    // A fresh app reopening the session: exactly the same numbers, no warning.
+    let mut h3 = harness(
+        AppArgs {
+            session: Some(session_dir.clone()),
+            ..AppArgs::default()
+        },
+        state,
+    );
+    wait_for_frame(&mut h3, 0);
+    assert_eq!(h3.state().work.outcomes, outcomes_before);
+    assert!(
+        h3.state()
+            .messages()
+            .iter()
+            .all(|m| m.level != Level::Warning),
+        "{:?}",
+        h3.state().messages()
+    );
+    let replayed =
+        deskrange::formats::result_records(&h3.state().work.detections, &h3.state().work.outcomes);
+    let mut text = String::new();
+    for r in &replayed {
+        text.push_str(&serde_json::to_string(r).unwrap());
+        text.push('\n');
+    }
+    assert_eq!(text, results_before);
+}
+
+#[test]
+fn a_corrupt_image_in_a_folder_is_skipped_counted_and_shown() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    std::fs::copy(demo.join("frame_0000.png"), dir.path().join("a.png")).unwrap();
+    std::fs::write(
+        dir.path().join("b.png"),
+        b"\x89PNG\r\n\x1a\nthis is not an image",
+    )
+    .unwrap();
+    std::fs::copy(demo.join("frame_0002.png"), dir.path().join("c.png")).unwrap();
+    let args = AppArgs {
+        images: Some(dir.path().display().to_string()),
+        ..AppArgs::default()
+    };
+    let mut h = harness(args, State::default());
+    wait_for_frame(&mut h, 0);
+    assert_eq!(h.state().work.frame_count, 3);
+    h.state_mut().run_command(Command::Step(1));
+    // The bad frame is skipped: frame 2 comes up instead.
+    wait_for_frame(&mut h, 2);
+    assert_eq!(
+        h.state()
+            .work
+            .failed_frames
+            .iter()
+            .copied()
+            .collect::<Vec<_>>(),
+        vec![1]
+    );
+    let warning = h
+        .state()
+        .messages()
+        .iter()
+        .find(|m| m.level == Level::Warning)
+        .unwrap();
+    assert!(
+        warning.text.contains("frame 1 skipped") && warning.text.contains("b.png"),
+        "{}",
+        warning.text
+    );
+    assert!(h.query_by_label_contains("1 frame(s) skipped").is_some());
+}
+
+#[test]
+fn unsaved_changes_are_not_discarded_without_asking() {
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    h.state_mut().run_command(Command::LoadDemo);
+    h.run_steps(2);
+    assert!(h.state().work.pending.is_some());
+    assert!(h.query_by_label("Unsaved changes").is_some());
+    h.get_by_label("Keep editing").click();
+    h.run_steps(2);
+    assert!(h.state().work.pending.is_none());
+    assert!(
+        h.state().work.eval.calibration.is_ok(),
+        "the work is still there"
+    );
+    h.state_mut().run_command(Command::LoadDemo);
+    h.run_steps(2);
+    h.get_by_label("Discard changes").click();
+    h.run_steps(3);
+    assert!(
+        h.state().work.eval.calibration.is_err(),
+        "back to the half-finished demo"
+    );
+}
+
+#[test]
+fn re_marking_keeps_the_camera_and_compares_old_and_new() {
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    let before = h.state().work.eval.profile.clone();
+    h.get_by_label("The table height changed…").click();
+    h.run_steps(2);
+    let f = &h.state().work.form;
+    assert!(
+        f.camera_height.is_empty() && f.marker_left_px.is_none() && f.marker_right_px.is_none()
+    );
+    assert_eq!(h.state().work.eval.profile.camera, before.camera);
+    // The new table is 2 cm lower: H grows by 2 cm; click the same marker ends again.
+    let (l, r) = true_marker();
+    let pl = h.state().screen_pos_of_image_px(l);
+    click_at(&mut h, pl);
+    let pr = h.state().screen_pos_of_image_px(r);
+    click_at(&mut h, pr);
+    type_into(&mut h, "Camera height H", "62 cm");
+    h.run_steps(3);
+    let diff = deskrange::ui::profile_diff(
+        &h.state().work.remark.as_ref().unwrap().before_eval.profile,
+        &h.state().work.eval.profile,
+    );
+    assert!(
+        h.query_by_label("workspace.camera_height_m").is_some(),
+        "the diff lists H: {diff:?}"
+    );
+    assert!(
+        h.query_by_label_contains("How far this frame's distances moved")
+            .is_some()
+    );
+    h.get_by_label("Keep the new profile").click();
+    h.run_steps(2);
+    assert!(h.state().work.remark.is_none());
+    let cal = h.state().work.eval.calibration.as_ref().unwrap();
+    assert!((cal.camera_height_m() - 0.62).abs() < 1e-12);
+}
+
+#[test]
+fn the_diff_lists_exactly_the_changed_fields() {
+    let (a, _) = Profile::load_str(include_str!("../assets/demo/profile.toml")).unwrap();
+    let mut b = a.clone();
+    b.workspace.as_mut().unwrap().camera_height_m = 0.62;
+    let diff = deskrange::ui::profile_diff(&a, &b);
+    assert_eq!(
+        diff,
+        vec![(
+            "workspace.camera_height_m".to_owned(),
+            "0.6".to_owned(),
+            "0.62".to_owned()
+        )]
+    );
+}
+
+/// Every character the app's strings use has a glyph in egui's fonts (a missing one would show as
+/// a box to the operator; kittest makes it a panic).
+#[test]
+fn every_ui_character_has_a_glyph() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/ui");
+    let mut chars = std::collections::BTreeSet::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
+        for line in text.lines() {
+            let code = line.trim_start();
+            if code.starts_with("//") {
+                continue;
+            }
+            let mut in_string = false;
+            for c in code.chars() {
+                if c == '"' {
+                    in_string = !in_string;
+                } else if in_string && !c.is_ascii() {
+                    chars.insert(c);
+                }
+            }
+        }
+    }
+    assert!(
+        chars.contains(&'θ'),
+        "the scan found the UI's strings: {chars:?}"
+    );
+    let mut missing = Vec::new();
+    for c in chars {
+        let ok = std::panic::catch_unwind(|| {
+            let mut h = Harness::new_ui(move |ui| {
+                ui.label(c.to_string());
+                ui.monospace(c.to_string());
+            });
+            h.run();
+        })
+        .is_ok();
+        if !ok {
+            missing.push(c);
+        }
+    }
+    assert!(missing.is_empty(), "no glyph for {missing:?}");
+}
