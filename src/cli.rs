@@ -63,6 +63,23 @@ pub struct GuiArgs {
     /// Play for this many seconds, print the measured frame rates to stderr and quit.
     #[arg(long, value_name = "SECONDS")]
     pub measure_fps: Option<f64>,
+    /// Initial window size in points, `WIDTHxHEIGHT`.
+    #[arg(long, value_name = "WxH", value_parser = parse_window_size)]
+    pub window_size: Option<[f32; 2]>,
+}
+
+#[cfg(feature = "gui")]
+fn parse_window_size(s: &str) -> Result<[f32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("window size \"{s}\" must be WIDTHxHEIGHT, e.g. 1400x860"))?;
+    let parse = |v: &str| match v.trim().parse::<f32>() {
+        Ok(n) if n.is_finite() && (200.0..=10000.0).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "window size \"{s}\": {v} must be a number of points in 200..=10000"
+        )),
+    };
+    Ok([parse(w)?, parse(h)?])
 }
 
 /// `deskrange solve`.
@@ -157,6 +174,7 @@ pub fn run(cli: Cli) -> Result<()> {
             session: args.session,
             play: args.play,
             measure_fps_s: args.measure_fps,
+            window_size: args.window_size,
         }),
         Command::Solve(args) => solve(&args),
         Command::Profile(cmd) => profile(cmd),

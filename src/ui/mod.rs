@@ -101,6 +101,8 @@ pub struct AppArgs {
     pub play: bool,
     /// Play for this many seconds, print the measured frame rate to stderr and quit.
     pub measure_fps_s: Option<f64>,
+    /// Initial window size, points.
+    pub window_size: Option<[f32; 2]>,
 }
 
 impl AppArgs {
@@ -586,7 +588,13 @@ impl App {
 
     /// The detections and results of the frame on screen.
     pub fn current_detections(&self) -> Option<(&FrameRecord, Option<&formats::FrameOutcomes>)> {
-        let i = *self.work.frame_lookup.get(&(self.work.current as u64))?;
+        // The frame on screen (while playing, `current` may be one ahead of it).
+        let on_screen = self
+            .work
+            .shown
+            .as_ref()
+            .map_or(self.work.current, |f| f.index);
+        let i = *self.work.frame_lookup.get(&(on_screen as u64))?;
         let record = self.work.detections.get(i)?;
         Some((record, self.work.outcomes.get(i)))
     }
@@ -943,6 +951,8 @@ impl App {
             return;
         };
         m.frames_drawn += 1;
+        // Measuring: draw as fast as the machine allows.
+        self.ctx.request_repaint();
         let started = *m.started.get_or_insert(now);
         let elapsed = now.duration_since(started).as_secs_f64();
         if elapsed >= m.seconds {
@@ -1003,9 +1013,22 @@ impl eframe::App for App {
         self.finish_measure(now);
     }
 
+    fn clear_color(&self, _visuals: &egui::Visuals) -> [f32; 4] {
+        // Opaque: nothing behind the window shows through, and no alpha to composite.
+        egui::Color32::from_gray(24).to_normalized_gamma_f32()
+    }
+
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.state);
     }
+}
+
+fn egui_wgpu_options(no_vsync: bool) -> eframe::egui_wgpu::WgpuConfiguration {
+    let mut o = eframe::egui_wgpu::WgpuConfiguration::default();
+    if no_vsync {
+        o.surface.present_mode = eframe::wgpu::PresentMode::AutoNoVsync;
+    }
+    o
 }
 
 /// Open the app window.
@@ -1016,9 +1039,14 @@ pub fn run(args: AppArgs) -> Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("deskrange")
-            .with_inner_size([1400.0, 860.0])
-            .with_drag_and_drop(true),
+            .with_inner_size(args.window_size.unwrap_or([1400.0, 860.0]))
+            .with_drag_and_drop(true)
+            .with_transparent(false),
         renderer: eframe::Renderer::Wgpu,
+        // Dithering costs a noise function per pixel; it hides banding in gradients, which this
+        // app does not draw, and software renderers (llvmpipe) pay for it on every frame.
+        dithering: false,
+        wgpu_options: egui_wgpu_options(args.measure_fps_s.is_some()),
         ..eframe::NativeOptions::default()
     };
     eframe::run_native(

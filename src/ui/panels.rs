@@ -362,9 +362,21 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                 })
                 .collect();
                 let err = |i: usize| errors.get(i).and_then(Option::as_deref);
-                text_field_ui(ui, "Camera height H", &mut f.camera_height, "60 cm", err(0));
-                text_field_ui(ui, "Camera tilt θ", &mut f.camera_tilt, "35°", err(1));
-                text_field_ui(ui, "Marker width W", &mut f.marker_width, "10 cm", err(2));
+                text_field_ui(
+                    ui,
+                    "Camera height H",
+                    &mut f.camera_height,
+                    "e.g. 58 cm",
+                    err(0),
+                );
+                text_field_ui(ui, "Camera tilt θ", &mut f.camera_tilt, "e.g. 30°", err(1));
+                text_field_ui(
+                    ui,
+                    "Marker width W",
+                    &mut f.marker_width,
+                    "e.g. 6.3 cm",
+                    err(2),
+                );
                 text_field_ui(
                     ui,
                     "Marker distance L'",
@@ -372,7 +384,13 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                     "90 cm",
                     err(3),
                 );
-                text_field_ui(ui, "Camera offset X", &mut f.camera_offset, "0 m", err(4));
+                text_field_ui(
+                    ui,
+                    "Camera offset X",
+                    &mut f.camera_offset,
+                    "0 m if unset",
+                    err(4),
+                );
                 match &app.work.eval.calibration {
                     Ok(cal) => {
                         ui.monospace(format!("L (Eq. 13) = {:.4} m", cal.l_m()));
