@@ -465,7 +465,7 @@ fn outcome_text(o: &Result<Solution, DetectionError>) -> String {
 pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
     egui::Panel::right("results")
         .resizable(true)
-        .default_size(420.0)
+        .default_size(520.0)
         .show(ui, |ui| {
             ui.heading("Distances");
             let Some((record, outcomes)) = app.current_detections() else {
@@ -508,12 +508,8 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
             let mut clicked = None;
             egui_extras::TableBuilder::new(ui)
                 .striped(true)
-                .column(egui_extras::Column::auto())
-                .column(egui_extras::Column::auto())
-                .column(egui_extras::Column::auto())
-                .column(egui_extras::Column::auto())
-                .column(egui_extras::Column::auto())
-                .column(egui_extras::Column::remainder())
+                .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
+                .columns(egui_extras::Column::auto().at_least(34.0), 8)
                 .header(20.0, |mut h| {
                     for (label, k) in [
                         ("track", Some(SortKey::Track)),
@@ -521,7 +517,9 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
                         ("where", None),
                         ("depth m", Some(SortKey::Depth)),
                         ("± mm", Some(SortKey::Sigma)),
-                        ("world x y z m", None),
+                        ("x m", None),
+                        ("y m", None),
+                        ("z m", None),
                     ] {
                         h.col(|ui| {
                             let arrow = if Some(key) == k {
@@ -572,24 +570,25 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
                                             1000.0 * s.depth.sigma_depth_m
                                         ));
                                     });
-                                    row.col(|ui| {
-                                        match &s.position {
-                                            Some(p) => ui.monospace(format!(
-                                                "{:.3} {:.3} {:.3}",
-                                                p.point_in_world_m[0],
-                                                p.point_in_world_m[1],
-                                                p.point_in_world_m[2]
-                                            )),
-                                            None => ui.weak("no intrinsics"),
-                                        };
-                                    });
+                                    for axis in 0..3 {
+                                        row.col(|ui| {
+                                            match s
+                                                .position
+                                                .and_then(|p| p.point_in_world_m.get(axis).copied())
+                                            {
+                                                Some(v) => ui.monospace(format!("{v:.3}")),
+                                                None => ui.weak("—"),
+                                            };
+                                        });
+                                    }
                                 }
                                 Err(e) => {
                                     row.col(|ui| {
                                         ui.colored_label(RED, "error");
                                     });
-                                    row.col(|_| {});
-                                    row.col(|_| {});
+                                    for _ in 0..4 {
+                                        row.col(|_| {});
+                                    }
                                     row.col(|ui| {
                                         ui.colored_label(RED, e.to_string());
                                     });
