@@ -264,6 +264,19 @@ pub fn solve_stream<R: BufRead, W: Write>(
     Ok(summary)
 }
 
+/// Records as JSON Lines text, one per line.
+///
+/// # Errors
+/// Only if a record cannot be serialised (never for this crate's records).
+pub fn to_jsonl<T: Serialize>(records: &[T]) -> Result<String> {
+    let mut text = String::new();
+    for r in records {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    Ok(text)
+}
+
 /// Read a whole detections file (small files: the app, tests).
 ///
 /// # Errors

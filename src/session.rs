@@ -109,15 +109,6 @@ struct SessionFile {
     detections: usize,
 }
 
-fn jsonl<T: serde::Serialize>(records: &[T]) -> Result<String> {
-    let mut text = String::new();
-    for r in records {
-        text.push_str(&serde_json::to_string(r)?);
-        text.push('\n');
-    }
-    Ok(text)
-}
-
 /// A session name must be a plain folder name.
 ///
 /// # Errors
@@ -170,11 +161,11 @@ pub fn save_session(root: &Path, session: &Session) -> Result<std::path::PathBuf
         write_atomic(&temp.join("frames.txt"), frames.as_bytes())?;
         write_atomic(
             &temp.join("detections.jsonl"),
-            jsonl(&session.detections)?.as_bytes(),
+            crate::formats::to_jsonl(&session.detections)?.as_bytes(),
         )?;
         write_atomic(
             &temp.join("results.jsonl"),
-            jsonl(&session.results)?.as_bytes(),
+            crate::formats::to_jsonl(&session.results)?.as_bytes(),
         )?;
         Ok(())
     };

@@ -24,6 +24,19 @@ pub struct Frame {
     pub rgba: Vec<u8>,
 }
 
+impl Frame {
+    /// From a decoded image.
+    pub fn from_image(index: usize, image: &image::DynamicImage) -> Self {
+        let rgba = image.to_rgba8();
+        Self {
+            index,
+            width_px: rgba.width(),
+            height_px: rgba.height(),
+            rgba: rgba.into_raw(),
+        }
+    }
+}
+
 /// Something that yields frames by index.
 pub trait FrameSource: Send {
     /// How many frames (`None`: live, unbounded).
@@ -136,15 +149,9 @@ impl FrameSource for ImageFiles {
             .paths
             .get(index)
             .with_context(|| format!("no frame {index}"))?;
-        let image = image::open(path)
-            .with_context(|| format!("cannot decode {}", path.display()))?
-            .to_rgba8();
-        Ok(Frame {
-            index,
-            width_px: image.width(),
-            height_px: image.height(),
-            rgba: image.into_raw(),
-        })
+        let image =
+            image::open(path).with_context(|| format!("cannot decode {}", path.display()))?;
+        Ok(Frame::from_image(index, &image))
     }
 }
 

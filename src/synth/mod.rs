@@ -478,15 +478,6 @@ pub fn card_box(k: &Intrinsics, card: [f64; 5]) -> [f64; 4] {
     bbox
 }
 
-fn jsonl<T: Serialize>(records: &[T]) -> Result<String> {
-    let mut text = String::new();
-    for r in records {
-        text.push_str(&serde_json::to_string(r)?);
-        text.push('\n');
-    }
-    Ok(text)
-}
-
 /// Generate a scene into `out`: `frame_NNNN.png` (unless `images` is false), `profile.toml`,
 /// `detections.jsonl`, `truth.jsonl`. `on_frame(done, total)` reports rendering progress.
 ///
@@ -505,9 +496,12 @@ pub fn write_dir(
     crate::session::save_profile(&out.join("profile.toml"), &synth.profile)?;
     crate::session::write_atomic(
         &out.join("detections.jsonl"),
-        jsonl(&synth.frames)?.as_bytes(),
+        crate::formats::to_jsonl(&synth.frames)?.as_bytes(),
     )?;
-    crate::session::write_atomic(&out.join("truth.jsonl"), jsonl(&synth.truth)?.as_bytes())?;
+    crate::session::write_atomic(
+        &out.join("truth.jsonl"),
+        crate::formats::to_jsonl(&synth.truth)?.as_bytes(),
+    )?;
     if images {
         let camera = scene.camera()?;
         let total = scene.frame_count();

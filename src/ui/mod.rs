@@ -75,14 +75,8 @@ impl FrameSource for DemoFrames {
             .get(index)
             .with_context(|| format!("no demo frame {index}"))?;
         let image = image::load_from_memory(bytes)
-            .with_context(|| format!("decoding demo frame {index}"))?
-            .to_rgba8();
-        Ok(Frame {
-            index,
-            width_px: image.width(),
-            height_px: image.height(),
-            rgba: image.into_raw(),
-        })
+            .with_context(|| format!("decoding demo frame {index}"))?;
+        Ok(Frame::from_image(index, &image))
     }
 }
 
