@@ -7,7 +7,8 @@
 use crate::solver::camera::{Distortion, Intrinsics, UndistortedPixel};
 use crate::solver::error::{DetectionError, ProfileError};
 use crate::solver::profile::{
-    CameraSection, MarkerSection, PROFILE_SCHEMA, Profile, UncertaintySection, WorkspaceSection,
+    CameraSection, DistanceModel, MarkerSection, PROFILE_SCHEMA, Profile, UncertaintySection,
+    WorkspaceSection,
 };
 
 /// Largest deviation from orthonormality accepted in the rotation block of an explicit
@@ -65,6 +66,30 @@ impl RigidTransform {
             translation_m: [camera_offset_m, 0.0, camera_height_m],
         }
     }
+
+    /// The same camera rolled by φ about its optical axis:
+    /// `world_from_camera(θ, φ) = world_from_camera(θ, 0) · Rz(φ)`.
+    pub fn default_world_from_rolled_camera(
+        tilt_rad: f64,
+        roll_rad: f64,
+        camera_offset_m: f64,
+        camera_height_m: f64,
+    ) -> Self {
+        let mut t = Self::default_world_from_camera(tilt_rad, camera_offset_m, camera_height_m);
+        let (s, c) = roll_rad.sin_cos();
+        let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let r0 = t.rotation;
+        for (row, r0_row) in t.rotation.iter_mut().zip(r0) {
+            for (j, out) in row.iter_mut().enumerate() {
+                *out = r0_row
+                    .iter()
+                    .zip(rz)
+                    .map(|(a, rz_row)| a * rz_row.get(j).copied().unwrap_or(0.0))
+                    .sum();
+            }
+        }
+        t
+    }
 }
 
 /// The marker's bottom edge in the undistorted image, with its click-noise covariance.
@@ -91,6 +116,10 @@ pub struct BoxMeasurement {
     pub contact_px: [f64; 2],
     /// Variance of the contact row from box-edge noise, px².
     pub var_contact_v_px2: f64,
+    /// Variance of the contact column from box-edge noise, px².
+    pub var_contact_u_px2: f64,
+    /// Covariance of the contact column and row (through the undistortion), px².
+    pub cov_contact_uv_px2: f64,
     /// Width of the bottom edge between the undistorted `(x0, y1)` and `(x1, y1)`, pixels.
     pub bottom_width_px: f64,
     /// Variance of that width from box-edge noise, px².
@@ -135,6 +164,17 @@ pub struct Calibration {
     uncertainty: UncertaintySection,
     /// σ of θ, radians.
     sigma_tilt_rad: f64,
+    /// φ, radians.
+    roll_rad: f64,
+    /// σ of φ, radians.
+    sigma_roll_rad: f64,
+    /// The on-desk model in force.
+    model: DistanceModel,
+    /// The table's upward normal in camera coordinates, `n = (−sin φ cos θ, −cos φ cos θ, −sin θ)`,
+    /// and its derivatives by θ and φ.
+    normal_in_camera: [f64; 3],
+    dnormal_dtilt: [f64; 3],
+    dnormal_droll: [f64; 3],
     /// `c = (W/H)·(fx/fy)/Δu_mark`, so that Eq. 7's `k = c·Δv_mo` (per pixel of Δv_mo).
     c_per_px: f64,
     /// `1 / Δu_mark`.
@@ -344,6 +384,7 @@ fn validate_uncertainty(u: &UncertaintySection) -> Result<UncertaintySection, Pr
         marker_width_m: non_negative("uncertainty.marker_width_m", u.marker_width_m)?,
         marker_distance_m: non_negative("uncertainty.marker_distance_m", u.marker_distance_m)?,
         camera_offset_m: non_negative("uncertainty.camera_offset_m", u.camera_offset_m)?,
+        camera_roll_deg: non_negative("uncertainty.camera_roll_deg", u.camera_roll_deg)?,
         box_edge_px: non_negative("uncertainty.box_edge_px", u.box_edge_px)?,
         click_px: non_negative("uncertainty.click_px", u.click_px)?,
     })
@@ -383,7 +424,35 @@ impl Calibration {
             marker_width_m,
             marker_distance_m,
             camera_offset_m,
+            camera_roll_deg,
+            model,
         } = *workspace;
+        let roll_deg = match camera_roll_deg {
+            None => 0.0,
+            Some(r) => {
+                let r = finite("workspace.camera_roll_deg", r)?;
+                if !(r > -180.0 && r <= 180.0) {
+                    return Err(ProfileError::invalid(
+                        "workspace.camera_roll_deg",
+                        "in (−180°, 180°]",
+                        r,
+                    ));
+                }
+                r
+            }
+        };
+        let model = model.unwrap_or(if camera_roll_deg.is_some() {
+            DistanceModel::Plane
+        } else {
+            DistanceModel::Marker
+        });
+        if model == DistanceModel::Plane && intrinsics.is_none() {
+            return Err(ProfileError::invalid(
+                "workspace.model",
+                "\"marker\" without [camera] intrinsics (the plane model intersects pixel rays with the table)",
+                "\"plane\"",
+            ));
+        }
         let camera_height_m = positive("workspace.camera_height_m", camera_height_m)?;
         let camera_tilt_deg = finite("workspace.camera_tilt_deg", camera_tilt_deg)?;
         if !(camera_tilt_deg > 0.0 && camera_tilt_deg < 90.0) {
@@ -409,14 +478,18 @@ impl Calibration {
             ));
         }
         let marker = validate_marker(marker, intrinsics.as_ref(), uncertainty.click_px)?;
+        let roll_rad = roll_deg.to_radians();
         let world_from_camera = match &profile.world_from_camera {
             Some(section) => validate_world_from_camera(&section.matrix)?,
-            None => RigidTransform::default_world_from_camera(
+            None => RigidTransform::default_world_from_rolled_camera(
                 tilt_rad,
+                roll_rad,
                 camera_offset_m,
                 camera_height_m,
             ),
         };
+        let (st, ct) = tilt_rad.sin_cos();
+        let (sr, cr) = roll_rad.sin_cos();
         Ok(Self {
             aspect_fx_over_fy: intrinsics
                 .as_ref()
@@ -433,6 +506,12 @@ impl Calibration {
             marker,
             world_from_camera,
             sigma_tilt_rad: uncertainty.camera_tilt_deg.to_radians(),
+            roll_rad,
+            sigma_roll_rad: uncertainty.camera_roll_deg.to_radians(),
+            model,
+            normal_in_camera: [-sr * ct, -cr * ct, -st],
+            dnormal_dtilt: [sr * st, cr * st, -ct],
+            dnormal_droll: [-cr * ct, sr * ct, 0.0],
             c_per_px: marker_width_m
                 * intrinsics
                     .as_ref()
@@ -454,6 +533,88 @@ impl Calibration {
             || u.camera_height_m > 0.0
             || self.sigma_tilt_rad > 0.0
             || self.var_l_prime_m2 > 0.0
+    }
+
+    /// φ, radians.
+    pub fn roll_rad(&self) -> f64 {
+        self.roll_rad
+    }
+
+    /// The on-desk model in force.
+    pub fn model(&self) -> DistanceModel {
+        self.model
+    }
+
+    /// The table's upward unit normal in camera coordinates.
+    pub fn normal_in_camera(&self) -> [f64; 3] {
+        self.normal_in_camera
+    }
+
+    /// The on-desk depth of a measured box with the profile's model (Eq. 7 or the plane).
+    ///
+    /// # Errors
+    /// [`DetectionError::AboveHorizon`] when the contact point is not on the table in front.
+    #[inline]
+    pub fn depth_on_table(&self, m: &BoxMeasurement) -> Result<DepthReading, DetectionError> {
+        match self.model {
+            DistanceModel::Marker => self.depth_on_desk(m.contact_px[1], m.var_contact_v_px2),
+            DistanceModel::Plane => self.depth_on_plane(m),
+        }
+    }
+
+    /// The plane model: the undistorted pixel ray `r = K⁻¹ (u, v, 1)` meets the table
+    /// `n·X + H = 0` at `depth = −H / (n·r)`; no hit when `n·r ≥ 0` (at or above the horizon).
+    /// σ from the contact point's noise and the `[uncertainty]` of H, θ and φ.
+    ///
+    /// # Errors
+    /// [`DetectionError::AboveHorizon`]; without intrinsics [`DetectionError::NonFinite`] (the
+    /// profile validation never lets that happen).
+    pub fn depth_on_plane(&self, m: &BoxMeasurement) -> Result<DepthReading, DetectionError> {
+        let Some(k) = self.intrinsics.as_ref() else {
+            return Err(DetectionError::NonFinite {
+                quantity: "ray (no intrinsics)",
+            });
+        };
+        let [u, v] = m.contact_px;
+        let r = [
+            (u - k.cx_px) * self.inv_focal_px[0],
+            (v - k.cy_px) * self.inv_focal_px[1],
+            1.0,
+        ];
+        let dot = |a: [f64; 3]| a[0] * r[0] + a[1] * r[1] + a[2] * r[2];
+        let n = self.normal_in_camera;
+        let s = dot(n);
+        // Within HORIZON_MARGIN_PX of the horizon counts as on it.
+        let ds_per_px = (n[0] * self.inv_focal_px[0]).hypot(n[1] * self.inv_focal_px[1]);
+        if !(s < -HORIZON_MARGIN_PX * ds_per_px) {
+            return Err(DetectionError::AboveHorizon { bottom_v_px: v });
+        }
+        let h = self.camera_height_m;
+        let depth_m = -h / s;
+        if !depth_m.is_finite() {
+            return Err(DetectionError::NonFinite { quantity: "depth" });
+        }
+        // ∂D/∂s = D²/H; s depends on u, v (through r), θ and φ (through n).
+        let g = depth_m * depth_m / h;
+        let gu = g * n[0] * self.inv_focal_px[0];
+        let gv = g * n[1] * self.inv_focal_px[1];
+        let un = &self.uncertainty;
+        let var = gu * gu * m.var_contact_u_px2
+            + gv * gv * m.var_contact_v_px2
+            + 2.0 * gu * gv * m.cov_contact_uv_px2
+            + (depth_m / h * un.camera_height_m).powi(2)
+            + (g * dot(self.dnormal_dtilt) * self.sigma_tilt_rad).powi(2)
+            + (g * dot(self.dnormal_droll) * self.sigma_roll_rad).powi(2);
+        let sigma_depth_m = var.max(0.0).sqrt();
+        if !sigma_depth_m.is_finite() {
+            return Err(DetectionError::NonFinite {
+                quantity: "depth uncertainty",
+            });
+        }
+        Ok(DepthReading {
+            depth_m,
+            sigma_depth_m,
+        })
     }
 
     /// The intrinsics, when the profile has `[camera]`.
@@ -547,6 +708,8 @@ impl Calibration {
         let j = contact.jacobian;
         // The contact column is the mean of two edges (σ²/2), its row one edge (σ²).
         let var_contact_v_px2 = var_edge * (0.5 * j[1][0] * j[1][0] + j[1][1] * j[1][1]);
+        let var_contact_u_px2 = var_edge * (0.5 * j[0][0] * j[0][0] + j[0][1] * j[0][1]);
+        let cov_contact_uv_px2 = var_edge * (0.5 * j[0][0] * j[1][0] + j[0][1] * j[1][1]);
         let (jl, jr) = (left.jacobian, right.jacobian);
         let shared_row = jr[0][1] - jl[0][1];
         let var_bottom_width_px2 =
@@ -554,6 +717,8 @@ impl Calibration {
         Ok(BoxMeasurement {
             contact_px: contact.pixel_px,
             var_contact_v_px2,
+            var_contact_u_px2,
+            cov_contact_uv_px2,
             bottom_width_px,
             var_bottom_width_px2,
         })

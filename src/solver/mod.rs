@@ -22,5 +22,5 @@ pub mod track;
 pub use calibration::Calibration;
 pub use camera::{Distortion, Intrinsics, UndistortedPixel};
 pub use error::{DetectionError, ProfileError};
-pub use profile::{PROFILE_SCHEMA, Profile};
+pub use profile::{DistanceModel, PROFILE_SCHEMA, Profile};
 pub use track::{Detection, Solution, Solver, Support};

@@ -79,6 +79,24 @@ pub struct WorkspaceSection {
     /// X_camera: horizontal distance from the world Y-O-Z plane to the camera centre, metres.
     #[serde(default)]
     pub camera_offset_m: f64,
+    /// φ: roll of the camera about its optical axis, degrees, in (−180°, 180°] (absent: 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_roll_deg: Option<f64>,
+    /// Which on-desk distance to use (absent: `plane` when `camera_roll_deg` is given, else
+    /// `marker`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<DistanceModel>,
+}
+
+/// The on-desk distance model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DistanceModel {
+    /// The paper's Eq. 7 from the marker (exact only without roll; needs no intrinsics).
+    Marker,
+    /// The undistorted pixel ray intersected with the table plane `n·X + H = 0` (needs K; exact
+    /// with roll).
+    Plane,
 }
 
 /// `[marker]`: either the two clicked ends of the bottom edge (raw pixels) or the paper's
@@ -122,6 +140,8 @@ pub struct UncertaintySection {
     pub marker_distance_m: f64,
     /// σ of X_camera, metres.
     pub camera_offset_m: f64,
+    /// σ of φ, degrees.
+    pub camera_roll_deg: f64,
     /// σ of each box edge, pixels (default 1).
     pub box_edge_px: f64,
     /// σ of each coordinate of each marker click, pixels (default 1).
@@ -136,6 +156,7 @@ impl Default for UncertaintySection {
             marker_width_m: 0.0,
             marker_distance_m: 0.0,
             camera_offset_m: 0.0,
+            camera_roll_deg: 0.0,
             box_edge_px: 1.0,
             click_px: 1.0,
         }

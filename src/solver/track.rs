@@ -178,7 +178,7 @@ impl Solver {
             .track_id
             .and_then(|id| self.references.get(&id))
             .copied();
-        let on_desk = || cal.depth_on_desk(m.contact_px[1], m.var_contact_v_px2);
+        let on_desk = || cal.depth_on_table(&m);
         let in_air = |r: &DeskReference| {
             Calibration::depth_in_air(
                 r.depth(),

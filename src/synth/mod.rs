@@ -291,6 +291,8 @@ impl Scene {
                 marker_width_m: self.marker.width_m,
                 marker_distance_m: self.marker.distance_m,
                 camera_offset_m: self.workspace.camera_offset_m,
+                camera_roll_deg: None,
+                model: None,
             }),
             marker: Some(marker),
             world_from_camera: None,

@@ -109,6 +109,10 @@ pub struct ProfileForm {
     pub marker_distance: String,
     /// X_camera.
     pub camera_offset: String,
+    /// φ (empty: no roll, the paper's model).
+    pub camera_roll: String,
+    /// The on-desk model as the profile states it (`None`: the default for the roll).
+    pub model: Option<crate::solver::DistanceModel>,
     /// Left end of the marker's bottom edge, raw pixels.
     pub marker_left_px: Option<[f64; 2]>,
     /// Right end, raw pixels.
@@ -178,6 +182,8 @@ impl ProfileForm {
             form.marker_width = format_length_m(w.marker_width_m);
             form.marker_distance = format_length_m(w.marker_distance_m);
             form.camera_offset = format_length_m(w.camera_offset_m);
+            form.camera_roll = w.camera_roll_deg.map(|r| r.to_string()).unwrap_or_default();
+            form.model = w.model;
         }
         if let Some(m) = &p.marker {
             form.marker_left_px = m.left_px;
@@ -265,6 +271,17 @@ impl ProfileForm {
             } else {
                 length("camera_offset_m", "camera offset", &self.camera_offset)?
             },
+            camera_roll_deg: if self.camera_roll.trim().is_empty() {
+                None
+            } else {
+                Some(
+                    parse_angle_deg(&self.camera_roll).map_err(|message| FieldError {
+                        field: "workspace.camera_roll_deg".to_owned(),
+                        message,
+                    })?,
+                )
+            },
+            model: self.model,
         })
     }
 

@@ -354,6 +354,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                     "workspace.marker_width_m",
                     "workspace.marker_distance_m",
                     "workspace.camera_offset_m",
+                    "workspace.camera_roll_deg",
                 ]
                 .iter()
                 .map(|field| match &app.work.eval.calibration {
@@ -391,6 +392,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                     "0 m if unset",
                     err(4),
                 );
+                text_field_ui(ui, "Camera roll φ", &mut f.camera_roll, "none (0°)", err(5));
                 match &app.work.eval.calibration {
                     Ok(cal) => {
                         ui.monospace(format!("L (Eq. 13) = {:.4} m", cal.l_m()));

@@ -45,6 +45,8 @@ pub struct TestCamera {
     pub height_m: f64,
     pub tilt_deg: f64,
     pub offset_m: f64,
+    /// Roll about the optical axis, degrees (0: the paper's camera).
+    pub roll_deg: f64,
     /// Camera axes in world coordinates (right, down, forward) and centre.
     pub right: V3,
     pub down: V3,
@@ -77,11 +79,23 @@ impl TestCamera {
             height_m,
             tilt_deg,
             offset_m,
+            roll_deg: 0.0,
             right,
             down,
             forward,
             centre: [offset_m, 0.0, height_m],
         }
+    }
+
+    /// The same camera rolled by φ about its optical axis (the contract: world_from_camera(θ, 0) ·
+    /// Rz(φ), i.e. x' = cos φ·x + sin φ·y, y' = −sin φ·x + cos φ·y).
+    pub fn rolled(mut self, roll_deg: f64) -> Self {
+        let (s, c) = roll_deg.to_radians().sin_cos();
+        let (x, y) = (self.right, self.down);
+        self.right = add(scale(x, c), scale(y, s));
+        self.down = add(scale(x, -s), scale(y, c));
+        self.roll_deg = roll_deg;
+        self
     }
 
     pub fn simple(height_m: f64, tilt_deg: f64) -> Self {
@@ -169,7 +183,7 @@ impl TestCamera {
             "schema = \"deskrange/profile@1\"\nname = \"test\"\n\n[camera]\nwidth_px = {}\nheight_px = {}\n\
              fx_px = {:?}\nfy_px = {:?}\ncx_px = {:?}\ncy_px = {:?}\ndistortion = {:?}\n\n[workspace]\n\
              camera_height_m = {:?}\ncamera_tilt_deg = {:?}\nmarker_width_m = {:?}\nmarker_distance_m = {:?}\n\
-             camera_offset_m = {:?}\n\n[marker]\nleft_px = {:?}\nright_px = {:?}\n{extra}",
+             camera_offset_m = {:?}\n{}\n[marker]\nleft_px = {:?}\nright_px = {:?}\n{extra}",
             self.width_px,
             self.height_px,
             self.fx,
@@ -182,6 +196,11 @@ impl TestCamera {
             marker_w,
             marker_x,
             self.offset_m,
+            if self.roll_deg == 0.0 {
+                String::new()
+            } else {
+                format!("camera_roll_deg = {:?}", self.roll_deg)
+            },
             l,
             r
         )
