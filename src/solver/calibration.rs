@@ -135,6 +135,25 @@ pub struct DepthReading {
     pub sigma_depth_m: f64,
 }
 
+impl DepthReading {
+    /// A depth and the variance of its first-order propagation.
+    ///
+    /// # Errors
+    /// [`DetectionError::NonFinite`] when the σ is not finite.
+    fn from_variance(depth_m: f64, var_m2: f64) -> Result<Self, DetectionError> {
+        let sigma_depth_m = var_m2.max(0.0).sqrt();
+        if !sigma_depth_m.is_finite() {
+            return Err(DetectionError::NonFinite {
+                quantity: "depth uncertainty",
+            });
+        }
+        Ok(Self {
+            depth_m,
+            sigma_depth_m,
+        })
+    }
+}
+
 /// The 3D position of a contact point (Eq. 12).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Position {
@@ -605,16 +624,7 @@ impl Calibration {
             + (depth_m / h * un.camera_height_m).powi(2)
             + (g * dot(self.dnormal_dtilt) * self.sigma_tilt_rad).powi(2)
             + (g * dot(self.dnormal_droll) * self.sigma_roll_rad).powi(2);
-        let sigma_depth_m = var.max(0.0).sqrt();
-        if !sigma_depth_m.is_finite() {
-            return Err(DetectionError::NonFinite {
-                quantity: "depth uncertainty",
-            });
-        }
-        Ok(DepthReading {
-            depth_m,
-            sigma_depth_m,
-        })
+        DepthReading::from_variance(depth_m, var)
     }
 
     /// The intrinsics, when the profile has `[camera]`.
@@ -775,16 +785,7 @@ impl Calibration {
                 + (g_tilt * self.sigma_tilt_rad).powi(2)
                 + inv_den * inv_den * self.var_l_prime_m2;
         }
-        let sigma_depth_m = var.max(0.0).sqrt();
-        if !sigma_depth_m.is_finite() {
-            return Err(DetectionError::NonFinite {
-                quantity: "depth uncertainty",
-            });
-        }
-        Ok(DepthReading {
-            depth_m,
-            sigma_depth_m,
-        })
+        DepthReading::from_variance(depth_m, var)
     }
 
     /// Eq. 11 as corrected in the file contract: `D_air = D_desk · Δu_desk / Δu_air`, with the
