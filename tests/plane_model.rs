@@ -11,8 +11,8 @@
 
 mod common;
 
-use common::{TestCamera, rel};
-use deskrange::solver::{Detection, DistanceModel, Profile, Solver, Support};
+use common::{TestCamera, det, rel};
+use deskrange::solver::{DistanceModel, Profile, Solver, Support};
 use proptest::prelude::*;
 
 fn solver(cam: &TestCamera, marker: (f64, f64, f64), extra_ws: &str) -> Solver {
@@ -20,14 +20,6 @@ fn solver(cam: &TestCamera, marker: (f64, f64, f64), extra_ws: &str) -> Solver {
     let text = text.replace("[marker]", &format!("{extra_ws}\n[marker]"));
     let (_, cal) = Profile::load_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
     Solver::new(cal)
-}
-
-fn det(track: u64, bbox: [f64; 4], support: Option<Support>) -> Detection {
-    Detection {
-        track_id: Some(track),
-        bbox_xyxy_px: bbox,
-        support,
-    }
 }
 
 fn marker_near_centre(cam: &TestCamera) -> (f64, f64, f64) {

@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::{TestCamera, rel};
+use common::{TestCamera, det, rel};
 use deskrange::solver::{Detection, Profile, Solver, Support};
 use proptest::prelude::*;
 
@@ -20,14 +20,6 @@ fn solver_for(cam: &TestCamera, marker: (f64, f64, f64), extra: &str) -> Solver 
     let text = cam.profile_toml(marker.0, marker.1, marker.2, extra);
     let (_, cal) = Profile::load_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
     Solver::new(cal)
-}
-
-fn det(track: u64, bbox: [f64; 4], support: Option<Support>) -> Detection {
-    Detection {
-        track_id: Some(track),
-        bbox_xyxy_px: bbox,
-        support,
-    }
 }
 
 /// A marker in front of the camera, centred in the image where possible.

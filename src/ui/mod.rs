@@ -894,7 +894,7 @@ impl App {
         if now >= due && ready {
             self.work.current = (self.work.current + 1) % self.work.frame_count;
             self.work.frames_played += 1;
-            if let Some(m) = &mut self.measure_mut() {
+            if let Some(m) = self.work.measure.as_mut() {
                 m.frames_advanced += 1;
             }
             let next = due + period;
@@ -902,10 +902,6 @@ impl App {
         }
         self.ctx
             .request_repaint_after(period.min(Duration::from_millis(5)));
-    }
-
-    fn measure_mut(&mut self) -> Option<&mut Measure> {
-        self.work.measure.as_mut()
     }
 
     fn request_current(&mut self) {

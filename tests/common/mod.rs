@@ -221,6 +221,19 @@ impl TestCamera {
     }
 }
 
+/// A tracked detection box with an optional support hint.
+pub fn det(
+    track: u64,
+    bbox: [f64; 4],
+    support: Option<deskrange::solver::Support>,
+) -> deskrange::solver::Detection {
+    deskrange::solver::Detection {
+        track_id: Some(track),
+        bbox_xyxy_px: bbox,
+        support,
+    }
+}
+
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
