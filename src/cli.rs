@@ -39,6 +39,98 @@ pub enum Command {
     Profile(ProfileCommand),
     /// Render a synthetic workspace: PNG frames, profile, detections and ground truth.
     Synth(SynthArgs),
+    /// Find boxes in images (YOLO ONNX, palm detector, workspace background model, or boxes from
+    /// another program), filter false hits, track, and write detections.
+    Detect(Box<DetectArgs>),
+}
+
+/// `deskrange detect`.
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    /// Images: a file, a folder or a glob (quote it). Optional for `--backend external` with
+    /// `--boxes`, which then converts, filters and tracks the boxes alone.
+    #[arg(long)]
+    pub images: Option<String>,
+    /// The detector.
+    #[arg(long, value_enum)]
+    pub backend: Option<crate::detect::BackendKind>,
+    /// Detector settings (TOML, `deskrange/detect@1`); flags override it.
+    #[arg(long)]
+    pub settings: Option<PathBuf>,
+    /// ONNX inference engine.
+    #[arg(long, value_enum)]
+    pub engine: Option<crate::detect::EngineChoice>,
+    /// YOLO: the model (`.onnx`, YOLOv5 or YOLOv8/11 export). Palm: a replacement model.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Class names (one per line, or `{0: 'a', 1: 'b'}`), for YOLO models and YOLO txt labels.
+    #[arg(long)]
+    pub names: Option<PathBuf>,
+    /// Minimum score.
+    #[arg(long)]
+    pub score_min: Option<f64>,
+    /// YOLO input size for models with dynamic input, pixels.
+    #[arg(long)]
+    pub input_size: Option<usize>,
+    /// Workspace: an image of the empty workspace.
+    #[arg(long)]
+    pub background: Option<PathBuf>,
+    /// Workspace: do not run the palm detector.
+    #[arg(long)]
+    pub no_hands: bool,
+    /// External: boxes from a detections JSONL, a MOTChallenge `.txt` or a folder of YOLO txt.
+    #[arg(long)]
+    pub boxes: Option<PathBuf>,
+    /// Exclusion zone `x0,y0,x1,y1` in pixels (repeatable): boxes centred in it are dropped.
+    #[arg(long, value_parser = parse_rect)]
+    pub exclude: Vec<[f64; 4]>,
+    /// Smallest box area kept, pixels².
+    #[arg(long)]
+    pub min_area: Option<f64>,
+    /// Largest box area kept, pixels².
+    #[arg(long)]
+    pub max_area: Option<f64>,
+    /// Image rows `V0,V1` of the table's near edge: hands lying there are not handovers.
+    #[arg(long, value_parser = parse_pair)]
+    pub table_edge_rows: Option<[f64; 2]>,
+    /// Leave `track_id` out instead of tracking.
+    #[arg(long)]
+    pub no_track: bool,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "jsonl")]
+    pub format: crate::detect::external::ExternalFormat,
+    /// Output file (a folder for `--format yolo`); standard output when absent.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Frame rate for `time_s`, Hz (0: leave it out).
+    #[arg(long, default_value_t = 0.0)]
+    pub frame_rate: f64,
+}
+
+fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|_| format!("{v:?} is not a number")))
+        .collect::<Result<_, _>>()?;
+    let values: [f64; N] = values
+        .try_into()
+        .map_err(|_| format!("expected {N} comma-separated numbers"))?;
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err("every number must be finite".to_owned());
+    }
+    Ok(values)
+}
+
+fn parse_rect(text: &str) -> Result<[f64; 4], String> {
+    let r = parse_numbers::<4>(text)?;
+    if !(r[0] < r[2] && r[1] < r[3]) {
+        return Err("expected x0,y0,x1,y1 with x0 < x1 and y0 < y1".to_owned());
+    }
+    Ok(r)
+}
+
+fn parse_pair(text: &str) -> Result<[f64; 2], String> {
+    parse_numbers::<2>(text)
 }
 
 /// `deskrange gui`.
@@ -179,7 +271,171 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Solve(args) => solve(&args),
         Command::Profile(cmd) => profile(cmd),
         Command::Synth(args) => synth_cmd(&args),
+        Command::Detect(args) => detect_cmd(&args),
     }
+}
+
+fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
+    use crate::detect::{BackendKind, DetectSettings, Zone};
+    let mut s = match &args.settings {
+        Some(p) => DetectSettings::load(p)?,
+        None => DetectSettings::default(),
+    };
+    if let Some(b) = args.backend {
+        s.backend = b;
+    }
+    if let Some(e) = args.engine {
+        s.engine = e;
+    }
+    match s.backend {
+        BackendKind::Yolo => {
+            s.yolo.model = args.model.clone().or(s.yolo.model);
+            s.yolo.names = args.names.clone().or(s.yolo.names);
+            s.yolo.score_min = args.score_min.or(s.yolo.score_min);
+            s.yolo.input_size_px = args.input_size.or(s.yolo.input_size_px);
+        }
+        BackendKind::Palm | BackendKind::Workspace => {
+            s.palm.model = args.model.clone().or(s.palm.model);
+            s.palm.score_min = args.score_min.or(s.palm.score_min);
+        }
+        BackendKind::External => {
+            s.external.names = args.names.clone().or(s.external.names);
+        }
+    }
+    s.workspace.background = args.background.clone().or(s.workspace.background);
+    if args.no_hands {
+        s.workspace.hands = false;
+    }
+    s.external.path = args.boxes.clone().or(s.external.path);
+    for (i, r) in args.exclude.iter().enumerate() {
+        s.filter.zones.push(Zone::rect(&format!("--exclude {}", i + 1), *r));
+    }
+    if let Some(a) = args.min_area {
+        s.filter.min_area_px = a;
+    }
+    if let Some(a) = args.max_area {
+        s.filter.max_area_px = a;
+    }
+    if let Some(r) = args.table_edge_rows {
+        s.filter.table_edge_rows_px = Some(r);
+    }
+    s.filter.validate().map_err(|e| anyhow::anyhow!("filter: {e}"))?;
+    Ok(s)
+}
+
+fn detect_cmd(args: &DetectArgs) -> Result<()> {
+    use crate::detect::{Pipeline, PixelsRef, external};
+    let settings = detect_settings(args)?;
+    let images = args
+        .images
+        .as_deref()
+        .map(crate::source::ImageFiles::open)
+        .transpose()?;
+    let first_wh = match &images {
+        Some(files) => match files.paths().first() {
+            Some(p) => Some(image::image_dimensions(p).with_context(|| format!("reading {}", p.display()))?),
+            None => None,
+        },
+        None => None,
+    };
+    let detector = settings.build(first_wh.map(|(w, h)| [w, h]))?;
+    eprintln!("detector: {}", detector.describe());
+    let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
+    let time_of = |frame: u64| (args.frame_rate > 0.0).then(|| frame as f64 / args.frame_rate);
+    let mut records = Vec::new();
+    let (mut dropped, mut skipped, mut detect_s) = (0usize, 0usize, 0.0f64);
+    match &images {
+        Some(files) => {
+            let bar = progress_bar(files.paths().len() as u64, "detecting");
+            for (i, path) in files.paths().iter().enumerate() {
+                bar.set_position(i as u64);
+                let frame = i as u64;
+                let image = match image::open(path) {
+                    Ok(img) => img.to_rgb8(),
+                    Err(e) => {
+                        bar.suspend(|| eprintln!("skipping frame {frame} ({}): {e}", path.display()));
+                        skipped += 1;
+                        continue;
+                    }
+                };
+                let out = pipeline
+                    .process(frame, &PixelsRef::rgb(&image))
+                    .with_context(|| format!("frame {frame} ({})", path.display()))?;
+                dropped += out.dropped.len();
+                detect_s += out.detect_time.as_secs_f64();
+                let mut rec = out.record(time_of(frame));
+                if args.no_track {
+                    rec.detections.iter_mut().for_each(|d| d.track_id = None);
+                }
+                records.push(rec);
+            }
+            bar.finish_and_clear();
+        }
+        None => {
+            let path = settings
+                .external
+                .path
+                .as_deref()
+                .context("give --images, or --backend external --boxes FILE to convert boxes alone")?;
+            let format = external::ExternalFormat::guess(path);
+            if format == external::ExternalFormat::Yolo {
+                bail!("YOLO txt labels are normalised to the image size: give --images too");
+            }
+            let frames = external::read_path(path, format, None)?;
+            let empty = PixelsRef { width_px: 0, height_px: 0, channels: 3, bytes: &[] };
+            for f in &frames {
+                let out = pipeline.process(f.frame, &empty)?;
+                dropped += out.dropped.len();
+                let mut rec = out.record(f.time_s.or_else(|| time_of(f.frame)));
+                if args.no_track {
+                    rec.detections = f.detections.clone();
+                    let kept: Vec<[f64; 4]> = out.boxes.iter().map(|b| b.bbox_xyxy_px).collect();
+                    rec.detections.retain(|d| kept.contains(&d.bbox_xyxy_px));
+                }
+                records.push(rec);
+            }
+        }
+    }
+    let boxes: usize = records.iter().map(|r| r.detections.len()).sum();
+    match args.format {
+        external::ExternalFormat::Jsonl => {
+            let mut out = String::new();
+            for r in &records {
+                out.push_str(&serde_json::to_string(r)?);
+                out.push('\n');
+            }
+            write_text(args.output.as_deref(), &out)?;
+        }
+        external::ExternalFormat::Mot => write_text(args.output.as_deref(), &external::write_mot(&records))?,
+        external::ExternalFormat::Yolo => {
+            let dir = args.output.as_deref().context("--format yolo writes a folder: give --output DIR")?;
+            let (w, h) = first_wh.context("--format yolo needs --images (for the image size)")?;
+            let mut names: Vec<String> = Vec::new();
+            if let Some(n) = &args.names {
+                names = crate::detect::yolo::read_names_file(n)?;
+            }
+            for r in &records {
+                for d in &r.detections {
+                    let label = d.label.clone().unwrap_or_else(|| "object".to_owned());
+                    if !names.contains(&label) {
+                        names.push(label);
+                    }
+                }
+            }
+            external::write_yolo_dir(&records, dir, &external::YoloTxtContext { image_wh: [w, h], names: names.clone() })?;
+            session::write_atomic(&dir.join("classes.txt"), (names.join("\n") + "\n").as_bytes())?;
+        }
+    }
+    let frames = records.len();
+    eprintln!(
+        "{frames} frames, {boxes} boxes, {dropped} dropped by the filter, {skipped} unreadable frames skipped{}",
+        if frames > 0 && detect_s > 0.0 {
+            format!(", {:.1} ms per frame in the detector", 1e3 * detect_s / frames as f64)
+        } else {
+            String::new()
+        }
+    );
+    Ok(())
 }
 
 fn progress_bar(total: u64, what: &str) -> ProgressBar {

@@ -4,6 +4,8 @@
 //! The centre is the pure [`solver`] (no UI, no I/O, no threads); around it, one module per
 //! concern, each depending only inward on `solver`:
 //!
+//! - `detect`: detectors (YOLO ONNX, palm, workspace background model, external boxes), the
+//!   false-hit filter and the tracker.
 //! - `formats`: detections JSONL in, results JSONL out, the streaming solve.
 //! - `session`: profiles on disk, atomic writes.
 //! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
@@ -17,12 +19,14 @@ pub mod solver;
 #[cfg(feature = "cli")]
 pub mod cli;
 #[cfg(feature = "cli")]
+pub mod detect;
+#[cfg(feature = "cli")]
 pub mod formats;
 #[cfg(feature = "cli")]
 pub mod intrinsics_io;
 #[cfg(feature = "cli")]
 pub mod session;
-#[cfg(feature = "gui")]
+#[cfg(feature = "cli")]
 pub mod source;
 #[cfg(feature = "cli")]
 pub mod synth;

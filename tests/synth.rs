@@ -189,8 +189,10 @@ fn the_committed_demo_is_what_synth_makes() {
             "assets/demo/{f} is stale: run `deskrange synth --hints --out assets/demo`"
         );
     }
-    for frame in 0..scene.frame_count() {
-        let name = format!("frame_{frame:04}.png");
+    let names = (0..scene.frame_count())
+        .map(|frame| format!("frame_{frame:04}.png"))
+        .chain(["background/empty.png".to_owned()]);
+    for name in names {
         let committed = image::open(demo.join(&name)).unwrap().to_rgb8();
         let fresh = image::open(dir.path().join(&name)).unwrap().to_rgb8();
         assert!(committed == fresh, "assets/demo/{name} is stale");

@@ -480,8 +480,8 @@ pub fn card_box(k: &Intrinsics, card: [f64; 5]) -> [f64; 4] {
     bbox
 }
 
-/// Generate a scene into `out`: `frame_NNNN.png` (unless `images` is false), `profile.toml`,
-/// `detections.jsonl`, `truth.jsonl`. `on_frame(done, total)` reports rendering progress.
+/// Generate a scene into `out`: `frame_NNNN.png` and `background/empty.png` (the workspace
+/// without objects; unless `images` is false), `profile.toml`, `detections.jsonl`, `truth.jsonl`. `on_frame(done, total)` reports rendering progress.
 ///
 /// # Errors
 /// As [`Scene::generate`], and I/O errors naming the file.
@@ -507,6 +507,18 @@ pub fn write_dir(
     if images {
         let camera = scene.camera()?;
         let total = scene.frame_count();
+        let background = out.join("background");
+        std::fs::create_dir_all(&background)
+            .with_context(|| format!("creating {}", background.display()))?;
+        let path = background.join("empty.png");
+        let mut bytes = Vec::new();
+        render::render_empty(scene, &camera)
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
+            .with_context(|| format!("encoding {}", path.display()))?;
+        crate::session::write_atomic(&path, &bytes)?;
         for frame in 0..total {
             let image = render::render_frame(scene, &camera, frame);
             let path = out.join(format!("frame_{frame:04}.png"));

@@ -93,3 +93,13 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
     }
     image
 }
+
+/// The empty workspace (the scene without its objects): what an operator captures for the
+/// background-model detector.
+pub fn render_empty(scene: &Scene, camera: &SceneCamera) -> RgbImage {
+    let empty = Scene {
+        objects: Vec::new(),
+        ..scene.clone()
+    };
+    render_frame(&empty, camera, 0)
+}

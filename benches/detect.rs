@@ -1,0 +1,113 @@
+//! Detector speed on this machine's CPU: the workspace background model on a 1280×800 frame
+//! (goal ≤ 10 ms), the palm detector, a YOLOv8n-size model at 640×640 through ONNX Runtime
+//! (goal ≤ 83 ms, the paper's GPU figure) and tract, tracking, and the letterbox alone.
+//!
+//! The YOLOv8n-size model is not committed (12 MB of random weights): make it with
+//! `tools/make-yolov8n-random.py` (default `~/.cache/deskrange/bench/yolov8n-random.onnx`, or
+//! `DESKRANGE_BENCH_YOLO=FILE`); without it those benches are skipped with a message.
+#![allow(
+    missing_docs,
+    clippy::expect_used,
+    clippy::unwrap_used,
+    clippy::indexing_slicing
+)]
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use deskrange::detect::boxes::{BoxDetection, Letterbox, PixelsRef};
+use deskrange::detect::engine::{EngineChoice, find_ort_library};
+use deskrange::detect::palm::PalmDetector;
+use deskrange::detect::workspace::{WorkspaceDetector, WorkspaceOptions};
+use deskrange::detect::yolo::{YoloDetector, YoloOptions};
+use deskrange::detect::{Detector, Tracker, TrackerOptions};
+use deskrange::synth::{Scene, render};
+
+fn engines() -> Vec<(EngineChoice, &'static str)> {
+    let mut e = Vec::new();
+    if find_ort_library().is_ok() {
+        e.push((EngineChoice::Ort, "ort"));
+    } else {
+        eprintln!("ONNX Runtime not found: its benches are skipped");
+    }
+    e.push((EngineChoice::Tract, "tract"));
+    e
+}
+
+fn workspace(c: &mut Criterion) {
+    let scene = Scene::demo().unwrap();
+    let camera = scene.camera().unwrap();
+    let background = render::render_empty(&scene, &camera);
+    let frame = render::render_frame(&scene, &camera, 6);
+    let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
+    let rgba = image::DynamicImage::ImageRgb8(frame.clone()).to_rgba8();
+    c.bench_function("workspace detector 1280x800 rgb", |b| {
+        b.iter(|| d.detect(0, &PixelsRef::rgb(&frame)).unwrap());
+    });
+    c.bench_function("workspace detector 1280x800 rgba", |b| {
+        b.iter(|| d.detect(0, &PixelsRef::rgba(1280, 800, rgba.as_raw())).unwrap());
+    });
+    c.bench_function("letterbox 1280x800 to 640x640", |b| {
+        let lb = Letterbox::fit([1280, 800], [640, 640]);
+        b.iter(|| lb.tensor(&PixelsRef::rgb(&frame), [640, 640], false, 0.447));
+    });
+}
+
+fn palm(c: &mut Criterion) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let image = image::open(root.join("tests/data/hands/nocurl.jpg")).unwrap().to_rgb8();
+    for (engine, name) in engines() {
+        let mut d = PalmDetector::load(None, engine, Default::default()).unwrap();
+        c.bench_function(&format!("palm detector 480x640 {name}"), |b| {
+            b.iter(|| d.detect(0, &PixelsRef::rgb(&image)).unwrap());
+        });
+    }
+}
+
+fn yolo(c: &mut Criterion) {
+    let path = std::env::var_os("DESKRANGE_BENCH_YOLO").map(PathBuf::from).unwrap_or_else(|| {
+        PathBuf::from(std::env::var_os("HOME").unwrap_or_default()).join(".cache/deskrange/bench/yolov8n-random.onnx")
+    });
+    if !path.is_file() {
+        eprintln!("{} missing: run tools/make-yolov8n-random.py to bench a YOLOv8n-size model", path.display());
+        return;
+    }
+    let scene = Scene::demo().unwrap();
+    let frame = render::render_frame(&scene, &scene.camera().unwrap(), 0);
+    for (engine, name) in engines() {
+        // Random weights score everything: keep only confident boxes so NMS stays realistic.
+        let options = YoloOptions { score_min: 0.5, ..YoloOptions::default() };
+        let mut d = YoloDetector::load(&path, None, engine, options).unwrap();
+        let mut group = c.benchmark_group("yolo");
+        group.sample_size(10).measurement_time(Duration::from_secs(if name == "ort" { 8 } else { 30 }));
+        group.bench_function(format!("yolov8n-size 640x640 on 1280x800 {name}"), |b| {
+            b.iter(|| d.detect(0, &PixelsRef::rgb(&frame)).unwrap());
+        });
+        group.finish();
+    }
+}
+
+fn tracking(c: &mut Criterion) {
+    // 20 objects drifting one pixel per frame.
+    let boxes = |f: f64| -> Vec<BoxDetection> {
+        (0..20)
+            .map(|i| {
+                let x = 60.0 * f64::from(i) + f;
+                BoxDetection { label: "object".into(), score: 1.0, bbox_xyxy_px: [x, 100.0, x + 40.0, 160.0] }
+            })
+            .collect()
+    };
+    let frames: Vec<Vec<BoxDetection>> = (0..100).map(|f| boxes(f64::from(f))).collect();
+    c.bench_function("tracker 20 objects x 100 frames", |b| {
+        b.iter(|| {
+            let mut t = Tracker::new(TrackerOptions::default());
+            for f in &frames {
+                t.update(f);
+            }
+        });
+    });
+}
+
+criterion_group!(benches, workspace, palm, yolo, tracking);
+criterion_main!(benches);

@@ -1,0 +1,276 @@
+//! Pixels in, boxes out: the image view detectors read, box geometry, non-maximum suppression and
+//! letterboxing.
+
+/// An 8-bit RGB or RGBA image, row-major, borrowed.
+#[derive(Debug, Clone, Copy)]
+pub struct PixelsRef<'a> {
+    /// Width in pixels.
+    pub width_px: u32,
+    /// Height in pixels.
+    pub height_px: u32,
+    /// 3 (RGB) or 4 (RGBA).
+    pub channels: usize,
+    /// `width × height × channels` bytes.
+    pub bytes: &'a [u8],
+}
+
+impl<'a> PixelsRef<'a> {
+    /// RGB bytes.
+    pub fn rgb(image: &'a image::RgbImage) -> Self {
+        Self {
+            width_px: image.width(),
+            height_px: image.height(),
+            channels: 3,
+            bytes: image.as_raw(),
+        }
+    }
+
+    /// RGBA bytes (the app's frames).
+    pub fn rgba(width_px: u32, height_px: u32, bytes: &'a [u8]) -> Self {
+        Self {
+            width_px,
+            height_px,
+            channels: 4,
+            bytes,
+        }
+    }
+
+    /// Number of pixels.
+    pub fn len(&self) -> usize {
+        self.width_px as usize * self.height_px as usize
+    }
+
+    /// Whether the image has no pixels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Checks that the byte count matches the size.
+    ///
+    /// # Errors
+    /// A mismatch, naming both numbers.
+    pub fn check(&self) -> anyhow::Result<()> {
+        if !(self.channels == 3 || self.channels == 4) {
+            anyhow::bail!("images must have 3 or 4 channels, not {}", self.channels);
+        }
+        let want = self.len() * self.channels;
+        if self.bytes.len() != want {
+            anyhow::bail!(
+                "a {}×{}×{} image needs {want} bytes, got {}",
+                self.width_px,
+                self.height_px,
+                self.channels,
+                self.bytes.len()
+            );
+        }
+        Ok(())
+    }
+
+    /// The RGB of pixel `i` (row-major index); black outside the image.
+    #[inline]
+    pub fn pixel(&self, i: usize) -> [u8; 3] {
+        let at = i * self.channels;
+        match self.bytes.get(at..at + 3) {
+            Some(&[r, g, b]) => [r, g, b],
+            _ => [0, 0, 0],
+        }
+    }
+}
+
+/// One box a detector found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxDetection {
+    /// Class label ("hand", "cup", "object").
+    pub label: String,
+    /// Confidence in [0, 1].
+    pub score: f64,
+    /// `[x0, y0, x1, y1]`, raw image pixels (pixel centres at integers, edges at ±0.5).
+    pub bbox_xyxy_px: [f64; 4],
+}
+
+/// Box area, pixels².
+pub fn area(b: &[f64; 4]) -> f64 {
+    (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
+}
+
+/// Intersection over union of two boxes (0 when both are empty).
+pub fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = ix * iy;
+    let union = area(a) + area(b) - inter;
+    if union > 0.0 { inter / union } else { 0.0 }
+}
+
+/// Greedy non-maximum suppression per label: highest score first, dropping boxes of the same
+/// label that overlap a kept one by more than `iou_max`. Keeps at most `max_out` boxes, best
+/// first.
+pub fn nms(mut boxes: Vec<BoxDetection>, iou_max: f64, max_out: usize) -> Vec<BoxDetection> {
+    boxes.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut kept: Vec<BoxDetection> = Vec::new();
+    for candidate in boxes {
+        if kept.len() >= max_out {
+            break;
+        }
+        let clash = kept.iter().any(|k| {
+            k.label == candidate.label && iou(&k.bbox_xyxy_px, &candidate.bbox_xyxy_px) > iou_max
+        });
+        if !clash {
+            kept.push(candidate);
+        }
+    }
+    kept
+}
+
+/// How an image was fitted into a model's input: `model = image × scale + pad`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Letterbox {
+    /// Scale from image pixels to model pixels.
+    pub scale: f64,
+    /// Horizontal padding, model pixels.
+    pub pad_x: f64,
+    /// Vertical padding, model pixels.
+    pub pad_y: f64,
+}
+
+impl Letterbox {
+    /// Fit `image_wh` into `model_wh`, keeping the aspect ratio, centred.
+    pub fn fit(image_wh: [u32; 2], model_wh: [usize; 2]) -> Self {
+        let [iw, ih] = image_wh.map(f64::from);
+        let [mw, mh] = model_wh.map(|v| v as f64);
+        let scale = (mw / iw).min(mh / ih);
+        Self {
+            scale,
+            pad_x: 0.5 * (mw - iw * scale),
+            pad_y: 0.5 * (mh - ih * scale),
+        }
+    }
+
+    /// A box in model pixels (corner convention) back to image pixels, clipped to the image.
+    pub fn to_image(&self, b: [f64; 4], image_wh: [u32; 2]) -> [f64; 4] {
+        let [w, h] = image_wh.map(f64::from);
+        let x = |v: f64| ((v - self.pad_x) / self.scale - 0.5).clamp(-0.5, w - 0.5);
+        let y = |v: f64| ((v - self.pad_y) / self.scale - 0.5).clamp(-0.5, h - 0.5);
+        [x(b[0]), y(b[1]), x(b[2]), y(b[3])]
+    }
+
+    /// Resample `image` into a `model_wh` tensor (bilinear, pad value `pad`), values scaled by
+    /// `1/255` into `[0, 1]`, in NCHW or NHWC order.
+    pub fn tensor(
+        &self,
+        image: &PixelsRef<'_>,
+        model_wh: [usize; 2],
+        nhwc: bool,
+        pad: f32,
+    ) -> Vec<f32> {
+        let [mw, mh] = model_wh;
+        let plane = mw * mh;
+        let mut out = vec![pad; plane * 3];
+        let (iw, ih) = (image.width_px as usize, image.height_px as usize);
+        if iw == 0 || ih == 0 {
+            return out;
+        }
+        let inv = 1.0 / self.scale;
+        // Per model column: the two source columns and the weight of the second.
+        let cols: Vec<Option<(usize, usize, f32)>> = (0..mw)
+            .map(|mx| {
+                let sx = (mx as f64 + 0.5 - self.pad_x) * inv - 0.5;
+                if sx < -0.5 || sx > iw as f64 - 0.5 {
+                    return None;
+                }
+                let x0 = sx.floor().clamp(0.0, (iw - 1) as f64);
+                let t = (sx - x0).clamp(0.0, 1.0) as f32;
+                let x0 = x0 as usize;
+                Some((x0, (x0 + 1).min(iw - 1), t))
+            })
+            .collect();
+        let c = image.channels;
+        let row_bytes = iw * c;
+        for my in 0..mh {
+            let sy = (my as f64 + 0.5 - self.pad_y) * inv - 0.5;
+            if sy < -0.5 || sy > ih as f64 - 0.5 {
+                continue;
+            }
+            let y0f = sy.floor().clamp(0.0, (ih - 1) as f64);
+            let ty = (sy - y0f).clamp(0.0, 1.0) as f32;
+            let y0 = y0f as usize;
+            let y1 = (y0 + 1).min(ih - 1);
+            let (Some(r0), Some(r1)) = (
+                image.bytes.get(y0 * row_bytes..(y0 + 1) * row_bytes),
+                image.bytes.get(y1 * row_bytes..(y1 + 1) * row_bytes),
+            ) else {
+                continue;
+            };
+            for (mx, col) in cols.iter().enumerate() {
+                let Some((x0, x1, tx)) = *col else { continue };
+                for ch in 0..3 {
+                    let p = |row: &[u8], x: usize| f32::from(row.get(x * c + ch).copied().unwrap_or(0));
+                    let top = p(r0, x0) + (p(r0, x1) - p(r0, x0)) * tx;
+                    let bottom = p(r1, x0) + (p(r1, x1) - p(r1, x0)) * tx;
+                    let v = (top + (bottom - top) * ty) * (1.0 / 255.0);
+                    let at = if nhwc {
+                        (my * mw + mx) * 3 + ch
+                    } else {
+                        ch * plane + my * mw + mx
+                    };
+                    if let Some(slot) = out.get_mut(at) {
+                        *slot = v;
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iou_of_known_boxes() {
+        let a = [0.0, 0.0, 10.0, 10.0];
+        assert!((iou(&a, &a) - 1.0).abs() < 1e-12);
+        assert!((iou(&a, &[5.0, 0.0, 15.0, 10.0]) - 50.0 / 150.0).abs() < 1e-12);
+        assert_eq!(iou(&a, &[20.0, 20.0, 30.0, 30.0]), 0.0);
+        assert_eq!(iou(&[0.0; 4], &[0.0; 4]), 0.0);
+    }
+
+    #[test]
+    fn letterbox_round_trips_a_box() {
+        let lb = Letterbox::fit([640, 480], [320, 320]);
+        assert!((lb.scale - 0.5).abs() < 1e-12);
+        assert!((lb.pad_x).abs() < 1e-12 && (lb.pad_y - 40.0).abs() < 1e-12);
+        // Image box [99.5, 199.5, 299.5, 259.5] (pixel-centre convention) is model box
+        // [50, 140, 150, 170] (corner convention).
+        let b = lb.to_image([50.0, 140.0, 150.0, 170.0], [640, 480]);
+        for (got, want) in b.iter().zip([99.5, 199.5, 299.5, 259.5]) {
+            assert!((got - want).abs() < 1e-9, "{b:?}");
+        }
+    }
+
+    #[test]
+    fn letterbox_tensor_pads_and_resamples() {
+        // A 4×2 image: left half black, right half white, into 4×4 NCHW.
+        let mut bytes = Vec::new();
+        for _ in 0..2 {
+            for x in 0..4 {
+                let v = if x < 2 { 0 } else { 255 };
+                bytes.extend([v, v, v]);
+            }
+        }
+        let img = PixelsRef {
+            width_px: 4,
+            height_px: 2,
+            channels: 3,
+            bytes: &bytes,
+        };
+        let lb = Letterbox::fit([4, 2], [4, 4]);
+        let t = lb.tensor(&img, [4, 4], false, 0.5);
+        // Rows 0 and 3 are padding, rows 1 and 2 are the image.
+        assert_eq!(&t[0..4], &[0.5; 4]);
+        assert_eq!(&t[12..16], &[0.5; 4]);
+        assert_eq!(t[4], 0.0);
+        assert_eq!(t[7], 1.0);
+    }
+}

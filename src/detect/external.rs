@@ -1,0 +1,455 @@
+//! Boxes from another program: the project's detections JSONL, MOTChallenge `det.txt`, YOLO txt
+//! label files, and a live feed of JSONL on stdin or a loopback TCP port.
+//!
+//! Pixel conventions: deskrange boxes have pixel centres at integers (edges at ±0.5). MOT uses
+//! 1-based pixel corners, so `x0 = bb_left − 1.5`; YOLO txt uses centres and sizes normalised by
+//! the image size with the image's corner at 0, so `x0 = (cx − w/2)·W − 0.5`.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, TcpListener};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context as _, Result, bail};
+
+use super::Detector;
+use super::boxes::{BoxDetection, PixelsRef};
+use crate::formats::{DetectionRecord, FrameRecord};
+
+/// The file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+pub enum ExternalFormat {
+    /// deskrange detections JSONL (one frame per line).
+    Jsonl,
+    /// MOTChallenge `det.txt`: `frame,id,left,top,width,height,conf,x,y,z`, frames from 1.
+    Mot,
+    /// A folder of YOLO txt files, one per frame in name order: `class cx cy w h [conf]`.
+    Yolo,
+}
+
+impl ExternalFormat {
+    /// Guess from a path: a folder is YOLO, `.txt` is MOT, anything else JSONL.
+    pub fn guess(path: &Path) -> Self {
+        if path.is_dir() {
+            Self::Yolo
+        } else if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("txt")) {
+            Self::Mot
+        } else {
+            Self::Jsonl
+        }
+    }
+}
+
+/// What the YOLO txt format needs besides the files.
+#[derive(Debug, Clone, PartialEq)]
+pub struct YoloTxtContext {
+    /// Image width and height, pixels.
+    pub image_wh: [u32; 2],
+    /// Class names by index.
+    pub names: Vec<String>,
+}
+
+fn record_of(b: &BoxDetection, track_id: Option<u64>) -> DetectionRecord {
+    DetectionRecord {
+        track_id,
+        label: Some(b.label.clone()),
+        score: Some(b.score),
+        bbox_xyxy_px: b.bbox_xyxy_px,
+        support: None,
+    }
+}
+
+/// A detection record as a box (label `object` and score 1 where absent).
+pub fn box_of(r: &DetectionRecord) -> BoxDetection {
+    BoxDetection {
+        label: r.label.clone().unwrap_or_else(|| "object".to_owned()),
+        score: r.score.unwrap_or(1.0),
+        bbox_xyxy_px: r.bbox_xyxy_px,
+    }
+}
+
+/// Frame records from boxes and track ids.
+pub fn frame_record(frame: u64, time_s: Option<f64>, boxes: &[BoxDetection], ids: &[u64]) -> FrameRecord {
+    FrameRecord {
+        frame,
+        time_s,
+        detections: boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| record_of(b, ids.get(i).copied()))
+            .collect(),
+    }
+}
+
+/// Read detections JSONL, naming the line of any error.
+///
+/// # Errors
+/// An unreadable file or a malformed line.
+pub fn read_jsonl(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
+    let mut out = Vec::new();
+    for (n, line) in reader.lines().enumerate() {
+        let line = line.with_context(|| format!("{name}: reading line {}", n + 1))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let mut de = serde_json::Deserializer::from_str(&line);
+        let rec: FrameRecord = serde_path_to_error::deserialize(&mut de)
+            .with_context(|| format!("{name}: line {}", n + 1))?;
+        out.push(rec);
+    }
+    Ok(out)
+}
+
+/// Read a MOTChallenge `det.txt`.
+///
+/// # Errors
+/// A line with fewer than 7 fields or a field that is not a number, naming the line and column.
+pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
+    let mut frames: BTreeMap<u64, Vec<DetectionRecord>> = BTreeMap::new();
+    for (n, line) in reader.lines().enumerate() {
+        let line = line.with_context(|| format!("{name}: reading line {}", n + 1))?;
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if fields.len() < 7 {
+            bail!("{name}: line {}: expected at least 7 comma-separated fields, got {}", n + 1, fields.len());
+        }
+        let num = |k: usize, what: &str| -> Result<f64> {
+            let text = fields.get(k).copied().unwrap_or("");
+            let v: f64 = text
+                .parse()
+                .with_context(|| format!("{name}: line {}: {what} (field {}) is not a number: {text:?}", n + 1, k + 1))?;
+            if !v.is_finite() {
+                bail!("{name}: line {}: {what} (field {}) is not finite", n + 1, k + 1);
+            }
+            Ok(v)
+        };
+        let frame = num(0, "frame")?;
+        if frame < 1.0 || frame.fract() != 0.0 {
+            bail!("{name}: line {}: frame must be a whole number ≥ 1 (MOT counts from 1)", n + 1);
+        }
+        let id = num(1, "id")?;
+        let (left, top, w, h) = (num(2, "bb_left")?, num(3, "bb_top")?, num(4, "bb_width")?, num(5, "bb_height")?);
+        if !(w > 0.0 && h > 0.0) {
+            bail!("{name}: line {}: bb_width and bb_height must be > 0", n + 1);
+        }
+        let conf = num(6, "conf")?;
+        let x0 = left - 1.5;
+        let y0 = top - 1.5;
+        frames.entry(frame as u64 - 1).or_default().push(DetectionRecord {
+            track_id: (id >= 0.0 && id.fract() == 0.0).then_some(id as u64),
+            label: Some("object".to_owned()),
+            score: Some(conf),
+            bbox_xyxy_px: [x0, y0, x0 + w, y0 + h],
+            support: None,
+        });
+    }
+    Ok(frames
+        .into_iter()
+        .map(|(frame, detections)| FrameRecord {
+            frame,
+            time_s: None,
+            detections,
+        })
+        .collect())
+}
+
+/// Write MOTChallenge `det.txt` lines (id −1 where a box has no track).
+pub fn write_mot(frames: &[FrameRecord]) -> String {
+    let mut out = String::new();
+    for f in frames {
+        for d in &f.detections {
+            let [x0, y0, x1, y1] = d.bbox_xyxy_px;
+            let id = d.track_id.map_or(-1.0, |i| i as f64);
+            out.push_str(&format!(
+                "{},{},{},{},{},{},{},-1,-1,-1\n",
+                f.frame + 1,
+                id,
+                x0 + 1.5,
+                y0 + 1.5,
+                x1 - x0,
+                y1 - y0,
+                d.score.unwrap_or(1.0)
+            ));
+        }
+    }
+    out
+}
+
+/// Read a folder of YOLO txt label files (`*.txt`, in name order: frame 0, 1, …).
+///
+/// # Errors
+/// An unreadable folder, a class index with no name, or a malformed line (file and line named).
+pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading the folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "txt") && !p.ends_with("classes.txt"))
+        .collect();
+    files.sort();
+    let [w, h] = ctx.image_wh.map(f64::from);
+    let mut out = Vec::new();
+    for (frame, file) in files.iter().enumerate() {
+        let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+        let mut detections = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            if fields.is_empty() {
+                continue;
+            }
+            let at = || format!("{}: line {}", file.display(), n + 1);
+            if fields.len() != 5 && fields.len() != 6 {
+                bail!("{}: expected `class cx cy w h [conf]`, got {} fields", at(), fields.len());
+            }
+            let class: usize = fields
+                .first()
+                .and_then(|c| c.parse().ok())
+                .with_context(|| format!("{}: the class must be a whole number", at()))?;
+            let label = ctx
+                .names
+                .get(class)
+                .with_context(|| format!("{}: class {class} has no name ({} names given)", at(), ctx.names.len()))?;
+            let mut v = [0.0f64; 5];
+            for (k, slot) in v.iter_mut().enumerate() {
+                let text = fields.get(k + 1).copied().unwrap_or("1");
+                *slot = text
+                    .parse()
+                    .ok()
+                    .filter(|x: &f64| x.is_finite())
+                    .with_context(|| format!("{}: field {} is not a finite number: {text:?}", at(), k + 2))?;
+            }
+            let [cx, cy, bw, bh, conf] = v;
+            detections.push(DetectionRecord {
+                track_id: None,
+                label: Some(label.clone()),
+                score: Some(conf),
+                bbox_xyxy_px: [
+                    (cx - 0.5 * bw) * w - 0.5,
+                    (cy - 0.5 * bh) * h - 0.5,
+                    (cx + 0.5 * bw) * w - 0.5,
+                    (cy + 0.5 * bh) * h - 0.5,
+                ],
+                support: None,
+            });
+        }
+        out.push(FrameRecord {
+            frame: frame as u64,
+            time_s: None,
+            detections,
+        });
+    }
+    Ok(out)
+}
+
+/// Write one YOLO txt file per frame (`{frame:06}.txt`) into `dir`; labels not in `names` are
+/// refused.
+///
+/// # Errors
+/// A label without a class index, or a write error.
+pub fn write_yolo_dir(frames: &[FrameRecord], dir: &Path, ctx: &YoloTxtContext) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let [w, h] = ctx.image_wh.map(f64::from);
+    for f in frames {
+        let mut text = String::new();
+        for d in &f.detections {
+            let label = d.label.as_deref().unwrap_or("object");
+            let class = ctx
+                .names
+                .iter()
+                .position(|n| n == label)
+                .with_context(|| format!("frame {}: label {label:?} is not among the class names", f.frame))?;
+            let [x0, y0, x1, y1] = d.bbox_xyxy_px;
+            text.push_str(&format!(
+                "{class} {} {} {} {} {}\n",
+                (0.5 * (x0 + x1) + 0.5) / w,
+                (0.5 * (y0 + y1) + 0.5) / h,
+                (x1 - x0) / w,
+                (y1 - y0) / h,
+                d.score.unwrap_or(1.0)
+            ));
+        }
+        crate::session::write_atomic(&dir.join(format!("{:06}.txt", f.frame)), text.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// Read any of the formats from a path.
+///
+/// # Errors
+/// As the format's reader.
+pub fn read_path(path: &Path, format: ExternalFormat, yolo: Option<&YoloTxtContext>) -> Result<Vec<FrameRecord>> {
+    let name = path.display().to_string();
+    match format {
+        ExternalFormat::Yolo => {
+            let ctx = yolo.context("YOLO txt labels need the image size and the class names")?;
+            read_yolo_dir(path, ctx)
+        }
+        ExternalFormat::Jsonl | ExternalFormat::Mot => {
+            let file = std::fs::File::open(path).with_context(|| format!("opening {name}"))?;
+            let reader = BufReader::new(file);
+            if format == ExternalFormat::Mot {
+                read_mot(reader, &name)
+            } else {
+                read_jsonl(reader, &name)
+            }
+        }
+    }
+}
+
+/// Boxes known in advance, served by frame number.
+#[derive(Debug, Clone)]
+pub struct ExternalDetector {
+    frames: BTreeMap<u64, Vec<BoxDetection>>,
+    description: String,
+}
+
+impl ExternalDetector {
+    /// From frame records.
+    pub fn new(frames: &[FrameRecord], description: String) -> Self {
+        Self {
+            frames: frames
+                .iter()
+                .map(|f| (f.frame, f.detections.iter().map(box_of).collect()))
+                .collect(),
+            description,
+        }
+    }
+}
+
+impl Detector for ExternalDetector {
+    fn describe(&self) -> String {
+        self.description.clone()
+    }
+
+    fn detect(&mut self, frame: u64, _image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+        Ok(self.frames.get(&frame).cloned().unwrap_or_default())
+    }
+}
+
+/// Counters of a live feed.
+#[derive(Debug, Default)]
+pub struct FeedStats {
+    /// Lines parsed.
+    pub lines: AtomicU64,
+    /// Lines refused (malformed JSON).
+    pub bad_lines: AtomicU64,
+    /// Connections accepted.
+    pub connections: AtomicU64,
+}
+
+/// Boxes arriving while the app runs: JSONL frame records on a loopback TCP port (one client at a
+/// time, reconnects accepted) or on stdin. The newest 512 frames are kept.
+#[derive(Debug, Clone)]
+pub struct ExternalFeed {
+    frames: Arc<Mutex<BTreeMap<u64, Vec<BoxDetection>>>>,
+    last_error: Arc<Mutex<Option<String>>>,
+    /// Counters.
+    pub stats: Arc<FeedStats>,
+    /// Where it listens ("127.0.0.1:7878", "stdin").
+    pub address: String,
+}
+
+const FEED_KEEP: usize = 512;
+
+impl ExternalFeed {
+    fn empty(address: String) -> Self {
+        Self {
+            frames: Arc::default(),
+            last_error: Arc::default(),
+            stats: Arc::default(),
+            address,
+        }
+    }
+
+    fn ingest(&self, reader: impl BufRead) {
+        for (n, line) in reader.lines().enumerate() {
+            let Ok(line) = line else { break };
+            if line.trim().is_empty() {
+                continue;
+            }
+            match serde_json::from_str::<FrameRecord>(&line) {
+                Ok(rec) => {
+                    self.stats.lines.fetch_add(1, Ordering::Relaxed);
+                    let mut frames = self.frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                    frames.insert(rec.frame, rec.detections.iter().map(box_of).collect());
+                    while frames.len() > FEED_KEEP {
+                        frames.pop_first();
+                    }
+                }
+                Err(e) => {
+                    self.stats.bad_lines.fetch_add(1, Ordering::Relaxed);
+                    *self.last_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner) =
+                        Some(format!("{}: line {}: {e}", self.address, n + 1));
+                }
+            }
+        }
+    }
+
+    /// Listen on `addr`, which must be a loopback address.
+    ///
+    /// # Errors
+    /// A non-loopback address or a port that cannot be bound.
+    pub fn listen(addr: SocketAddr) -> Result<Self> {
+        if !addr.ip().is_loopback() {
+            bail!("the external feed only listens on loopback addresses, not {addr}");
+        }
+        let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
+        let address = listener.local_addr().map_or_else(|_| addr.to_string(), |a| a.to_string());
+        let feed = Self::empty(address);
+        let worker = feed.clone();
+        std::thread::Builder::new()
+            .name("deskrange-external-feed".to_owned())
+            .spawn(move || {
+                for stream in listener.incoming() {
+                    let Ok(stream) = stream else { continue };
+                    worker.stats.connections.fetch_add(1, Ordering::Relaxed);
+                    worker.ingest(BufReader::new(stream));
+                }
+            })
+            .context("starting the feed thread")?;
+        Ok(feed)
+    }
+
+    /// Read stdin until it closes.
+    ///
+    /// # Errors
+    /// The thread could not start.
+    pub fn stdin() -> Result<Self> {
+        let feed = Self::empty("stdin".to_owned());
+        let worker = feed.clone();
+        std::thread::Builder::new()
+            .name("deskrange-external-stdin".to_owned())
+            .spawn(move || worker.ingest(std::io::stdin().lock()))
+            .context("starting the feed thread")?;
+        Ok(feed)
+    }
+
+    /// The boxes received for `frame`, if any arrived.
+    pub fn get(&self, frame: u64) -> Option<Vec<BoxDetection>> {
+        self.frames
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .get(&frame)
+            .cloned()
+    }
+
+    /// The latest parse error.
+    pub fn last_error(&self) -> Option<String> {
+        self.last_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+    }
+}
+
+impl Detector for ExternalFeed {
+    fn describe(&self) -> String {
+        format!("external boxes on {}", self.address)
+    }
+
+    fn detect(&mut self, frame: u64, _image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+        Ok(self.get(frame).unwrap_or_default())
+    }
+}

@@ -1,0 +1,329 @@
+//! Detection: one [`Detector`] trait (frame in, labelled boxes out) with these backends —
+//!
+//! - [`yolo`]: any Ultralytics-style YOLOv5 or YOLOv8/11 ONNX export;
+//! - [`palm`]: MediaPipe's palm detector (shipped in `assets/models/`), palms expanded to hands;
+//! - [`workspace`]: a background model of the fixed workspace, no weights at all;
+//! - [`external`]: boxes from another program (JSONL, MOTChallenge, YOLO txt; stdin or TCP);
+//!
+//! then the false-hit [`filter`] (paper Fig. 7) and the [`tracker`] that keeps each object's
+//! `track_id` from the desk into the air. Models run on ONNX Runtime when its library is found,
+//! on tract otherwise ([`engine`]).
+
+pub mod boxes;
+pub mod engine;
+pub mod external;
+pub mod filter;
+pub mod palm;
+pub mod tracker;
+pub mod workspace;
+pub mod yolo;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result, bail};
+use serde::{Deserialize, Serialize};
+
+pub use boxes::{BoxDetection, PixelsRef};
+pub use engine::EngineChoice;
+pub use filter::{FilterOptions, Rejection, Zone};
+pub use tracker::{Tracker, TrackerOptions};
+
+/// Something that finds boxes in a frame.
+pub trait Detector: Send {
+    /// What it is and what it runs on ("YOLO yolov8n.onnx (640 × 640, 80 classes) on ONNX
+    /// Runtime 1.32.0").
+    fn describe(&self) -> String;
+
+    /// The boxes in frame number `frame`.
+    ///
+    /// # Errors
+    /// A malformed image, or the engine's error.
+    fn detect(&mut self, frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>>;
+}
+
+/// Schema tag of detector settings files.
+pub const DETECT_SCHEMA: &str = "deskrange/detect@1";
+
+/// Which backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+pub enum BackendKind {
+    /// A YOLO ONNX model.
+    Yolo,
+    /// The palm detector (hands only).
+    Palm,
+    /// The background model, with the palm detector for hands.
+    #[default]
+    Workspace,
+    /// Boxes from a file, stdin or a loopback TCP port.
+    External,
+}
+
+/// `[yolo]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct YoloSettings {
+    /// The `.onnx` file.
+    pub model: Option<PathBuf>,
+    /// A names file (one per line, or Ultralytics' `{0: 'a', …}`) overriding the metadata.
+    pub names: Option<PathBuf>,
+    /// Minimum score.
+    pub score_min: Option<f64>,
+    /// NMS IoU.
+    pub iou_max: Option<f64>,
+    /// Input size for dynamic models, pixels.
+    pub input_size_px: Option<usize>,
+}
+
+/// `[palm]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PalmSettings {
+    /// The model (default: the shipped `assets/models/palm_detection_full.onnx`).
+    pub model: Option<PathBuf>,
+    /// Minimum score.
+    pub score_min: Option<f64>,
+}
+
+/// `[workspace]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorkspaceSettings {
+    /// The empty workspace, as an image file.
+    pub background: Option<PathBuf>,
+    /// Run the palm detector too and cut hands out of the objects they hold.
+    pub hands: bool,
+    /// Thresholds.
+    pub options: workspace::WorkspaceOptions,
+}
+
+impl Default for WorkspaceSettings {
+    fn default() -> Self {
+        Self {
+            background: None,
+            hands: true,
+            options: workspace::WorkspaceOptions::default(),
+        }
+    }
+}
+
+/// `[external]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExternalSettings {
+    /// A detections file (JSONL, MOT `.txt`) or a folder of YOLO txt labels.
+    pub path: Option<PathBuf>,
+    /// Listen on this loopback address for JSONL ("127.0.0.1:7878"); `"-"`: stdin.
+    pub listen: Option<String>,
+    /// Class names for YOLO txt labels.
+    pub names: Option<PathBuf>,
+}
+
+/// Everything a detection pipeline needs, as kept in the app and in `--detect-settings` files.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectSettings {
+    /// [`DETECT_SCHEMA`] in files.
+    pub schema: Option<String>,
+    /// The backend.
+    pub backend: BackendKind,
+    /// The inference engine for ONNX models.
+    pub engine: EngineChoice,
+    /// YOLO settings.
+    pub yolo: YoloSettings,
+    /// Palm detector settings.
+    pub palm: PalmSettings,
+    /// Background model settings.
+    pub workspace: WorkspaceSettings,
+    /// External boxes.
+    pub external: ExternalSettings,
+    /// The false-hit filter.
+    pub filter: FilterOptions,
+    /// Tracking.
+    pub tracker: TrackerOptions,
+}
+
+impl DetectSettings {
+    /// Parse a settings file's text.
+    ///
+    /// # Errors
+    /// TOML errors with the field, a wrong schema, or invalid filter settings.
+    pub fn from_toml_str(text: &str, name: &str) -> Result<Self> {
+        let settings: Self = toml::from_str(text).with_context(|| format!("{name}: not valid detector settings"))?;
+        if let Some(s) = &settings.schema
+            && s != DETECT_SCHEMA
+        {
+            bail!("{name}: schema {s:?} is not {DETECT_SCHEMA:?}");
+        }
+        settings
+            .filter
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{name}: filter.{e}"))?;
+        Ok(settings)
+    }
+
+    /// Read a settings file.
+    ///
+    /// # Errors
+    /// As [`Self::from_toml_str`], or an unreadable file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Build the detector these settings describe. `image_wh` is needed for YOLO txt labels.
+    ///
+    /// # Errors
+    /// A missing model, background or file; anything the backends refuse.
+    pub fn build(&self, image_wh: Option<[u32; 2]>) -> Result<Box<dyn Detector>> {
+        let palm = || -> Result<palm::PalmDetector> {
+            let mut options = palm::PalmOptions::default();
+            if let Some(s) = self.palm.score_min {
+                options.score_min = s;
+            }
+            palm::PalmDetector::load(self.palm.model.as_deref(), self.engine, options)
+        };
+        Ok(match self.backend {
+            BackendKind::Yolo => {
+                let model = self
+                    .yolo
+                    .model
+                    .as_deref()
+                    .context("the YOLO backend needs a model (--model FILE.onnx)")?;
+                let d = yolo::YoloOptions::default();
+                let options = yolo::YoloOptions {
+                    score_min: self.yolo.score_min.unwrap_or(d.score_min),
+                    iou_max: self.yolo.iou_max.unwrap_or(d.iou_max),
+                    max_boxes: d.max_boxes,
+                    input_size_px: self.yolo.input_size_px.unwrap_or(d.input_size_px),
+                };
+                Box::new(yolo::YoloDetector::load(model, self.yolo.names.as_deref(), self.engine, options)?)
+            }
+            BackendKind::Palm => Box::new(palm()?),
+            BackendKind::Workspace => {
+                let path = self
+                    .workspace
+                    .background
+                    .as_deref()
+                    .context("the workspace backend needs an image of the empty workspace (--background FILE)")?;
+                let image = image::open(path)
+                    .with_context(|| format!("reading the background {}", path.display()))?
+                    .to_rgb8();
+                let mut d = workspace::WorkspaceDetector::new(&PixelsRef::rgb(&image), self.workspace.options.clone())?;
+                if self.workspace.hands {
+                    d = d.with_hands(Box::new(palm()?));
+                }
+                Box::new(d)
+            }
+            BackendKind::External => {
+                if let Some(listen) = &self.external.listen {
+                    if listen == "-" {
+                        Box::new(external::ExternalFeed::stdin()?)
+                    } else {
+                        let addr = listen
+                            .parse()
+                            .with_context(|| format!("external.listen: {listen:?} is not an address like 127.0.0.1:7878"))?;
+                        Box::new(external::ExternalFeed::listen(addr)?)
+                    }
+                } else {
+                    let path = self
+                        .external
+                        .path
+                        .as_deref()
+                        .context("the external backend needs a file (--boxes FILE) or --listen ADDR")?;
+                    let format = external::ExternalFormat::guess(path);
+                    let ctx = match (format, image_wh) {
+                        (external::ExternalFormat::Yolo, Some(image_wh)) => Some(external::YoloTxtContext {
+                            image_wh,
+                            names: match &self.external.names {
+                                Some(n) => yolo::read_names_file(n)?,
+                                None => bail!("YOLO txt labels need class names (--names FILE)"),
+                            },
+                        }),
+                        _ => None,
+                    };
+                    let frames = external::read_path(path, format, ctx.as_ref())?;
+                    Box::new(external::ExternalDetector::new(
+                        &frames,
+                        format!("external boxes from {} ({format:?})", path.display()),
+                    ))
+                }
+            }
+        })
+    }
+}
+
+/// One frame through the pipeline.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PipelineFrame {
+    /// Frame number.
+    pub frame: u64,
+    /// Kept boxes.
+    pub boxes: Vec<BoxDetection>,
+    /// Their track ids.
+    pub track_ids: Vec<u64>,
+    /// Boxes the filter dropped, with the reason.
+    pub dropped: Vec<(BoxDetection, Rejection)>,
+    /// Time spent in the detector.
+    pub detect_time: Duration,
+}
+
+impl PipelineFrame {
+    /// As a detections-file record.
+    pub fn record(&self, time_s: Option<f64>) -> crate::formats::FrameRecord {
+        external::frame_record(self.frame, time_s, &self.boxes, &self.track_ids)
+    }
+}
+
+/// Detector, filter and tracker in a row.
+pub struct Pipeline {
+    detector: Box<dyn Detector>,
+    filter: FilterOptions,
+    tracker: Tracker,
+}
+
+impl std::fmt::Debug for Pipeline {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pipeline")
+            .field("detector", &self.detector.describe())
+            .field("filter", &self.filter)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Pipeline {
+    /// Put them together.
+    pub fn new(detector: Box<dyn Detector>, filter: FilterOptions, tracker: TrackerOptions) -> Self {
+        Self {
+            detector,
+            filter,
+            tracker: Tracker::new(tracker),
+        }
+    }
+
+    /// The detector's description.
+    pub fn describe(&self) -> String {
+        self.detector.describe()
+    }
+
+    /// Detect, filter, track one frame.
+    ///
+    /// # Errors
+    /// The detector's error (the tracker is left as it was).
+    pub fn process(&mut self, frame: u64, image: &PixelsRef<'_>) -> Result<PipelineFrame> {
+        let start = Instant::now();
+        let boxes = self.detector.detect(frame, image)?;
+        let detect_time = start.elapsed();
+        let (boxes, dropped) = self.filter.apply(boxes);
+        let track_ids = self.tracker.update(&boxes);
+        Ok(PipelineFrame {
+            frame,
+            boxes,
+            track_ids,
+            dropped,
+            detect_time,
+        })
+    }
+}

@@ -1,0 +1,413 @@
+//! The no-weights detector: a background model of the fixed workspace. The operator captures the
+//! empty table once; pixels that differ from it (and are not just darker, as a shadow is) are
+//! foreground; an opening removes speckle; connected components above a minimum area become
+//! object boxes. Hands found by a hand detector are cut out of the objects they hold and reported
+//! on their own.
+
+use anyhow::{Result, bail};
+
+use super::Detector;
+use super::boxes::{BoxDetection, PixelsRef};
+
+/// Thresholds of the background model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorkspaceOptions {
+    /// A pixel is foreground when a channel differs from the background by more than this.
+    pub diff_min: u8,
+    /// Shadows: a pixel darker than the background by a factor in [`shadow_ratio_min`, 1) with
+    /// the same chromaticity (within `shadow_chroma_max`) is background.
+    ///
+    /// [`shadow_ratio_min`]: Self::shadow_ratio_min
+    pub shadow_ratio_min: f64,
+    /// Largest chromaticity difference (r/(r+g+b), g/(r+g+b)) of a shadow.
+    pub shadow_chroma_max: f64,
+    /// Opening radius, pixels (0: none).
+    pub open_radius_px: usize,
+    /// Smallest component kept, pixels.
+    pub min_area_px: usize,
+    /// Label of the boxes.
+    pub label: String,
+}
+
+impl Default for WorkspaceOptions {
+    fn default() -> Self {
+        Self {
+            diff_min: 28,
+            shadow_ratio_min: 0.4,
+            shadow_chroma_max: 0.03,
+            open_radius_px: 1,
+            min_area_px: 120,
+            label: "object".to_owned(),
+        }
+    }
+}
+
+/// The background model and its detector.
+pub struct WorkspaceDetector {
+    background: Vec<[u8; 3]>,
+    /// Per background pixel: (r + g + b) and the two chromaticities, precomputed.
+    background_chroma: Vec<(f32, f32, f32)>,
+    width_px: u32,
+    height_px: u32,
+    options: WorkspaceOptions,
+    hands: Option<Box<dyn Detector>>,
+    // Scratch buffers reused over frames.
+    mask: Vec<u8>,
+    scratch: Vec<u8>,
+    labels: Vec<u32>,
+}
+
+impl std::fmt::Debug for WorkspaceDetector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WorkspaceDetector")
+            .field("width_px", &self.width_px)
+            .field("height_px", &self.height_px)
+            .field("options", &self.options)
+            .finish_non_exhaustive()
+    }
+}
+
+impl WorkspaceDetector {
+    /// A detector for frames like `background` (the empty workspace).
+    ///
+    /// # Errors
+    /// An empty or malformed background image.
+    pub fn new(background: &PixelsRef<'_>, options: WorkspaceOptions) -> Result<Self> {
+        background.check()?;
+        if background.is_empty() {
+            bail!("the background image is empty");
+        }
+        let pixels: Vec<[u8; 3]> = (0..background.len()).map(|i| background.pixel(i)).collect();
+        let background_chroma = pixels
+            .iter()
+            .map(|p| {
+                let sum = p.iter().map(|&c| f32::from(c)).sum::<f32>().max(1.0);
+                (sum, f32::from(p[0]) / sum, f32::from(p[1]) / sum)
+            })
+            .collect();
+        let n = pixels.len();
+        Ok(Self {
+            background: pixels,
+            background_chroma,
+            width_px: background.width_px,
+            height_px: background.height_px,
+            options,
+            hands: None,
+            mask: vec![0; n],
+            scratch: vec![0; n],
+            labels: vec![0; n],
+        })
+    }
+
+    /// Also run `hands` on each frame: its boxes are reported as they are and cut out of the
+    /// foreground objects they overlap.
+    #[must_use]
+    pub fn with_hands(mut self, hands: Box<dyn Detector>) -> Self {
+        self.hands = Some(hands);
+        self
+    }
+
+    /// The thresholds.
+    pub fn options(&self) -> &WorkspaceOptions {
+        &self.options
+    }
+
+    /// The foreground mask of the last frame (1 = foreground), row-major.
+    pub fn mask(&self) -> &[u8] {
+        &self.mask
+    }
+
+    fn foreground(&mut self, frame: &PixelsRef<'_>) {
+        let diff_min = i16::from(self.options.diff_min);
+        let ratio_min = self.options.shadow_ratio_min as f32;
+        let chroma_max = self.options.shadow_chroma_max as f32;
+        let c = frame.channels;
+        for (i, ((m, bg), chroma)) in self
+            .mask
+            .iter_mut()
+            .zip(&self.background)
+            .zip(&self.background_chroma)
+            .enumerate()
+        {
+            let p = match frame.bytes.get(i * c..i * c + 3) {
+                Some(&[r, g, b]) => [r, g, b],
+                _ => [0, 0, 0],
+            };
+            let d = (0..3)
+                .map(|k| (i16::from(p[k]) - i16::from(bg[k])).abs())
+                .max()
+                .unwrap_or(0);
+            *m = u8::from(d > diff_min);
+            if *m == 1 {
+                let sum = f32::from(p[0]) + f32::from(p[1]) + f32::from(p[2]);
+                let (bsum, br, bgc) = *chroma;
+                let ratio = sum / bsum;
+                if (ratio_min..1.0).contains(&ratio) && sum > 0.0 {
+                    let (r, g) = (f32::from(p[0]) / sum, f32::from(p[1]) / sum);
+                    if (r - br).abs() <= chroma_max && (g - bgc).abs() <= chroma_max {
+                        *m = 0;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Erosion then dilation with a square of radius `r`, separable (rows, then columns).
+    fn open(&mut self) {
+        let r = self.options.open_radius_px;
+        if r == 0 {
+            return;
+        }
+        let (w, h) = (self.width_px as usize, self.height_px as usize);
+        for keep_if_all in [true, false] {
+            // Rows: mask → scratch.
+            for y in 0..h {
+                let (Some(src), Some(dst)) = (
+                    self.mask.get(y * w..(y + 1) * w),
+                    self.scratch.get_mut(y * w..(y + 1) * w),
+                ) else {
+                    continue;
+                };
+                sweep(src, dst, r, keep_if_all);
+            }
+            // Columns: scratch → mask, through a transposed column buffer.
+            let mut col = vec![0u8; h];
+            let mut out = vec![0u8; h];
+            for x in 0..w {
+                for (y, v) in col.iter_mut().enumerate() {
+                    *v = self.scratch.get(y * w + x).copied().unwrap_or(0);
+                }
+                sweep(&col, &mut out, r, keep_if_all);
+                for (y, v) in out.iter().enumerate() {
+                    if let Some(m) = self.mask.get_mut(y * w + x) {
+                        *m = *v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Connected components (4-neighbour, union–find over the previous row): boxes in the
+    /// pixel-centre convention and areas.
+    fn components(&mut self) -> Vec<Component> {
+        let (w, h) = (self.width_px as usize, self.height_px as usize);
+        let mut parent: Vec<u32> = vec![0];
+        fn find(parent: &mut [u32], mut a: u32) -> u32 {
+            while let Some(&p) = parent.get(a as usize) {
+                if p == a {
+                    break;
+                }
+                let grand = parent.get(p as usize).copied().unwrap_or(p);
+                if let Some(slot) = parent.get_mut(a as usize) {
+                    *slot = grand;
+                }
+                a = grand;
+            }
+            a
+        }
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                if self.mask.get(i) != Some(&1) {
+                    if let Some(l) = self.labels.get_mut(i) {
+                        *l = 0;
+                    }
+                    continue;
+                }
+                let left = if x > 0 { self.labels.get(i - 1).copied().unwrap_or(0) } else { 0 };
+                let up = if y > 0 { self.labels.get(i - w).copied().unwrap_or(0) } else { 0 };
+                let label = match (left, up) {
+                    (0, 0) => {
+                        let id = parent.len() as u32;
+                        parent.push(id);
+                        id
+                    }
+                    (l, 0) | (0, l) => l,
+                    (l, u) => {
+                        let (rl, ru) = (find(&mut parent, l), find(&mut parent, u));
+                        if rl != ru {
+                            let (lo, hi) = (rl.min(ru), rl.max(ru));
+                            if let Some(slot) = parent.get_mut(hi as usize) {
+                                *slot = lo;
+                            }
+                        }
+                        l
+                    }
+                };
+                if let Some(slot) = self.labels.get_mut(i) {
+                    *slot = label;
+                }
+            }
+        }
+        // Resolve labels to roots and gather boxes.
+        let roots: Vec<u32> = (0..parent.len() as u32).map(|l| find(&mut parent, l)).collect();
+        let mut comps: Vec<Option<Component>> = vec![None; parent.len()];
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let Some(&l) = self.labels.get(i) else { continue };
+                if l == 0 {
+                    continue;
+                }
+                let root = roots.get(l as usize).copied().unwrap_or(l);
+                if let Some(slot) = self.labels.get_mut(i) {
+                    *slot = root;
+                }
+                if let Some(c) = comps.get_mut(root as usize) {
+                    let c = c.get_or_insert(Component {
+                        label: root,
+                        min: [x, y],
+                        max: [x, y],
+                        area_px: 0,
+                    });
+                    c.min = [c.min[0].min(x), c.min[1].min(y)];
+                    c.max = [c.max[0].max(x), c.max[1].max(y)];
+                    c.area_px += 1;
+                }
+            }
+        }
+        comps.into_iter().flatten().collect()
+    }
+
+    /// The box of the pixels of `comp` outside `hole` (pixel-centre box), if any remain.
+    fn remainder(&self, comp: &Component, hole: &[f64; 4]) -> Option<Component> {
+        let w = self.width_px as usize;
+        let mut out: Option<Component> = None;
+        for y in comp.min[1]..=comp.max[1] {
+            for x in comp.min[0]..=comp.max[0] {
+                if self.labels.get(y * w + x) != Some(&comp.label) {
+                    continue;
+                }
+                let (fx, fy) = (x as f64, y as f64);
+                if fx >= hole[0] && fx <= hole[2] && fy >= hole[1] && fy <= hole[3] {
+                    continue;
+                }
+                let c = out.get_or_insert(Component {
+                    label: comp.label,
+                    min: [x, y],
+                    max: [x, y],
+                    area_px: 0,
+                });
+                c.min = [c.min[0].min(x), c.min[1].min(y)];
+                c.max = [c.max[0].max(x), c.max[1].max(y)];
+                c.area_px += 1;
+            }
+        }
+        out
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Component {
+    label: u32,
+    min: [usize; 2],
+    max: [usize; 2],
+    area_px: usize,
+}
+
+impl Component {
+    fn bbox(&self) -> [f64; 4] {
+        [
+            self.min[0] as f64 - 0.5,
+            self.min[1] as f64 - 0.5,
+            self.max[0] as f64 + 0.5,
+            self.max[1] as f64 + 0.5,
+        ]
+    }
+}
+
+/// 1D erosion (`all`) or dilation (any) of a 0/1 row with a window of radius `r`, using a running
+/// count of ones.
+fn sweep(src: &[u8], dst: &mut [u8], r: usize, all: bool) {
+    let n = src.len();
+    let mut ones: usize = src.iter().take(r.min(n)).map(|&v| usize::from(v)).sum();
+    for (i, d) in dst.iter_mut().enumerate() {
+        if let Some(&v) = src.get(i + r) {
+            ones += usize::from(v);
+        }
+        if i > r
+            && let Some(&v) = src.get(i - r - 1)
+        {
+            ones -= usize::from(v);
+        }
+        let window = (i + r).min(n - 1) + 1 - i.saturating_sub(r);
+        *d = u8::from(if all { ones == window } else { ones > 0 });
+    }
+}
+
+impl Detector for WorkspaceDetector {
+    fn describe(&self) -> String {
+        format!(
+            "workspace background model ({} × {}{})",
+            self.width_px,
+            self.height_px,
+            self.hands
+                .as_ref()
+                .map(|h| format!(", hands: {}", h.describe()))
+                .unwrap_or_default()
+        )
+    }
+
+    fn detect(&mut self, frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+        image.check()?;
+        if (image.width_px, image.height_px) != (self.width_px, self.height_px) {
+            bail!(
+                "the frame is {} × {} but the background was captured at {} × {}: capture it \
+                 again",
+                image.width_px,
+                image.height_px,
+                self.width_px,
+                self.height_px
+            );
+        }
+        let hands = match self.hands.as_mut() {
+            Some(h) => h.detect(frame, image)?,
+            None => Vec::new(),
+        };
+        self.foreground(image);
+        self.open();
+        let comps = self.components();
+        let mut out = hands.clone();
+        for comp in comps {
+            let mut part = Some(comp);
+            for hand in &hands {
+                let Some(p) = part else { break };
+                let b = p.bbox();
+                let overlaps = b[0] < hand.bbox_xyxy_px[2]
+                    && hand.bbox_xyxy_px[0] < b[2]
+                    && b[1] < hand.bbox_xyxy_px[3]
+                    && hand.bbox_xyxy_px[1] < b[3];
+                if overlaps {
+                    part = self.remainder(&p, &hand.bbox_xyxy_px);
+                }
+            }
+            let Some(part) = part else { continue };
+            if part.area_px < self.options.min_area_px {
+                continue;
+            }
+            let box_area = (part.max[0] + 1 - part.min[0]) * (part.max[1] + 1 - part.min[1]);
+            out.push(BoxDetection {
+                label: self.options.label.clone(),
+                score: part.area_px as f64 / box_area.max(1) as f64,
+                bbox_xyxy_px: part.bbox(),
+            });
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_erodes_and_dilates() {
+        let src = [0, 1, 1, 1, 0, 1, 0, 0];
+        let mut dst = [0; 8];
+        sweep(&src, &mut dst, 1, true);
+        assert_eq!(dst, [0, 0, 1, 0, 0, 0, 0, 0]);
+        sweep(&src, &mut dst, 1, false);
+        assert_eq!(dst, [1, 1, 1, 1, 1, 1, 1, 0]);
+    }
+}

@@ -1,0 +1,316 @@
+//! Ultralytics-style YOLO exports: YOLOv5 (`[1, N, 5 + C]`, with objectness) and YOLOv8/11
+//! (`[1, 4 + C, N]`), letterboxed input, per-class NMS, boxes back in image pixels.
+
+use std::path::Path;
+
+use anyhow::{Context as _, Result, bail};
+
+use super::boxes::{BoxDetection, Letterbox, PixelsRef, nms};
+use super::engine::{EngineChoice, Model};
+use super::Detector;
+
+/// The two output layouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// `[1, N, 5 + C]`: cx, cy, w, h, objectness, class probabilities.
+    V5,
+    /// `[1, 4 + C, N]`: cx, cy, w, h, class scores, one column per candidate.
+    V8,
+}
+
+/// Decoding thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YoloOptions {
+    /// Minimum score (objectness × class for v5).
+    pub score_min: f64,
+    /// NMS IoU above which the weaker box of the same class is dropped.
+    pub iou_max: f64,
+    /// At most this many boxes per frame.
+    pub max_boxes: usize,
+    /// Input size for models with dynamic input dimensions, pixels.
+    pub input_size_px: usize,
+}
+
+impl Default for YoloOptions {
+    fn default() -> Self {
+        Self {
+            score_min: 0.25,
+            iou_max: 0.45,
+            max_boxes: 300,
+            input_size_px: 640,
+        }
+    }
+}
+
+/// Class names from Ultralytics' metadata: `{0: 'person', 1: 'bicycle'}`.
+pub fn parse_names_metadata(text: &str) -> Option<Vec<String>> {
+    let inner = text.trim().strip_prefix('{')?.strip_suffix('}')?;
+    let mut names: Vec<(usize, String)> = Vec::new();
+    // Split on commas that are followed by `<digits>:` so names containing commas survive.
+    let mut rest = inner.trim();
+    while !rest.is_empty() {
+        let (key, after) = rest.split_once(':')?;
+        let index: usize = key.trim().parse().ok()?;
+        let after = after.trim_start();
+        let quote = after.chars().next()?;
+        if quote != '\'' && quote != '"' {
+            return None;
+        }
+        let body = after.get(1..)?;
+        let end = body.find(quote)?;
+        names.push((index, body.get(..end)?.to_owned()));
+        rest = body.get(end + 1..)?.trim_start();
+        rest = rest.strip_prefix(',').unwrap_or(rest).trim_start();
+    }
+    names.sort_by_key(|(i, _)| *i);
+    if names.iter().enumerate().any(|(want, (got, _))| want != *got) {
+        return None;
+    }
+    Some(names.into_iter().map(|(_, n)| n).collect())
+}
+
+/// Class names from a file: one per line (`coco.names`), or a YAML/JSON-like `names:` list.
+///
+/// # Errors
+/// An unreadable or empty file.
+pub fn read_names_file(path: &Path) -> Result<Vec<String>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    if let Some(names) = parse_names_metadata(&text) {
+        return Ok(names);
+    }
+    let names: Vec<String> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(str::to_owned)
+        .collect();
+    if names.is_empty() {
+        bail!("{}: no class names in it", path.display());
+    }
+    Ok(names)
+}
+
+/// Which layout an output of `shape` (leading 1s removed) has, given the class count if known.
+///
+/// # Errors
+/// A shape that is neither.
+pub fn detect_layout(shape: &[usize], classes: Option<usize>) -> Result<(Layout, usize, usize)> {
+    let &[a, b] = shape else {
+        bail!("expected a detection output [1, N, 5+C] or [1, 4+C, N], got {shape:?}");
+    };
+    // With known classes the match is exact; otherwise the long axis is the candidates.
+    let layout = match classes {
+        Some(c) if b == 5 + c && a != 4 + c => Layout::V5,
+        Some(c) if a == 4 + c && b != 5 + c => Layout::V8,
+        Some(c) if a == 4 + c && b == 5 + c => {
+            if a < b {
+                Layout::V8
+            } else {
+                Layout::V5
+            }
+        }
+        Some(c) => bail!(
+            "output {shape:?} fits neither [N, 5+{c}] (YOLOv5) nor [4+{c}, N] (YOLOv8) for {c} \
+             class names"
+        ),
+        None if a < b => Layout::V8,
+        None => Layout::V5,
+    };
+    let (candidates, classes) = match layout {
+        Layout::V5 if b > 5 => (a, b - 5),
+        Layout::V8 if a > 4 => (b, a - 4),
+        _ => bail!("output {shape:?} has no class columns"),
+    };
+    Ok((layout, candidates, classes))
+}
+
+/// Decode a raw output into boxes in model-input pixels (corner convention), before NMS.
+pub fn decode(
+    data: &[f32],
+    layout: Layout,
+    candidates: usize,
+    classes: usize,
+    score_min: f64,
+) -> Vec<(usize, f64, [f64; 4])> {
+    let at = |row: usize, col: usize| -> f64 {
+        let i = match layout {
+            Layout::V5 => row * (5 + classes) + col,
+            Layout::V8 => col * candidates + row,
+        };
+        data.get(i).copied().map_or(f64::NAN, f64::from)
+    };
+    let first_class = match layout {
+        Layout::V5 => 5,
+        Layout::V8 => 4,
+    };
+    let mut out = Vec::new();
+    for n in 0..candidates {
+        let objectness = match layout {
+            Layout::V5 => at(n, 4),
+            Layout::V8 => 1.0,
+        };
+        if !(objectness >= score_min) {
+            continue;
+        }
+        let Some((class, best)) = (0..classes)
+            .map(|c| (c, at(n, first_class + c)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            continue;
+        };
+        let score = objectness * best;
+        if !(score >= score_min) {
+            continue;
+        }
+        let (cx, cy, w, h) = (at(n, 0), at(n, 1), at(n, 2), at(n, 3));
+        let bbox = [cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h];
+        if bbox.iter().all(|v| v.is_finite()) && w > 0.0 && h > 0.0 {
+            out.push((class, score, bbox));
+        }
+    }
+    out
+}
+
+/// A YOLO model as a [`Detector`].
+#[derive(Debug)]
+pub struct YoloDetector {
+    model: Model,
+    names: Vec<String>,
+    options: YoloOptions,
+    layout: Option<(Layout, usize, usize)>,
+    description: String,
+}
+
+impl YoloDetector {
+    /// Load a model. Class names come from `names_file`, else the model's `names` metadata,
+    /// else `class0`, `class1`, ….
+    ///
+    /// # Errors
+    /// An unloadable model, a names file that cannot be read, or a model whose input is not an
+    /// image tensor.
+    pub fn load(
+        path: &Path,
+        names_file: Option<&Path>,
+        engine: EngineChoice,
+        options: YoloOptions,
+    ) -> Result<Self> {
+        let model = Model::load(path, engine, [options.input_size_px; 2])?;
+        if model.is_nhwc() {
+            bail!(
+                "{}: YOLO models take NCHW [1, 3, H, W] input, this one is {:?}",
+                path.display(),
+                model.input_shape
+            );
+        }
+        let names = match names_file {
+            Some(f) => read_names_file(f)?,
+            None => model
+                .metadata
+                .get("names")
+                .and_then(|t| parse_names_metadata(t))
+                .unwrap_or_default(),
+        };
+        let description = format!(
+            "YOLO {} ({} × {}, {} classes) on {}",
+            path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+            model.input_hw()[1],
+            model.input_hw()[0],
+            if names.is_empty() { "unnamed".to_owned() } else { names.len().to_string() },
+            model.engine
+        );
+        Ok(Self {
+            model,
+            names,
+            options,
+            layout: None,
+            description,
+        })
+    }
+
+    /// The class names.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The layout found on the first frame.
+    pub fn layout(&self) -> Option<Layout> {
+        self.layout.map(|l| l.0)
+    }
+}
+
+impl Detector for YoloDetector {
+    fn describe(&self) -> String {
+        self.description.clone()
+    }
+
+    fn detect(&mut self, _frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+        image.check()?;
+        let [mh, mw] = self.model.input_hw();
+        let image_wh = [image.width_px, image.height_px];
+        let lb = Letterbox::fit(image_wh, [mw, mh]);
+        let input = lb.tensor(image, [mw, mh], false, 114.0 / 255.0);
+        let outputs = self.model.run(input)?;
+        let output = outputs
+            .iter()
+            .find(|o| o.squeezed_shape().len() == 2)
+            .with_context(|| {
+                format!(
+                    "{}: no output of shape [1, N, 5+C] or [1, 4+C, N] among {:?}",
+                    self.model.path().display(),
+                    outputs.iter().map(|o| &o.shape).collect::<Vec<_>>()
+                )
+            })?;
+        let known = (!self.names.is_empty()).then_some(self.names.len());
+        let layout = match self.layout {
+            Some(l) => l,
+            None => {
+                let l = detect_layout(&output.squeezed_shape(), known)?;
+                self.layout = Some(l);
+                l
+            }
+        };
+        let (layout, candidates, classes) = layout;
+        let raw = decode(&output.data, layout, candidates, classes, self.options.score_min);
+        let boxes = raw
+            .into_iter()
+            .map(|(class, score, bbox)| BoxDetection {
+                label: self
+                    .names
+                    .get(class)
+                    .cloned()
+                    .unwrap_or_else(|| format!("class{class}")),
+                score,
+                bbox_xyxy_px: lb.to_image(bbox, image_wh),
+            })
+            .collect();
+        Ok(nms(boxes, self.options.iou_max, self.options.max_boxes))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_metadata_parses() {
+        let n = parse_names_metadata("{0: 'person', 1: \"hair drier\", 2: 'a, b'}");
+        assert_eq!(
+            n,
+            Some(vec!["person".to_owned(), "hair drier".to_owned(), "a, b".to_owned()])
+        );
+        assert_eq!(parse_names_metadata("{1: 'x'}"), None);
+        assert_eq!(parse_names_metadata("person"), None);
+    }
+
+    #[test]
+    fn layouts_are_told_apart() {
+        assert_eq!(detect_layout(&[84, 8400], None).ok().map(|l| l.0), Some(Layout::V8));
+        assert_eq!(detect_layout(&[25200, 85], None).ok().map(|l| l.0), Some(Layout::V5));
+        assert_eq!(detect_layout(&[84, 8400], Some(80)).ok(), Some((Layout::V8, 8400, 80)));
+        assert_eq!(detect_layout(&[5, 7], Some(2)).ok(), Some((Layout::V5, 5, 2)));
+        assert_eq!(detect_layout(&[6, 5], Some(2)).ok(), Some((Layout::V8, 5, 2)));
+        assert!(detect_layout(&[6, 5], Some(3)).is_err());
+        assert!(detect_layout(&[1, 2, 3], None).is_err());
+    }
+}
