@@ -40,13 +40,17 @@ fn workspace(c: &mut Criterion) {
     let camera = scene.camera().unwrap();
     let background = render::render_empty(&scene, &camera);
     let frame = render::render_frame(&scene, &camera, 6);
-    let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
+    let mut d =
+        WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
     let rgba = image::DynamicImage::ImageRgb8(frame.clone()).to_rgba8();
     c.bench_function("workspace detector 1280x800 rgb", |b| {
         b.iter(|| d.detect(0, &PixelsRef::rgb(&frame)).unwrap());
     });
     c.bench_function("workspace detector 1280x800 rgba", |b| {
-        b.iter(|| d.detect(0, &PixelsRef::rgba(1280, 800, rgba.as_raw())).unwrap());
+        b.iter(|| {
+            d.detect(0, &PixelsRef::rgba(1280, 800, rgba.as_raw()))
+                .unwrap()
+        });
     });
     c.bench_function("letterbox 1280x800 to 640x640", |b| {
         let lb = Letterbox::fit([1280, 800], [640, 640]);
@@ -56,7 +60,9 @@ fn workspace(c: &mut Criterion) {
 
 fn palm(c: &mut Criterion) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let image = image::open(root.join("tests/data/hands/nocurl.jpg")).unwrap().to_rgb8();
+    let image = image::open(root.join("tests/data/hands/nocurl.jpg"))
+        .unwrap()
+        .to_rgb8();
     for (engine, name) in engines() {
         let mut d = PalmDetector::load(None, engine, Default::default()).unwrap();
         c.bench_function(&format!("palm detector 480x640 {name}"), |b| {
@@ -66,21 +72,32 @@ fn palm(c: &mut Criterion) {
 }
 
 fn yolo(c: &mut Criterion) {
-    let path = std::env::var_os("DESKRANGE_BENCH_YOLO").map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(std::env::var_os("HOME").unwrap_or_default()).join(".cache/deskrange/bench/yolov8n-random.onnx")
-    });
+    let path = std::env::var_os("DESKRANGE_BENCH_YOLO")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").unwrap_or_default())
+                .join(".cache/deskrange/bench/yolov8n-random.onnx")
+        });
     if !path.is_file() {
-        eprintln!("{} missing: run tools/make-yolov8n-random.py to bench a YOLOv8n-size model", path.display());
+        eprintln!(
+            "{} missing: run tools/make-yolov8n-random.py to bench a YOLOv8n-size model",
+            path.display()
+        );
         return;
     }
     let scene = Scene::demo().unwrap();
     let frame = render::render_frame(&scene, &scene.camera().unwrap(), 0);
     for (engine, name) in engines() {
         // Random weights score everything: keep only confident boxes so NMS stays realistic.
-        let options = YoloOptions { score_min: 0.5, ..YoloOptions::default() };
+        let options = YoloOptions {
+            score_min: 0.5,
+            ..YoloOptions::default()
+        };
         let mut d = YoloDetector::load(&path, None, engine, options).unwrap();
         let mut group = c.benchmark_group("yolo");
-        group.sample_size(10).measurement_time(Duration::from_secs(if name == "ort" { 8 } else { 30 }));
+        group
+            .sample_size(10)
+            .measurement_time(Duration::from_secs(if name == "ort" { 8 } else { 30 }));
         group.bench_function(format!("yolov8n-size 640x640 on 1280x800 {name}"), |b| {
             b.iter(|| d.detect(0, &PixelsRef::rgb(&frame)).unwrap());
         });
@@ -94,7 +111,11 @@ fn tracking(c: &mut Criterion) {
         (0..20)
             .map(|i| {
                 let x = 60.0 * f64::from(i) + f;
-                BoxDetection { label: "object".into(), score: 1.0, bbox_xyxy_px: [x, 100.0, x + 40.0, 160.0] }
+                BoxDetection {
+                    label: "object".into(),
+                    score: 1.0,
+                    bbox_xyxy_px: [x, 100.0, x + 40.0, 160.0],
+                }
             })
             .collect()
     };

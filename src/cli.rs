@@ -110,7 +110,11 @@ pub struct DetectArgs {
 fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
     let values: Vec<f64> = text
         .split(',')
-        .map(|v| v.trim().parse::<f64>().map_err(|_| format!("{v:?} is not a number")))
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{v:?} is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     let values: [f64; N] = values
         .try_into()
@@ -308,7 +312,9 @@ fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
     }
     s.external.path = args.boxes.clone().or(s.external.path);
     for (i, r) in args.exclude.iter().enumerate() {
-        s.filter.zones.push(Zone::rect(&format!("--exclude {}", i + 1), *r));
+        s.filter
+            .zones
+            .push(Zone::rect(&format!("--exclude {}", i + 1), *r));
     }
     if let Some(a) = args.min_area {
         s.filter.min_area_px = a;
@@ -319,7 +325,9 @@ fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
     if let Some(r) = args.table_edge_rows {
         s.filter.table_edge_rows_px = Some(r);
     }
-    s.filter.validate().map_err(|e| anyhow::anyhow!("filter: {e}"))?;
+    s.filter
+        .validate()
+        .map_err(|e| anyhow::anyhow!("filter: {e}"))?;
     Ok(s)
 }
 
@@ -333,7 +341,9 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
         .transpose()?;
     let first_wh = match &images {
         Some(files) => match files.paths().first() {
-            Some(p) => Some(image::image_dimensions(p).with_context(|| format!("reading {}", p.display()))?),
+            Some(p) => Some(
+                image::image_dimensions(p).with_context(|| format!("reading {}", p.display()))?,
+            ),
             None => None,
         },
         None => None,
@@ -342,7 +352,28 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     eprintln!("detector: {}", detector.describe());
     let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
     let time_of = |frame: u64| (args.frame_rate > 0.0).then(|| frame as f64 / args.frame_rate);
-    let mut records = Vec::new();
+    // JSONL and MOT stream out frame by frame; YOLO txt needs every label first.
+    let mut output = match args.format {
+        external::ExternalFormat::Yolo => None,
+        _ => Some(open_output(args.output.as_deref())?),
+    };
+    let mut held: Vec<formats::FrameRecord> = Vec::new();
+    let (mut frames, mut boxes) = (0usize, 0usize);
+    let mut emit = |rec: formats::FrameRecord| -> Result<()> {
+        frames += 1;
+        boxes += rec.detections.len();
+        match (&mut output, args.format) {
+            (Some(out), external::ExternalFormat::Jsonl) => {
+                serde_json::to_writer(&mut *out, &rec)?;
+                out.write_all(b"\n")?;
+            }
+            (Some(out), _) => {
+                out.write_all(external::write_mot(std::slice::from_ref(&rec)).as_bytes())?
+            }
+            (None, _) => held.push(rec),
+        }
+        Ok(())
+    };
     let (mut dropped, mut skipped, mut detect_s) = (0usize, 0usize, 0.0f64);
     match &images {
         Some(files) => {
@@ -353,7 +384,9 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                 let image = match image::open(path) {
                     Ok(img) => img.to_rgb8(),
                     Err(e) => {
-                        bar.suspend(|| eprintln!("skipping frame {frame} ({}): {e}", path.display()));
+                        bar.suspend(|| {
+                            eprintln!("skipping frame {frame} ({}): {e}", path.display())
+                        });
                         skipped += 1;
                         continue;
                     }
@@ -367,70 +400,77 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
-                records.push(rec);
+                emit(rec)?;
             }
             bar.finish_and_clear();
         }
         None => {
-            let path = settings
-                .external
-                .path
-                .as_deref()
-                .context("give --images, or --backend external --boxes FILE to convert boxes alone")?;
+            let path = settings.external.path.as_deref().context(
+                "give --images, or --backend external --boxes FILE to convert boxes alone",
+            )?;
             let format = external::ExternalFormat::guess(path);
             if format == external::ExternalFormat::Yolo {
                 bail!("YOLO txt labels are normalised to the image size: give --images too");
             }
-            let frames = external::read_path(path, format, None)?;
-            let empty = PixelsRef { width_px: 0, height_px: 0, channels: 3, bytes: &[] };
-            for f in &frames {
+            let input = external::read_path(path, format, None)?;
+            let empty = PixelsRef {
+                width_px: 0,
+                height_px: 0,
+                channels: 3,
+                bytes: &[],
+            };
+            for f in &input {
                 let out = pipeline.process(f.frame, &empty)?;
                 dropped += out.dropped.len();
                 let mut rec = out.record(f.time_s.or_else(|| time_of(f.frame)));
                 if args.no_track {
-                    rec.detections = f.detections.clone();
-                    let kept: Vec<[f64; 4]> = out.boxes.iter().map(|b| b.bbox_xyxy_px).collect();
-                    rec.detections.retain(|d| kept.contains(&d.bbox_xyxy_px));
+                    rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
-                records.push(rec);
+                emit(rec)?;
             }
         }
     }
-    let boxes: usize = records.iter().map(|r| r.detections.len()).sum();
-    match args.format {
-        external::ExternalFormat::Jsonl => {
-            let mut out = String::new();
-            for r in &records {
-                out.push_str(&serde_json::to_string(r)?);
-                out.push('\n');
-            }
-            write_text(args.output.as_deref(), &out)?;
+    if let Some(mut out) = output {
+        out.flush()?;
+    }
+    if args.format == external::ExternalFormat::Yolo {
+        let dir = args
+            .output
+            .as_deref()
+            .context("--format yolo writes a folder: give --output DIR")?;
+        let (w, h) = first_wh.context("--format yolo needs --images (for the image size)")?;
+        let mut names: Vec<String> = Vec::new();
+        if let Some(n) = &args.names {
+            names = crate::detect::yolo::read_names_file(n)?;
         }
-        external::ExternalFormat::Mot => write_text(args.output.as_deref(), &external::write_mot(&records))?,
-        external::ExternalFormat::Yolo => {
-            let dir = args.output.as_deref().context("--format yolo writes a folder: give --output DIR")?;
-            let (w, h) = first_wh.context("--format yolo needs --images (for the image size)")?;
-            let mut names: Vec<String> = Vec::new();
-            if let Some(n) = &args.names {
-                names = crate::detect::yolo::read_names_file(n)?;
-            }
-            for r in &records {
-                for d in &r.detections {
-                    let label = d.label.clone().unwrap_or_else(|| "object".to_owned());
-                    if !names.contains(&label) {
-                        names.push(label);
-                    }
+        for r in &held {
+            for d in &r.detections {
+                let label = d.label.clone().unwrap_or_else(|| "object".to_owned());
+                if !names.contains(&label) {
+                    names.push(label);
                 }
             }
-            external::write_yolo_dir(&records, dir, &external::YoloTxtContext { image_wh: [w, h], names: names.clone() })?;
-            session::write_atomic(&dir.join("classes.txt"), (names.join("\n") + "\n").as_bytes())?;
         }
+        external::write_yolo_dir(
+            &held,
+            dir,
+            &external::YoloTxtContext {
+                image_wh: [w, h],
+                names: names.clone(),
+            },
+        )?;
+        session::write_atomic(
+            &dir.join("classes.txt"),
+            (names.join("\n") + "\n").as_bytes(),
+        )?;
     }
-    let frames = records.len();
     eprintln!(
         "{frames} frames, {boxes} boxes, {dropped} dropped by the filter, {skipped} unreadable frames skipped{}",
         if frames > 0 && detect_s > 0.0 {
-            format!(", {:.1} ms per frame in the detector", 1e3 * detect_s / frames as f64)
+            format!(
+                ", {:.1} ms per frame in the detector",
+                1e3 * detect_s / frames as f64
+            )
         } else {
             String::new()
         }

@@ -397,3 +397,139 @@ fn every_ui_character_has_a_glyph() {
     }
     assert!(missing.is_empty(), "no glyph for {missing:?}");
 }
+
+/// Step until the detector thread has finished and its frames are merged.
+fn wait_for_detector(h: &mut Harness<'_, App>) {
+    for _ in 0..3000 {
+        h.step();
+        let done = h
+            .state()
+            .work
+            .detect_job
+            .as_ref()
+            .is_some_and(|j| j.finished && j.pending.is_empty());
+        if done {
+            h.step();
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    panic!("the detector never finished");
+}
+
+#[test]
+fn the_workspace_detector_runs_off_the_ui_thread_on_the_demo() {
+    let mut state = State::default();
+    state.detect.workspace.hands = false;
+    let mut h = harness(AppArgs::default(), state);
+    wait_for_frame(&mut h, 0);
+    calibrate_demo(&mut h);
+    h.get_by_label("Detect all frames").click();
+    h.step();
+    assert!(
+        h.state().work.detect_job.is_some(),
+        "the button starts the job"
+    );
+    wait_for_detector(&mut h);
+    let app = h.state();
+    let job = app.work.detect_job.as_ref().unwrap();
+    assert_eq!((job.done, job.skipped), (12, 0));
+    assert!(
+        job.description
+            .as_deref()
+            .unwrap()
+            .contains("workspace background model")
+    );
+    assert!(job.latency_ms().is_some() && job.fps().is_some());
+    let boxes: usize = app.work.detections.iter().map(|f| f.detections.len()).sum();
+    assert_eq!(boxes, 48);
+    let ids: std::collections::BTreeSet<u64> = app
+        .work
+        .detections
+        .iter()
+        .flat_map(|f| f.detections.iter().filter_map(|d| d.track_id))
+        .collect();
+    assert_eq!(ids.len(), 4, "{ids:?}");
+    assert!(
+        app.messages()
+            .iter()
+            .any(|m| m.text.starts_with("detector finished"))
+    );
+    // The detected boxes are solved like loaded ones.
+    let solved = app
+        .work
+        .outcomes
+        .iter()
+        .flatten()
+        .filter(|r| r.is_ok())
+        .count();
+    assert_eq!(solved, 48);
+    // And the panel shows the detector's speed.
+    h.get_by_label_contains("ms per frame in the detector");
+}
+
+#[test]
+fn a_model_that_is_not_onnx_is_reported_and_the_detections_stay() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.onnx");
+    std::fs::write(&bad, "not a model").unwrap();
+    let mut state = State::default();
+    state.detect.backend = deskrange::detect::BackendKind::Yolo;
+    state.detect.yolo.model = Some(bad);
+    let mut h = harness(AppArgs::default(), state);
+    wait_for_frame(&mut h, 0);
+    let before = h.state().work.detections.clone();
+    h.state_mut().start_detection();
+    wait_for_detector(&mut h);
+    let app = h.state();
+    assert_eq!(
+        app.work.detections, before,
+        "the loaded detections are untouched"
+    );
+    assert!(
+        app.messages().iter().any(|m| m.level == Level::Error
+            && m.text.contains("broken.onnx")
+            && m.text.contains("not an ONNX model")),
+        "{:?}",
+        app.messages()
+    );
+}
+
+#[test]
+fn an_exclusion_zone_is_painted_by_dragging_on_the_image() {
+    let mut h = harness(AppArgs::default(), State::default());
+    wait_for_frame(&mut h, 0);
+    h.state_mut().work.painting_zone = true;
+    let a = h.state().screen_pos_of_image_px([100.0, 100.0]);
+    let b = h.state().screen_pos_of_image_px([300.0, 250.0]);
+    h.event(egui::Event::PointerMoved(a));
+    h.step();
+    h.event(egui::Event::PointerButton {
+        pos: a,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.step();
+    for t in 1..=10 {
+        let p = a + (b - a) * (t as f32 / 10.0);
+        h.event(egui::Event::PointerMoved(p));
+        h.step();
+    }
+    h.event(egui::Event::PointerButton {
+        pos: b,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+    let zones = &h.state().state.detect.filter.zones;
+    assert_eq!(zones.len(), 1, "{zones:?}");
+    let r = &zones[0].polygon_px;
+    assert!(
+        (r[0][0] - 100.0).abs() < 3.0 && (r[2][1] - 250.0).abs() < 3.0,
+        "{r:?}"
+    );
+    assert!(!h.state().work.painting_zone);
+}

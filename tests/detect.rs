@@ -44,7 +44,8 @@ fn grey(w: u32, h: u32) -> image::RgbImage {
 /// The constant models' boxes (tools/make-test-models.py), model pixels, corner convention,
 /// with their labels and scores, after NMS and the 0.25 threshold, best first.
 fn expected_model_boxes() -> Vec<(&'static str, f64, [f64; 4])> {
-    let b = |cx: f64, cy: f64, w: f64, h: f64| [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0];
+    let b =
+        |cx: f64, cy: f64, w: f64, h: f64| [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0];
     vec![
         ("cup", 0.90, b(100.0, 120.0, 40.0, 60.0)),
         ("hand", 0.70, b(200.0, 160.0, 80.0, 40.0)),
@@ -58,7 +59,10 @@ fn yolo_constant_models_decode_exactly_on_every_engine_and_layout() {
     // 640×480 into 320×320: scale 0.5, 40 px of padding above and below.
     let to_image = |v: f64, pad: f64| (v - pad) / 0.5 - 0.5;
     for engine in ort_engines() {
-        for (file, layout) in [("yolov8-const.onnx", Layout::V8), ("yolov5-const.onnx", Layout::V5)] {
+        for (file, layout) in [
+            ("yolov8-const.onnx", Layout::V8),
+            ("yolov5-const.onnx", Layout::V5),
+        ] {
             let path = root().join("tests/models").join(file);
             let mut d = YoloDetector::load(&path, None, engine, YoloOptions::default()).unwrap();
             assert_eq!(d.names(), ["hand", "cup"]);
@@ -68,7 +72,11 @@ fn yolo_constant_models_decode_exactly_on_every_engine_and_layout() {
             assert_eq!(boxes.len(), want.len(), "{file} on {engine:?}: {boxes:?}");
             for (got, (label, score, m)) in boxes.iter().zip(want) {
                 assert_eq!(got.label, label);
-                assert!((got.score - score).abs() < 1e-6, "{file}: score {}", got.score);
+                assert!(
+                    (got.score - score).abs() < 1e-6,
+                    "{file}: score {}",
+                    got.score
+                );
                 let w = [
                     to_image(m[0], 0.0),
                     to_image(m[1], 40.0),
@@ -76,7 +84,11 @@ fn yolo_constant_models_decode_exactly_on_every_engine_and_layout() {
                     to_image(m[3], 40.0),
                 ];
                 for (g, w) in got.bbox_xyxy_px.iter().zip(w) {
-                    assert!((g - w).abs() < 1e-4, "{file} on {engine:?}: {:?} vs {w:?}", got.bbox_xyxy_px);
+                    assert!(
+                        (g - w).abs() < 1e-4,
+                        "{file} on {engine:?}: {:?} vs {w:?}",
+                        got.bbox_xyxy_px
+                    );
                 }
             }
             assert!(d.describe().contains("YOLO yolov"), "{}", d.describe());
@@ -107,11 +119,20 @@ fn a_file_that_is_not_onnx_is_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("model.onnx");
     std::fs::write(&bad, b"this is not a protobuf at all \xff\xfe").unwrap();
-    let err = YoloDetector::load(&bad, None, EngineChoice::Auto, YoloOptions::default()).unwrap_err();
+    let err =
+        YoloDetector::load(&bad, None, EngineChoice::Auto, YoloOptions::default()).unwrap_err();
     let text = format!("{err:#}");
-    assert!(text.contains("model.onnx") && text.contains("not an ONNX model"), "{text}");
-    let missing = YoloDetector::load(&dir.path().join("nope.onnx"), None, EngineChoice::Auto, YoloOptions::default())
-        .unwrap_err();
+    assert!(
+        text.contains("model.onnx") && text.contains("not an ONNX model"),
+        "{text}"
+    );
+    let missing = YoloDetector::load(
+        &dir.path().join("nope.onnx"),
+        None,
+        EngineChoice::Auto,
+        YoloOptions::default(),
+    )
+    .unwrap_err();
     assert!(format!("{missing:#}").contains("nope.onnx"));
     // The palm detector refuses a YOLO model: wrong input layout.
     let yolo = root().join("tests/models/yolov8-const.onnx");
@@ -126,7 +147,9 @@ fn the_palm_detector_finds_the_hand_in_real_photos() {
     for engine in ort_engines() {
         let mut d = PalmDetector::load(None, engine, Default::default()).unwrap();
         for name in ["nocurl.jpg", "halfcurl.jpg", "fullcurl.jpg"] {
-            let image = image::open(root().join("tests/data/hands").join(name)).unwrap().to_rgb8();
+            let image = image::open(root().join("tests/data/hands").join(name))
+                .unwrap()
+                .to_rgb8();
             let palms = d.palms(&PixelsRef::rgb(&image)).unwrap();
             assert_eq!(palms.len(), 1, "{name} on {engine:?}: {palms:?}");
             let palm = &palms[0];
@@ -138,9 +161,16 @@ fn the_palm_detector_finds_the_hand_in_real_photos() {
             // The hand fills the middle of the frame: its box holds the frame centre and covers
             // between a tenth and all of it.
             let [x0, y0, x1, y1] = h.bbox_xyxy_px;
-            assert!(x0 < 240.0 && 240.0 < x1 && y0 < 380.0 && 300.0 < y1, "{name}: {:?}", h.bbox_xyxy_px);
+            assert!(
+                x0 < 240.0 && 240.0 < x1 && y0 < 380.0 && 300.0 < y1,
+                "{name}: {:?}",
+                h.bbox_xyxy_px
+            );
             let frac = (x1 - x0) * (y1 - y0) / (480.0 * 640.0);
-            assert!((0.1..=1.0).contains(&frac), "{name}: hand box covers {frac}");
+            assert!(
+                (0.1..=1.0).contains(&frac),
+                "{name}: hand box covers {frac}"
+            );
         }
     }
 }
@@ -164,22 +194,38 @@ fn check_workspace_detector(scene: &Scene) {
     let camera = scene.camera().unwrap();
     let synth = scene.generate(&Noise::default(), false).unwrap();
     let background = render::render_empty(scene, &camera);
-    let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
+    let mut d =
+        WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
     let mut checked = 0;
     for frame in 0..scene.frame_count() {
         let image = render::render_frame(scene, &camera, frame);
         let boxes = d.detect(frame as u64, &PixelsRef::rgb(&image)).unwrap();
-        let truths: Vec<_> = synth.truth.iter().filter(|t| t.frame == frame as u64).collect();
+        let truths: Vec<_> = synth
+            .truth
+            .iter()
+            .filter(|t| t.frame == frame as u64)
+            .collect();
         assert_eq!(boxes.len(), truths.len(), "frame {frame}: {boxes:?}");
         for t in truths {
             let best = boxes
                 .iter()
-                .max_by(|a, b| iou(&a.bbox_xyxy_px, &t.bbox_xyxy_px).total_cmp(&iou(&b.bbox_xyxy_px, &t.bbox_xyxy_px)))
+                .max_by(|a, b| {
+                    iou(&a.bbox_xyxy_px, &t.bbox_xyxy_px)
+                        .total_cmp(&iou(&b.bbox_xyxy_px, &t.bbox_xyxy_px))
+                })
                 .unwrap();
             let overlap = iou(&best.bbox_xyxy_px, &t.bbox_xyxy_px);
-            assert!(overlap >= 0.8, "frame {frame} track {}: IoU {overlap}", t.track_id);
+            assert!(
+                overlap >= 0.8,
+                "frame {frame} track {}: IoU {overlap}",
+                t.track_id
+            );
             let bottom = (best.bbox_xyxy_px[3] - t.bbox_xyxy_px[3]).abs();
-            assert!(bottom <= 2.0, "frame {frame} track {}: bottom off by {bottom} px", t.track_id);
+            assert!(
+                bottom <= 2.0,
+                "frame {frame} track {}: bottom off by {bottom} px",
+                t.track_id
+            );
             checked += 1;
         }
     }
@@ -216,7 +262,8 @@ fn shadows_are_not_objects_and_hands_are_cut_out_of_what_they_hold() {
             p.0 = p.0.map(|c| (f64::from(c) * 0.6).round() as u8);
         }
     }
-    let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
+    let mut d =
+        WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
     assert!(d.detect(0, &PixelsRef::rgb(&shadowed)).unwrap().is_empty());
 
     // A "hand" (skin-coloured block) holding the top of the cup: a hand detector that reports
@@ -227,11 +274,20 @@ fn shadows_are_not_objects_and_hands_are_cut_out_of_what_they_hold() {
             "fixed".to_owned()
         }
         fn detect(&mut self, _: u64, _: &PixelsRef<'_>) -> anyhow::Result<Vec<BoxDetection>> {
-            Ok(vec![BoxDetection { label: "hand".to_owned(), score: 0.9, bbox_xyxy_px: self.0 }])
+            Ok(vec![BoxDetection {
+                label: "hand".to_owned(),
+                score: 0.9,
+                bbox_xyxy_px: self.0,
+            }])
         }
     }
     let synth = scene.generate(&Noise::default(), false).unwrap();
-    let cup = synth.truth.iter().find(|t| t.frame == 0 && t.label == "cup").unwrap().bbox_xyxy_px;
+    let cup = synth
+        .truth
+        .iter()
+        .find(|t| t.frame == 0 && t.label == "cup")
+        .unwrap()
+        .bbox_xyxy_px;
     let mut frame = render::render_frame(&scene, &camera, 0);
     let hand = [cup[0] - 10.0, cup[1] - 40.0, cup[2] + 10.0, cup[1] + 15.0];
     for y in hand[1].ceil() as u32..=hand[3].floor() as u32 {
@@ -245,15 +301,30 @@ fn shadows_are_not_objects_and_hands_are_cut_out_of_what_they_hold() {
     let boxes = d.detect(0, &PixelsRef::rgb(&frame)).unwrap();
     assert_eq!(boxes.iter().filter(|b| b.label == "hand").count(), 1);
     let objects: Vec<_> = boxes.iter().filter(|b| b.label == "object").collect();
-    assert_eq!(objects.len(), synth.truth.iter().filter(|t| t.frame == 0).count());
-    let held = objects.iter().find(|b| iou(&b.bbox_xyxy_px, &cup) > 0.5).expect("the cup is still found");
-    assert!((held.bbox_xyxy_px[3] - cup[3]).abs() <= 2.0, "bottom {:?} vs {cup:?}", held.bbox_xyxy_px);
-    assert!(held.bbox_xyxy_px[1] > hand[3] - 1.0, "the hand is cut out: {:?}", held.bbox_xyxy_px);
+    assert_eq!(
+        objects.len(),
+        synth.truth.iter().filter(|t| t.frame == 0).count()
+    );
+    let held = objects
+        .iter()
+        .find(|b| iou(&b.bbox_xyxy_px, &cup) > 0.5)
+        .expect("the cup is still found");
+    assert!(
+        (held.bbox_xyxy_px[3] - cup[3]).abs() <= 2.0,
+        "bottom {:?} vs {cup:?}",
+        held.bbox_xyxy_px
+    );
+    assert!(
+        held.bbox_xyxy_px[1] > hand[3] - 1.0,
+        "the hand is cut out: {:?}",
+        held.bbox_xyxy_px
+    );
 }
 
 #[test]
 fn a_background_of_another_size_is_refused() {
-    let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&grey(64, 48)), WorkspaceOptions::default()).unwrap();
+    let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&grey(64, 48)), WorkspaceOptions::default())
+        .unwrap();
     let err = d.detect(0, &PixelsRef::rgb(&grey(32, 24))).unwrap_err();
     assert!(err.to_string().contains("capture it again"), "{err}");
 }
@@ -265,7 +336,11 @@ fn id_switches(scene: &Scene, noise: &Noise, drop_every: usize) -> (usize, usize
     let mut seen: std::collections::HashMap<u64, u64> = Default::default();
     let (mut switches, mut matched) = (0, 0);
     for (f, record) in synth.frames.iter().enumerate() {
-        let truth: Vec<_> = synth.truth.iter().filter(|t| t.frame == record.frame).collect();
+        let truth: Vec<_> = synth
+            .truth
+            .iter()
+            .filter(|t| t.frame == record.frame)
+            .collect();
         // All boxes labelled alike, ids stripped; some boxes dropped (missed detections).
         let mut boxes = Vec::new();
         let mut owners = Vec::new();
@@ -273,7 +348,11 @@ fn id_switches(scene: &Scene, noise: &Noise, drop_every: usize) -> (usize, usize
             if drop_every > 0 && (f + i) % drop_every == drop_every - 1 {
                 continue;
             }
-            boxes.push(BoxDetection { label: "object".to_owned(), score: 1.0, bbox_xyxy_px: d.bbox_xyxy_px });
+            boxes.push(BoxDetection {
+                label: "object".to_owned(),
+                score: 1.0,
+                bbox_xyxy_px: d.bbox_xyxy_px,
+            });
             owners.push(t.track_id);
         }
         let ids = tracker.update(&boxes);
@@ -293,7 +372,13 @@ fn handover_scene(frames: usize) -> Scene {
     // Desk → lift → carried to the camera → handed over, interpolated to `frames` frames at
     // 30 fps, beside three objects that stay put (one right next to the path).
     let mut scene = Scene::demo().unwrap();
-    let keys = [[0.80, -0.05, 0.0], [0.80, -0.05, 0.0], [0.78, -0.05, 0.15], [0.55, 0.0, 0.25], [0.45, 0.02, 0.28]];
+    let keys = [
+        [0.80, -0.05, 0.0],
+        [0.80, -0.05, 0.0],
+        [0.78, -0.05, 0.15],
+        [0.55, 0.0, 0.25],
+        [0.45, 0.02, 0.28],
+    ];
     let path: Vec<[f64; 3]> = (0..frames)
         .map(|i| {
             let t = i as f64 / (frames - 1) as f64 * (keys.len() - 1) as f64;
@@ -312,23 +397,47 @@ fn handover_scene(frames: usize) -> Scene {
 fn tracking_keeps_every_id_from_the_desk_into_the_air() {
     for (frames, seed) in [(60, 1), (90, 2), (45, 3)] {
         let scene = handover_scene(frames);
-        let noise = Noise { click_px: 0.0, box_px: 1.0, seed };
+        let noise = Noise {
+            click_px: 0.0,
+            box_px: 1.0,
+            seed,
+        };
         let (switches, matched) = id_switches(&scene, &noise, 0);
-        assert_eq!(switches, 0, "{frames} frames: {switches} ID switches over {matched} boxes");
+        assert_eq!(
+            switches, 0,
+            "{frames} frames: {switches} ID switches over {matched} boxes"
+        );
         // With every 7th box missed, the short memory bridges the gaps.
         let (switches, _) = id_switches(&scene, &noise, 7);
-        assert_eq!(switches, 0, "{frames} frames with misses: {switches} ID switches");
+        assert_eq!(
+            switches, 0,
+            "{frames} frames with misses: {switches} ID switches"
+        );
     }
 }
 
 #[test]
 fn the_pipeline_filters_then_tracks() {
     let boxes = vec![
-        BoxDetection { label: "cup".to_owned(), score: 0.9, bbox_xyxy_px: [100.0, 100.0, 140.0, 160.0] },
-        BoxDetection { label: "hand".to_owned(), score: 0.8, bbox_xyxy_px: [10.0, 10.0, 50.0, 50.0] },
-        BoxDetection { label: "hand".to_owned(), score: 0.8, bbox_xyxy_px: [300.0, 710.0, 360.0, 790.0] },
+        BoxDetection {
+            label: "cup".to_owned(),
+            score: 0.9,
+            bbox_xyxy_px: [100.0, 100.0, 140.0, 160.0],
+        },
+        BoxDetection {
+            label: "hand".to_owned(),
+            score: 0.8,
+            bbox_xyxy_px: [10.0, 10.0, 50.0, 50.0],
+        },
+        BoxDetection {
+            label: "hand".to_owned(),
+            score: 0.8,
+            bbox_xyxy_px: [300.0, 710.0, 360.0, 790.0],
+        },
     ];
-    let frames: Vec<FrameRecord> = (0..3).map(|f| external::frame_record(f, None, &boxes, &[])).collect();
+    let frames: Vec<FrameRecord> = (0..3)
+        .map(|f| external::frame_record(f, None, &boxes, &[]))
+        .collect();
     let detector = external::ExternalDetector::new(&frames, "test".to_owned());
     let filter = FilterOptions {
         zones: vec![Zone::rect("robot arm", [0.0, 0.0, 60.0, 60.0])],
@@ -336,7 +445,12 @@ fn the_pipeline_filters_then_tracks() {
         ..FilterOptions::default()
     };
     let mut p = Pipeline::new(Box::new(detector), filter, TrackerOptions::default());
-    let empty = PixelsRef { width_px: 0, height_px: 0, channels: 3, bytes: &[] };
+    let empty = PixelsRef {
+        width_px: 0,
+        height_px: 0,
+        channels: 3,
+        bytes: &[],
+    };
     for f in 0..3 {
         let out = p.process(f, &empty).unwrap();
         assert_eq!(out.boxes.len(), 1);
@@ -347,7 +461,17 @@ fn the_pipeline_filters_then_tracks() {
 
 fn sample_frames() -> Vec<FrameRecord> {
     let scene = Scene::demo().unwrap();
-    let mut frames = scene.generate(&Noise { click_px: 0.0, box_px: 0.7, seed: 5 }, false).unwrap().frames;
+    let mut frames = scene
+        .generate(
+            &Noise {
+                click_px: 0.0,
+                box_px: 0.7,
+                seed: 5,
+            },
+            false,
+        )
+        .unwrap()
+        .frames;
     for f in &mut frames {
         for d in &mut f.detections {
             d.score = Some(0.75);
@@ -364,7 +488,12 @@ fn assert_boxes_close(a: &[FrameRecord], b: &[FrameRecord], tol: f64) {
         assert_eq!(fa.detections.len(), fb.detections.len());
         for (da, db) in fa.detections.iter().zip(&fb.detections) {
             for (x, y) in da.bbox_xyxy_px.iter().zip(db.bbox_xyxy_px) {
-                assert!((x - y).abs() < tol, "{:?} vs {:?}", da.bbox_xyxy_px, db.bbox_xyxy_px);
+                assert!(
+                    (x - y).abs() < tol,
+                    "{:?} vs {:?}",
+                    da.bbox_xyxy_px,
+                    db.bbox_xyxy_px
+                );
             }
             assert_eq!(da.score, db.score);
         }
@@ -378,10 +507,16 @@ fn mot_and_yolo_txt_round_trip() {
     assert!(mot.starts_with("1,1,"), "{}", &mot[..40]);
     let back = external::read_mot(mot.as_bytes(), "det.txt").unwrap();
     assert_boxes_close(&frames, &back, 1e-9);
-    assert_eq!(back[0].detections[0].track_id, frames[0].detections[0].track_id);
+    assert_eq!(
+        back[0].detections[0].track_id,
+        frames[0].detections[0].track_id
+    );
 
     let dir = tempfile::tempdir().unwrap();
-    let ctx = YoloTxtContext { image_wh: [1280, 800], names: vec!["box".into(), "bottle".into(), "cup".into(), "block".into()] };
+    let ctx = YoloTxtContext {
+        image_wh: [1280, 800],
+        names: vec!["box".into(), "bottle".into(), "cup".into(), "block".into()],
+    };
     external::write_yolo_dir(&frames, dir.path(), &ctx).unwrap();
     let back = external::read_yolo_dir(dir.path(), &ctx).unwrap();
     assert_boxes_close(&frames, &back, 1e-6);
@@ -390,23 +525,47 @@ fn mot_and_yolo_txt_round_trip() {
     let jsonl = deskrange::formats::to_jsonl(&frames).unwrap();
     let back = external::read_jsonl(jsonl.as_bytes(), "d.jsonl").unwrap();
     assert_eq!(back, frames);
-    assert_eq!(ExternalFormat::guess(Path::new("det.txt")), ExternalFormat::Mot);
+    assert_eq!(
+        ExternalFormat::guess(Path::new("det.txt")),
+        ExternalFormat::Mot
+    );
     assert_eq!(ExternalFormat::guess(dir.path()), ExternalFormat::Yolo);
 }
 
 #[test]
 fn bad_external_lines_are_named() {
-    let err = external::read_mot("1,-1,10,10,5,5,0.9\n2,-1,ten,10,5,5,0.9\n".as_bytes(), "det.txt").unwrap_err();
-    assert!(format!("{err:#}").contains("det.txt: line 2: bb_left"), "{err:#}");
+    let err = external::read_mot(
+        "1,-1,10,10,5,5,0.9\n2,-1,ten,10,5,5,0.9\n".as_bytes(),
+        "det.txt",
+    )
+    .unwrap_err();
+    assert!(
+        format!("{err:#}").contains("det.txt: line 2: bb_left"),
+        "{err:#}"
+    );
     let err = external::read_mot("0,-1,10,10,5,5,0.9\n".as_bytes(), "det.txt").unwrap_err();
     assert!(format!("{err:#}").contains("MOT counts from 1"), "{err:#}");
-    let err = external::read_jsonl("{\"frame\": 0, \"detections\": []}\n{\"frame\": 1}\n".as_bytes(), "d.jsonl").unwrap_err();
+    let err = external::read_jsonl(
+        "{\"frame\": 0, \"detections\": []}\n{\"frame\": 1}\n".as_bytes(),
+        "d.jsonl",
+    )
+    .unwrap_err();
     assert!(format!("{err:#}").contains("d.jsonl: line 2"), "{err:#}");
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("000000.txt"), "0 0.5 0.5 0.1 0.1\n7 0.5 0.5 0.1 0.1\n").unwrap();
-    let ctx = YoloTxtContext { image_wh: [100, 100], names: vec!["a".into()] };
+    std::fs::write(
+        dir.path().join("000000.txt"),
+        "0 0.5 0.5 0.1 0.1\n7 0.5 0.5 0.1 0.1\n",
+    )
+    .unwrap();
+    let ctx = YoloTxtContext {
+        image_wh: [100, 100],
+        names: vec!["a".into()],
+    };
     let err = external::read_yolo_dir(dir.path(), &ctx).unwrap_err();
-    assert!(format!("{err:#}").contains("line 2: class 7 has no name"), "{err:#}");
+    assert!(
+        format!("{err:#}").contains("line 2: class 7 has no name"),
+        "{err:#}"
+    );
 }
 
 #[test]
@@ -425,12 +584,27 @@ fn the_tcp_feed_takes_jsonl_from_a_client_and_counts_bad_lines() {
     writeln!(client, "{}", serde_json::to_string(&frames[3]).unwrap()).unwrap();
     drop(client);
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    while feed.stats.lines.load(std::sync::atomic::Ordering::Relaxed) < 4 && std::time::Instant::now() < deadline {
+    while feed.stats.lines.load(std::sync::atomic::Ordering::Relaxed) < 4
+        && std::time::Instant::now() < deadline
+    {
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    let empty = PixelsRef { width_px: 0, height_px: 0, channels: 3, bytes: &[] };
-    assert_eq!(feed.detect(3, &empty).unwrap().len(), frames[3].detections.len());
-    assert_eq!(feed.stats.bad_lines.load(std::sync::atomic::Ordering::Relaxed), 1);
+    let empty = PixelsRef {
+        width_px: 0,
+        height_px: 0,
+        channels: 3,
+        bytes: &[],
+    };
+    assert_eq!(
+        feed.detect(3, &empty).unwrap().len(),
+        frames[3].detections.len()
+    );
+    assert_eq!(
+        feed.stats
+            .bad_lines
+            .load(std::sync::atomic::Ordering::Relaxed),
+        1
+    );
     assert!(feed.last_error().unwrap().contains("line 4"));
     assert!(external::ExternalFeed::listen("0.0.0.0:0".parse().unwrap()).is_err());
 }
@@ -452,14 +626,27 @@ fn cli_detect_then_solve_recovers_the_demo_distances() {
         .arg(&dets)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("workspace background model") && stderr.contains("12 frames"), "{stderr}");
-    let frames = external::read_jsonl(std::io::BufReader::new(std::fs::File::open(&dets).unwrap()), "dets").unwrap();
+    assert!(
+        stderr.contains("workspace background model") && stderr.contains("12 frames"),
+        "{stderr}"
+    );
+    let frames = external::read_jsonl(
+        std::io::BufReader::new(std::fs::File::open(&dets).unwrap()),
+        "dets",
+    )
+    .unwrap();
     assert_eq!(frames.len(), 12);
     // Each object keeps one track id over the sequence.
-    let ids: std::collections::BTreeSet<u64> =
-        frames.iter().flat_map(|f| f.detections.iter().filter_map(|d| d.track_id)).collect();
+    let ids: std::collections::BTreeSet<u64> = frames
+        .iter()
+        .flat_map(|f| f.detections.iter().filter_map(|d| d.track_id))
+        .collect();
     assert_eq!(ids.len(), 4, "{ids:?}");
     let results = dir.path().join("results.jsonl");
     let out = bin()
@@ -471,21 +658,36 @@ fn cli_detect_then_solve_recovers_the_demo_distances() {
         .arg(&results)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let truth: Vec<deskrange::synth::TruthRecord> = std::fs::read_to_string(root().join("assets/demo/truth.jsonl"))
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let truth: Vec<deskrange::synth::TruthRecord> =
+        std::fs::read_to_string(root().join("assets/demo/truth.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+    let results: Vec<deskrange::formats::ResultRecord> = std::fs::read_to_string(&results)
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    let results: Vec<deskrange::formats::ResultRecord> =
-        std::fs::read_to_string(&results).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     let mut worst: f64 = 0.0;
-    for r in results.iter().filter(|r| r.support == Some(deskrange::formats::SupportRecord::Desk)) {
+    for r in results
+        .iter()
+        .filter(|r| r.support == Some(deskrange::formats::SupportRecord::Desk))
+    {
         // The truth row of the same frame whose box bottom is nearest.
         let t = truth
             .iter()
             .filter(|t| t.frame == r.frame)
-            .min_by(|a, b| (a.depth_m - r.depth_m.unwrap()).abs().total_cmp(&(b.depth_m - r.depth_m.unwrap()).abs()))
+            .min_by(|a, b| {
+                (a.depth_m - r.depth_m.unwrap())
+                    .abs()
+                    .total_cmp(&(b.depth_m - r.depth_m.unwrap()).abs())
+            })
             .unwrap();
         worst = worst.max((r.depth_m.unwrap() - t.depth_m).abs() / t.depth_m);
     }
@@ -503,16 +705,27 @@ fn cli_detect_converts_mot_and_reports_bad_input() {
         .args(["--exclude", "0,0,640,800"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let frames = external::read_jsonl(out.stdout.as_slice(), "stdout").unwrap();
     assert_eq!(frames.len(), 12);
     // Everything centred in the left half is gone.
     for d in frames.iter().flat_map(|f| &f.detections) {
         assert!(0.5 * (d.bbox_xyxy_px[0] + d.bbox_xyxy_px[2]) > 640.0);
     }
-    let out = bin().args(["detect", "--backend", "yolo", "--images"]).arg(root().join("assets/demo")).output().unwrap();
+    let out = bin()
+        .args(["detect", "--backend", "yolo", "--images"])
+        .arg(root().join("assets/demo"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs a model"));
-    let out = bin().args(["detect", "--exclude", "5,5,1,1", "--backend", "palm"]).output().unwrap();
+    let out = bin()
+        .args(["detect", "--exclude", "5,5,1,1", "--backend", "palm"])
+        .output()
+        .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("x0 < x1"));
 }

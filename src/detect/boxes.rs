@@ -204,7 +204,8 @@ impl Letterbox {
             for (mx, col) in cols.iter().enumerate() {
                 let Some((x0, x1, tx)) = *col else { continue };
                 for ch in 0..3 {
-                    let p = |row: &[u8], x: usize| f32::from(row.get(x * c + ch).copied().unwrap_or(0));
+                    let p =
+                        |row: &[u8], x: usize| f32::from(row.get(x * c + ch).copied().unwrap_or(0));
                     let top = p(r0, x0) + (p(r0, x1) - p(r0, x0)) * tx;
                     let bottom = p(r1, x0) + (p(r1, x1) - p(r1, x0)) * tx;
                     let v = (top + (bottom - top) * ty) * (1.0 / 255.0);

@@ -186,7 +186,10 @@ pub fn find_ort_library() -> Result<PathBuf, String> {
     }
     if let Some(home) = &home {
         prefixes.push(home.join(".local"));
-        for dir in [home.join(".cache/deskrange/py"), home.join(".pyenv/versions")] {
+        for dir in [
+            home.join(".cache/deskrange/py"),
+            home.join(".pyenv/versions"),
+        ] {
             if let Ok(entries) = std::fs::read_dir(&dir) {
                 let mut found: Vec<PathBuf> =
                     entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
@@ -219,13 +222,17 @@ pub fn find_ort_library() -> Result<PathBuf, String> {
             return Ok(lib);
         }
     }
-    Err("no ONNX Runtime library found (pip install onnxruntime, or set ORT_DYLIB_PATH to \
+    Err(
+        "no ONNX Runtime library found (pip install onnxruntime, or set ORT_DYLIB_PATH to \
          libonnxruntime.so)"
-        .to_owned())
+            .to_owned(),
+    )
 }
 
 fn ort_environment() -> Result<&'static (ort::environment::Environment, String), String> {
-    let _guard = ORT_INIT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _guard = ORT_INIT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     ORT.get_or_init(|| {
         let lib = find_ort_library()?;
         let env = ort::init_from(&lib)
@@ -337,7 +344,11 @@ impl Model {
                 self.input_shape.get(b).copied().unwrap_or(0),
             ]
         };
-        if self.is_nhwc() { dims(1, 2) } else { dims(2, 3) }
+        if self.is_nhwc() {
+            dims(1, 2)
+        } else {
+            dims(2, 3)
+        }
     }
 
     /// Run on one input tensor of [`Self::input_shape`].
@@ -408,7 +419,10 @@ impl Model {
                             .to_plain_array_view::<f32>()
                             .map_err(|e| anyhow!("output {i}: {e}"))?;
                         Ok(Output {
-                            name: names.get(i).cloned().unwrap_or_else(|| format!("output{i}")),
+                            name: names
+                                .get(i)
+                                .cloned()
+                                .unwrap_or_else(|| format!("output{i}")),
                             shape: view.shape().to_vec(),
                             data: view.iter().copied().collect(),
                         })

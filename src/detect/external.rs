@@ -35,7 +35,10 @@ impl ExternalFormat {
     pub fn guess(path: &Path) -> Self {
         if path.is_dir() {
             Self::Yolo
-        } else if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("txt")) {
+        } else if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("txt"))
+        {
             Self::Mot
         } else {
             Self::Jsonl
@@ -72,7 +75,12 @@ pub fn box_of(r: &DetectionRecord) -> BoxDetection {
 }
 
 /// Frame records from boxes and track ids.
-pub fn frame_record(frame: u64, time_s: Option<f64>, boxes: &[BoxDetection], ids: &[u64]) -> FrameRecord {
+pub fn frame_record(
+    frame: u64,
+    time_s: Option<f64>,
+    boxes: &[BoxDetection],
+    ids: &[u64],
+) -> FrameRecord {
     FrameRecord {
         frame,
         time_s,
@@ -117,37 +125,60 @@ pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
         }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() < 7 {
-            bail!("{name}: line {}: expected at least 7 comma-separated fields, got {}", n + 1, fields.len());
+            bail!(
+                "{name}: line {}: expected at least 7 comma-separated fields, got {}",
+                n + 1,
+                fields.len()
+            );
         }
         let num = |k: usize, what: &str| -> Result<f64> {
             let text = fields.get(k).copied().unwrap_or("");
-            let v: f64 = text
-                .parse()
-                .with_context(|| format!("{name}: line {}: {what} (field {}) is not a number: {text:?}", n + 1, k + 1))?;
+            let v: f64 = text.parse().with_context(|| {
+                format!(
+                    "{name}: line {}: {what} (field {}) is not a number: {text:?}",
+                    n + 1,
+                    k + 1
+                )
+            })?;
             if !v.is_finite() {
-                bail!("{name}: line {}: {what} (field {}) is not finite", n + 1, k + 1);
+                bail!(
+                    "{name}: line {}: {what} (field {}) is not finite",
+                    n + 1,
+                    k + 1
+                );
             }
             Ok(v)
         };
         let frame = num(0, "frame")?;
         if frame < 1.0 || frame.fract() != 0.0 {
-            bail!("{name}: line {}: frame must be a whole number ≥ 1 (MOT counts from 1)", n + 1);
+            bail!(
+                "{name}: line {}: frame must be a whole number ≥ 1 (MOT counts from 1)",
+                n + 1
+            );
         }
         let id = num(1, "id")?;
-        let (left, top, w, h) = (num(2, "bb_left")?, num(3, "bb_top")?, num(4, "bb_width")?, num(5, "bb_height")?);
+        let (left, top, w, h) = (
+            num(2, "bb_left")?,
+            num(3, "bb_top")?,
+            num(4, "bb_width")?,
+            num(5, "bb_height")?,
+        );
         if !(w > 0.0 && h > 0.0) {
             bail!("{name}: line {}: bb_width and bb_height must be > 0", n + 1);
         }
         let conf = num(6, "conf")?;
         let x0 = left - 1.5;
         let y0 = top - 1.5;
-        frames.entry(frame as u64 - 1).or_default().push(DetectionRecord {
-            track_id: (id >= 0.0 && id.fract() == 0.0).then_some(id as u64),
-            label: Some("object".to_owned()),
-            score: Some(conf),
-            bbox_xyxy_px: [x0, y0, x0 + w, y0 + h],
-            support: None,
-        });
+        frames
+            .entry(frame as u64 - 1)
+            .or_default()
+            .push(DetectionRecord {
+                track_id: (id >= 0.0 && id.fract() == 0.0).then_some(id as u64),
+                label: Some("object".to_owned()),
+                score: Some(conf),
+                bbox_xyxy_px: [x0, y0, x0 + w, y0 + h],
+                support: None,
+            });
     }
     Ok(frames
         .into_iter()
@@ -195,7 +226,8 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
     let [w, h] = ctx.image_wh.map(f64::from);
     let mut out = Vec::new();
     for (frame, file) in files.iter().enumerate() {
-        let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+        let text =
+            std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
         let mut detections = Vec::new();
         for (n, line) in text.lines().enumerate() {
             let fields: Vec<&str> = line.split_whitespace().collect();
@@ -204,16 +236,23 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
             }
             let at = || format!("{}: line {}", file.display(), n + 1);
             if fields.len() != 5 && fields.len() != 6 {
-                bail!("{}: expected `class cx cy w h [conf]`, got {} fields", at(), fields.len());
+                bail!(
+                    "{}: expected `class cx cy w h [conf]`, got {} fields",
+                    at(),
+                    fields.len()
+                );
             }
             let class: usize = fields
                 .first()
                 .and_then(|c| c.parse().ok())
                 .with_context(|| format!("{}: the class must be a whole number", at()))?;
-            let label = ctx
-                .names
-                .get(class)
-                .with_context(|| format!("{}: class {class} has no name ({} names given)", at(), ctx.names.len()))?;
+            let label = ctx.names.get(class).with_context(|| {
+                format!(
+                    "{}: class {class} has no name ({} names given)",
+                    at(),
+                    ctx.names.len()
+                )
+            })?;
             let mut v = [0.0f64; 5];
             for (k, slot) in v.iter_mut().enumerate() {
                 let text = fields.get(k + 1).copied().unwrap_or("1");
@@ -221,7 +260,9 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
                     .parse()
                     .ok()
                     .filter(|x: &f64| x.is_finite())
-                    .with_context(|| format!("{}: field {} is not a finite number: {text:?}", at(), k + 2))?;
+                    .with_context(|| {
+                        format!("{}: field {} is not a finite number: {text:?}", at(), k + 2)
+                    })?;
             }
             let [cx, cy, bw, bh, conf] = v;
             detections.push(DetectionRecord {
@@ -258,11 +299,12 @@ pub fn write_yolo_dir(frames: &[FrameRecord], dir: &Path, ctx: &YoloTxtContext) 
         let mut text = String::new();
         for d in &f.detections {
             let label = d.label.as_deref().unwrap_or("object");
-            let class = ctx
-                .names
-                .iter()
-                .position(|n| n == label)
-                .with_context(|| format!("frame {}: label {label:?} is not among the class names", f.frame))?;
+            let class = ctx.names.iter().position(|n| n == label).with_context(|| {
+                format!(
+                    "frame {}: label {label:?} is not among the class names",
+                    f.frame
+                )
+            })?;
             let [x0, y0, x1, y1] = d.bbox_xyxy_px;
             text.push_str(&format!(
                 "{class} {} {} {} {} {}\n",
@@ -282,7 +324,11 @@ pub fn write_yolo_dir(frames: &[FrameRecord], dir: &Path, ctx: &YoloTxtContext) 
 ///
 /// # Errors
 /// As the format's reader.
-pub fn read_path(path: &Path, format: ExternalFormat, yolo: Option<&YoloTxtContext>) -> Result<Vec<FrameRecord>> {
+pub fn read_path(
+    path: &Path,
+    format: ExternalFormat,
+    yolo: Option<&YoloTxtContext>,
+) -> Result<Vec<FrameRecord>> {
     let name = path.display().to_string();
     match format {
         ExternalFormat::Yolo => {
@@ -375,7 +421,10 @@ impl ExternalFeed {
             match serde_json::from_str::<FrameRecord>(&line) {
                 Ok(rec) => {
                     self.stats.lines.fetch_add(1, Ordering::Relaxed);
-                    let mut frames = self.frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                    let mut frames = self
+                        .frames
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner);
                     frames.insert(rec.frame, rec.detections.iter().map(box_of).collect());
                     while frames.len() > FEED_KEEP {
                         frames.pop_first();
@@ -383,7 +432,10 @@ impl ExternalFeed {
                 }
                 Err(e) => {
                     self.stats.bad_lines.fetch_add(1, Ordering::Relaxed);
-                    *self.last_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner) =
+                    *self
+                        .last_error
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner) =
                         Some(format!("{}: line {}: {e}", self.address, n + 1));
                 }
             }
@@ -399,7 +451,9 @@ impl ExternalFeed {
             bail!("the external feed only listens on loopback addresses, not {addr}");
         }
         let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
-        let address = listener.local_addr().map_or_else(|_| addr.to_string(), |a| a.to_string());
+        let address = listener
+            .local_addr()
+            .map_or_else(|_| addr.to_string(), |a| a.to_string());
         let feed = Self::empty(address);
         let worker = feed.clone();
         std::thread::Builder::new()
@@ -440,7 +494,10 @@ impl ExternalFeed {
 
     /// The latest parse error.
     pub fn last_error(&self) -> Option<String> {
-        self.last_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+        self.last_error
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
     }
 }
 

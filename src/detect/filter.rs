@@ -111,7 +111,9 @@ impl FilterOptions {
                 return Err(format!("zone[{i}].polygon_px: needs at least 3 vertices"));
             }
             if z.polygon_px.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(format!("zone[{i}].polygon_px: every coordinate must be finite"));
+                return Err(format!(
+                    "zone[{i}].polygon_px: every coordinate must be finite"
+                ));
             }
         }
         if !(self.min_area_px >= 0.0) {
@@ -123,8 +125,10 @@ impl FilterOptions {
         if let Some([top, bottom]) = self.table_edge_rows_px
             && !(top < bottom)
         {
-            return Err("table_edge_rows_px: the top row must be above (less than) the bottom row"
-                .to_owned());
+            return Err(
+                "table_edge_rows_px: the top row must be above (less than) the bottom row"
+                    .to_owned(),
+            );
         }
         Ok(())
     }
@@ -156,7 +160,10 @@ impl FilterOptions {
     }
 
     /// Split boxes into kept and dropped (with the reason).
-    pub fn apply(&self, boxes: Vec<BoxDetection>) -> (Vec<BoxDetection>, Vec<(BoxDetection, Rejection)>) {
+    pub fn apply(
+        &self,
+        boxes: Vec<BoxDetection>,
+    ) -> (Vec<BoxDetection>, Vec<(BoxDetection, Rejection)>) {
         let mut kept = Vec::with_capacity(boxes.len());
         let mut dropped = Vec::new();
         for b in boxes {
@@ -200,8 +207,14 @@ mod tests {
         );
         // Centre (70, 70) is outside the triangle.
         assert_eq!(f.judge(&b("cup", [60.0, 60.0, 80.0, 80.0])), None);
-        assert_eq!(f.judge(&b("cup", [200.0, 200.0, 205.0, 205.0])), Some(Rejection::TooSmall));
-        assert_eq!(f.judge(&b("cup", [200.0, 200.0, 400.0, 400.0])), Some(Rejection::TooLarge));
+        assert_eq!(
+            f.judge(&b("cup", [200.0, 200.0, 205.0, 205.0])),
+            Some(Rejection::TooSmall)
+        );
+        assert_eq!(
+            f.judge(&b("cup", [200.0, 200.0, 400.0, 400.0])),
+            Some(Rejection::TooLarge)
+        );
         assert_eq!(
             f.judge(&b("hand", [300.0, 710.0, 360.0, 790.0])),
             Some(Rejection::HandOnTableEdge)
@@ -218,11 +231,17 @@ mod tests {
             name: String::new(),
             polygon_px: vec![[0.0, 0.0], [1.0, 1.0]],
         });
-        assert!(f.validate().is_err_and(|e| e.starts_with("zone[0].polygon_px")));
+        assert!(
+            f.validate()
+                .is_err_and(|e| e.starts_with("zone[0].polygon_px"))
+        );
         let f = FilterOptions {
             table_edge_rows_px: Some([800.0, 700.0]),
             ..FilterOptions::default()
         };
-        assert!(f.validate().is_err_and(|e| e.starts_with("table_edge_rows_px")));
+        assert!(
+            f.validate()
+                .is_err_and(|e| e.starts_with("table_edge_rows_px"))
+        );
     }
 }

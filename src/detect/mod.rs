@@ -151,7 +151,8 @@ impl DetectSettings {
     /// # Errors
     /// TOML errors with the field, a wrong schema, or invalid filter settings.
     pub fn from_toml_str(text: &str, name: &str) -> Result<Self> {
-        let settings: Self = toml::from_str(text).with_context(|| format!("{name}: not valid detector settings"))?;
+        let settings: Self =
+            toml::from_str(text).with_context(|| format!("{name}: not valid detector settings"))?;
         if let Some(s) = &settings.schema
             && s != DETECT_SCHEMA
         {
@@ -169,7 +170,8 @@ impl DetectSettings {
     /// # Errors
     /// As [`Self::from_toml_str`], or an unreadable file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -178,6 +180,19 @@ impl DetectSettings {
     /// # Errors
     /// A missing model, background or file; anything the backends refuse.
     pub fn build(&self, image_wh: Option<[u32; 2]>) -> Result<Box<dyn Detector>> {
+        self.build_with_background(image_wh, None)
+    }
+
+    /// As [`Self::build`], with the empty workspace given as pixels (captured in the app) for
+    /// the workspace backend when `[workspace].background` names no file.
+    ///
+    /// # Errors
+    /// As [`Self::build`].
+    pub fn build_with_background(
+        &self,
+        image_wh: Option<[u32; 2]>,
+        captured: Option<&PixelsRef<'_>>,
+    ) -> Result<Box<dyn Detector>> {
         let palm = || -> Result<palm::PalmDetector> {
             let mut options = palm::PalmOptions::default();
             if let Some(s) = self.palm.score_min {
@@ -199,19 +214,33 @@ impl DetectSettings {
                     max_boxes: d.max_boxes,
                     input_size_px: self.yolo.input_size_px.unwrap_or(d.input_size_px),
                 };
-                Box::new(yolo::YoloDetector::load(model, self.yolo.names.as_deref(), self.engine, options)?)
+                Box::new(yolo::YoloDetector::load(
+                    model,
+                    self.yolo.names.as_deref(),
+                    self.engine,
+                    options,
+                )?)
             }
             BackendKind::Palm => Box::new(palm()?),
             BackendKind::Workspace => {
-                let path = self
-                    .workspace
-                    .background
-                    .as_deref()
-                    .context("the workspace backend needs an image of the empty workspace (--background FILE)")?;
-                let image = image::open(path)
-                    .with_context(|| format!("reading the background {}", path.display()))?
-                    .to_rgb8();
-                let mut d = workspace::WorkspaceDetector::new(&PixelsRef::rgb(&image), self.workspace.options.clone())?;
+                let mut d = match (self.workspace.background.as_deref(), captured) {
+                    (Some(path), _) => {
+                        let image = image::open(path)
+                            .with_context(|| format!("reading the background {}", path.display()))?
+                            .to_rgb8();
+                        workspace::WorkspaceDetector::new(
+                            &PixelsRef::rgb(&image),
+                            self.workspace.options.clone(),
+                        )?
+                    }
+                    (None, Some(pixels)) => {
+                        workspace::WorkspaceDetector::new(pixels, self.workspace.options.clone())?
+                    }
+                    (None, None) => bail!(
+                        "the workspace backend needs an image of the empty workspace (--background FILE, or \
+                         capture one in the app)"
+                    ),
+                };
                 if self.workspace.hands {
                     d = d.with_hands(Box::new(palm()?));
                 }
@@ -222,26 +251,30 @@ impl DetectSettings {
                     if listen == "-" {
                         Box::new(external::ExternalFeed::stdin()?)
                     } else {
-                        let addr = listen
-                            .parse()
-                            .with_context(|| format!("external.listen: {listen:?} is not an address like 127.0.0.1:7878"))?;
+                        let addr = listen.parse().with_context(|| {
+                            format!(
+                                "external.listen: {listen:?} is not an address like 127.0.0.1:7878"
+                            )
+                        })?;
                         Box::new(external::ExternalFeed::listen(addr)?)
                     }
                 } else {
-                    let path = self
-                        .external
-                        .path
-                        .as_deref()
-                        .context("the external backend needs a file (--boxes FILE) or --listen ADDR")?;
+                    let path = self.external.path.as_deref().context(
+                        "the external backend needs a file (--boxes FILE) or --listen ADDR",
+                    )?;
                     let format = external::ExternalFormat::guess(path);
                     let ctx = match (format, image_wh) {
-                        (external::ExternalFormat::Yolo, Some(image_wh)) => Some(external::YoloTxtContext {
-                            image_wh,
-                            names: match &self.external.names {
-                                Some(n) => yolo::read_names_file(n)?,
-                                None => bail!("YOLO txt labels need class names (--names FILE)"),
-                            },
-                        }),
+                        (external::ExternalFormat::Yolo, Some(image_wh)) => {
+                            Some(external::YoloTxtContext {
+                                image_wh,
+                                names: match &self.external.names {
+                                    Some(n) => yolo::read_names_file(n)?,
+                                    None => {
+                                        bail!("YOLO txt labels need class names (--names FILE)")
+                                    }
+                                },
+                            })
+                        }
                         _ => None,
                     };
                     let frames = external::read_path(path, format, ctx.as_ref())?;
@@ -295,7 +328,11 @@ impl std::fmt::Debug for Pipeline {
 
 impl Pipeline {
     /// Put them together.
-    pub fn new(detector: Box<dyn Detector>, filter: FilterOptions, tracker: TrackerOptions) -> Self {
+    pub fn new(
+        detector: Box<dyn Detector>,
+        filter: FilterOptions,
+        tracker: TrackerOptions,
+    ) -> Self {
         Self {
             detector,
             filter,

@@ -119,7 +119,9 @@ pub fn decode_palms(
     let scale = input_px as f64;
     let mut out = Vec::new();
     for (i, anchor) in anchors.iter().enumerate() {
-        let Some(&raw_score) = scores.get(i) else { break };
+        let Some(&raw_score) = scores.get(i) else {
+            break;
+        };
         let score = sigmoid(f64::from(raw_score));
         if !(score >= score_min) {
             continue;
@@ -263,9 +265,9 @@ impl PalmDetector {
         let input = lb.tensor(image, [s, s], true, 0.0);
         let outputs = self.model.run(input)?;
         let find = |cols: usize| {
-            outputs
-                .iter()
-                .find(|o| o.shape.last() == Some(&cols) && o.data.len() == self.anchors.len() * cols)
+            outputs.iter().find(|o| {
+                o.shape.last() == Some(&cols) && o.data.len() == self.anchors.len() * cols
+            })
         };
         let (Some(reg), Some(scores)) = (find(18), find(1)) else {
             bail!(
@@ -275,11 +277,20 @@ impl PalmDetector {
                 n = self.anchors.len()
             );
         };
-        let palms = decode_palms(&reg.data, &scores.data, &self.anchors, s, self.options.score_min);
+        let palms = decode_palms(
+            &reg.data,
+            &scores.data,
+            &self.anchors,
+            s,
+            self.options.score_min,
+        );
         let palms = weighted_nms(palms, self.options.iou_max);
         // Normalised model coordinates → image pixels.
         let to_px = |x: f64, y: f64| {
-            let b = lb.to_image([x * s as f64, y * s as f64, x * s as f64, y * s as f64], image_wh);
+            let b = lb.to_image(
+                [x * s as f64, y * s as f64, x * s as f64, y * s as f64],
+                image_wh,
+            );
             [b[0], b[1]]
         };
         Ok(palms

@@ -117,8 +117,16 @@ impl Tracker {
                 })
                 .collect();
             for (row, col) in hungarian(&cost).into_iter().enumerate() {
-                let (Some(col), Some(&d)) = (col, dets.get(row)) else { continue };
-                if cost.get(row).and_then(|r| r.get(col)).copied().unwrap_or(2.0) >= 1.5 {
+                let (Some(col), Some(&d)) = (col, dets.get(row)) else {
+                    continue;
+                };
+                if cost
+                    .get(row)
+                    .and_then(|r| r.get(col))
+                    .copied()
+                    .unwrap_or(2.0)
+                    >= 1.5
+                {
                     continue;
                 }
                 let Some(&t) = tracks.get(col) else { continue };
@@ -178,10 +186,17 @@ pub fn hungarian(cost: &[Vec<f64>]) -> Vec<Option<usize>> {
     }
     // Work with n ≤ m by transposing when needed.
     let transpose = rows > cols;
-    let (n, m) = if transpose { (cols, rows) } else { (rows, cols) };
+    let (n, m) = if transpose {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
     let at = |i: usize, j: usize| -> f64 {
         let (r, c) = if transpose { (j, i) } else { (i, j) };
-        cost.get(r).and_then(|row| row.get(c)).copied().unwrap_or(f64::INFINITY)
+        cost.get(r)
+            .and_then(|row| row.get(c))
+            .copied()
+            .unwrap_or(f64::INFINITY)
     };
     // 1-based arrays as in the classic formulation; p[j] = row matched to column j.
     let mut u = vec![0.0; n + 1];
@@ -206,7 +221,8 @@ pub fn hungarian(cost: &[Vec<f64>]) -> Vec<Option<usize>> {
                 if used.get(j).copied().unwrap_or(true) {
                     continue;
                 }
-                let cur = at(i0 - 1, j - 1) - u.get(i0).copied().unwrap_or(0.0)
+                let cur = at(i0 - 1, j - 1)
+                    - u.get(i0).copied().unwrap_or(0.0)
                     - v.get(j).copied().unwrap_or(0.0);
                 if let (Some(mv), Some(w)) = (minv.get_mut(j), way.get_mut(j))
                     && cur < *mv
@@ -305,7 +321,9 @@ mod tests {
     fn hungarian_is_optimal_on_random_matrices() {
         let mut seed = 7u64;
         let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 33) as f64 / f64::from(1u32 << 31)
         };
         for n in 1..=6 {

@@ -215,8 +215,16 @@ impl WorkspaceDetector {
                     }
                     continue;
                 }
-                let left = if x > 0 { self.labels.get(i - 1).copied().unwrap_or(0) } else { 0 };
-                let up = if y > 0 { self.labels.get(i - w).copied().unwrap_or(0) } else { 0 };
+                let left = if x > 0 {
+                    self.labels.get(i - 1).copied().unwrap_or(0)
+                } else {
+                    0
+                };
+                let up = if y > 0 {
+                    self.labels.get(i - w).copied().unwrap_or(0)
+                } else {
+                    0
+                };
                 let label = match (left, up) {
                     (0, 0) => {
                         let id = parent.len() as u32;
@@ -241,12 +249,16 @@ impl WorkspaceDetector {
             }
         }
         // Resolve labels to roots and gather boxes.
-        let roots: Vec<u32> = (0..parent.len() as u32).map(|l| find(&mut parent, l)).collect();
+        let roots: Vec<u32> = (0..parent.len() as u32)
+            .map(|l| find(&mut parent, l))
+            .collect();
         let mut comps: Vec<Option<Component>> = vec![None; parent.len()];
         for y in 0..h {
             for x in 0..w {
                 let i = y * w + x;
-                let Some(&l) = self.labels.get(i) else { continue };
+                let Some(&l) = self.labels.get(i) else {
+                    continue;
+                };
                 if l == 0 {
                     continue;
                 }

@@ -5,9 +5,9 @@ use std::path::Path;
 
 use anyhow::{Context as _, Result, bail};
 
+use super::Detector;
 use super::boxes::{BoxDetection, Letterbox, PixelsRef, nms};
 use super::engine::{EngineChoice, Model};
-use super::Detector;
 
 /// The two output layouts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,7 +63,11 @@ pub fn parse_names_metadata(text: &str) -> Option<Vec<String>> {
         rest = rest.strip_prefix(',').unwrap_or(rest).trim_start();
     }
     names.sort_by_key(|(i, _)| *i);
-    if names.iter().enumerate().any(|(want, (got, _))| want != *got) {
+    if names
+        .iter()
+        .enumerate()
+        .any(|(want, (got, _))| want != *got)
+    {
         return None;
     }
     Some(names.into_iter().map(|(_, n)| n).collect())
@@ -213,10 +217,15 @@ impl YoloDetector {
         };
         let description = format!(
             "YOLO {} ({} × {}, {} classes) on {}",
-            path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+            path.file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
             model.input_hw()[1],
             model.input_hw()[0],
-            if names.is_empty() { "unnamed".to_owned() } else { names.len().to_string() },
+            if names.is_empty() {
+                "unnamed".to_owned()
+            } else {
+                names.len().to_string()
+            },
             model.engine
         );
         Ok(Self {
@@ -271,7 +280,13 @@ impl Detector for YoloDetector {
             }
         };
         let (layout, candidates, classes) = layout;
-        let raw = decode(&output.data, layout, candidates, classes, self.options.score_min);
+        let raw = decode(
+            &output.data,
+            layout,
+            candidates,
+            classes,
+            self.options.score_min,
+        );
         let boxes = raw
             .into_iter()
             .map(|(class, score, bbox)| BoxDetection {
@@ -297,7 +312,11 @@ mod tests {
         let n = parse_names_metadata("{0: 'person', 1: \"hair drier\", 2: 'a, b'}");
         assert_eq!(
             n,
-            Some(vec!["person".to_owned(), "hair drier".to_owned(), "a, b".to_owned()])
+            Some(vec![
+                "person".to_owned(),
+                "hair drier".to_owned(),
+                "a, b".to_owned()
+            ])
         );
         assert_eq!(parse_names_metadata("{1: 'x'}"), None);
         assert_eq!(parse_names_metadata("person"), None);
@@ -305,11 +324,26 @@ mod tests {
 
     #[test]
     fn layouts_are_told_apart() {
-        assert_eq!(detect_layout(&[84, 8400], None).ok().map(|l| l.0), Some(Layout::V8));
-        assert_eq!(detect_layout(&[25200, 85], None).ok().map(|l| l.0), Some(Layout::V5));
-        assert_eq!(detect_layout(&[84, 8400], Some(80)).ok(), Some((Layout::V8, 8400, 80)));
-        assert_eq!(detect_layout(&[5, 7], Some(2)).ok(), Some((Layout::V5, 5, 2)));
-        assert_eq!(detect_layout(&[6, 5], Some(2)).ok(), Some((Layout::V8, 5, 2)));
+        assert_eq!(
+            detect_layout(&[84, 8400], None).ok().map(|l| l.0),
+            Some(Layout::V8)
+        );
+        assert_eq!(
+            detect_layout(&[25200, 85], None).ok().map(|l| l.0),
+            Some(Layout::V5)
+        );
+        assert_eq!(
+            detect_layout(&[84, 8400], Some(80)).ok(),
+            Some((Layout::V8, 8400, 80))
+        );
+        assert_eq!(
+            detect_layout(&[5, 7], Some(2)).ok(),
+            Some((Layout::V5, 5, 2))
+        );
+        assert_eq!(
+            detect_layout(&[6, 5], Some(2)).ok(),
+            Some((Layout::V8, 5, 2))
+        );
         assert!(detect_layout(&[6, 5], Some(3)).is_err());
         assert!(detect_layout(&[1, 2, 3], None).is_err());
     }

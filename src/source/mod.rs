@@ -50,6 +50,12 @@ pub trait FrameSource: Send {
     /// # Errors
     /// An unreadable or corrupt frame, naming it.
     fn read(&mut self, index: usize) -> Result<Frame>;
+
+    /// A second, independent reader of the same frames (for the detector thread), where the
+    /// source can have one; live sources cannot.
+    fn try_clone(&self) -> Option<Box<dyn FrameSource>> {
+        None
+    }
 }
 
 /// Image files played as a sequence, in the order given.
@@ -132,6 +138,10 @@ impl ImageFiles {
 }
 
 impl FrameSource for ImageFiles {
+    fn try_clone(&self) -> Option<Box<dyn FrameSource>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn frame_count(&self) -> Option<usize> {
         Some(self.paths.len())
     }

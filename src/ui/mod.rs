@@ -6,6 +6,7 @@
 //! ([`Work`]: worker handles, textures, channels). `ui` lays out panels; panels push
 //! [`Command`]s, applied once at the end of the frame. Decoding runs on the source's worker thread.
 
+pub mod detect;
 pub mod form;
 mod panels;
 pub mod view;
@@ -47,6 +48,8 @@ pub mod demo {
         include_bytes!("../../assets/demo/frame_0010.png"),
         include_bytes!("../../assets/demo/frame_0011.png"),
     ];
+    /// The empty workspace (for the background-model detector), PNG.
+    pub const BACKGROUND: &[u8] = include_bytes!("../../assets/demo/background/empty.png");
     /// The detections.
     pub const DETECTIONS: &str = include_str!("../../assets/demo/detections.jsonl");
     /// The profile the operator starts from.
@@ -58,6 +61,10 @@ pub mod demo {
 pub struct DemoFrames;
 
 impl FrameSource for DemoFrames {
+    fn try_clone(&self) -> Option<Box<dyn FrameSource>> {
+        Some(Box::new(Self))
+    }
+
     fn frame_count(&self) -> Option<usize> {
         Some(demo::FRAMES.len())
     }
@@ -155,6 +162,8 @@ pub struct State {
     pub sessions_root: PathBuf,
     /// Playback rate, frames per second.
     pub playback_fps: f64,
+    /// Detector settings.
+    pub detect: crate::detect::DetectSettings,
 }
 
 impl Default for State {
@@ -166,6 +175,7 @@ impl Default for State {
             show_table: true,
             sessions_root: PathBuf::from("sessions"),
             playback_fps: 30.0,
+            detect: crate::detect::DetectSettings::default(),
         }
     }
 }
@@ -391,6 +401,18 @@ pub struct Work {
     pub frames_played: u64,
     /// The description of the source.
     pub source_label: String,
+    /// A second reader of the source for the detector thread.
+    pub source_template: Option<Box<dyn FrameSource>>,
+    /// The empty workspace captured for the background-model detector.
+    pub background: Option<Arc<Frame>>,
+    /// The detector running over the frames.
+    pub detect_job: Option<detect::DetectJob>,
+    detect_merged_at: Option<Instant>,
+    detect_fresh: bool,
+    /// Painting an exclusion zone on the image.
+    pub painting_zone: bool,
+    /// Where the zone being painted started (image pixels).
+    pub zone_start_px: Option<[f64; 2]>,
 }
 
 /// The app.
@@ -468,6 +490,13 @@ impl App {
                 }),
                 frames_played: 0,
                 source_label: String::new(),
+                source_template: None,
+                background: None,
+                detect_job: None,
+                detect_merged_at: None,
+                detect_fresh: false,
+                painting_zone: false,
+                zone_start_px: None,
             },
             ctx,
         };
@@ -531,6 +560,7 @@ impl App {
 
     fn set_source(&mut self, source: Box<dyn FrameSource>) {
         let ctx = self.ctx.clone();
+        self.work.source_template = source.try_clone();
         match SourceWorker::spawn(source, move || ctx.request_repaint()) {
             Ok(worker) => {
                 self.work.frame_count = worker.frame_count().unwrap_or(0);
@@ -561,6 +591,10 @@ impl App {
 
     fn load_demo(&mut self) {
         self.set_source(Box::new(DemoFrames));
+        match image::load_from_memory(demo::BACKGROUND) {
+            Ok(img) => self.work.background = Some(Arc::new(Frame::from_image(usize::MAX, &img))),
+            Err(e) => self.message(Level::Error, format!("the demo background: {e}")),
+        }
         match formats::read_frames(demo::DETECTIONS.as_bytes()) {
             Ok(frames) => self.set_detections(frames, None),
             Err(e) => self.message(Level::Error, format!("the demo detections: {e:#}")),
@@ -836,7 +870,92 @@ impl App {
             });
     }
 
+    /// Start the detector over every frame of the source, replacing the loaded detections.
+    pub fn start_detection(&mut self) {
+        let Some(source) = self
+            .work
+            .source_template
+            .as_ref()
+            .and_then(|s| s.try_clone())
+        else {
+            self.message(Level::Error, "the detector needs frames: open images first");
+            return;
+        };
+        if let Some(job) = &self.work.detect_job {
+            job.cancel();
+        }
+        let ctx = self.ctx.clone();
+        self.work.detect_job = Some(detect::DetectJob::spawn(
+            source,
+            self.state.detect.clone(),
+            self.work.background.clone(),
+            move || ctx.request_repaint(),
+        ));
+        self.work.detect_merged_at = None;
+        // The loaded detections stay until the first detected frame arrives, so a detector that
+        // fails to start leaves them untouched.
+        self.work.detect_fresh = true;
+    }
+
+    fn poll_detection(&mut self) {
+        let Some(job) = &mut self.work.detect_job else {
+            return;
+        };
+        let messages = job.poll();
+        let due = job.finished
+            || self
+                .work
+                .detect_merged_at
+                .is_none_or(|t| t.elapsed() >= std::time::Duration::from_millis(250));
+        let merge = due && !job.pending.is_empty();
+        let pending = if merge {
+            std::mem::take(&mut job.pending)
+        } else {
+            Vec::new()
+        };
+        let finished_now = job.finished && job.pending.is_empty();
+        for (error, text) in messages {
+            self.message(if error { Level::Error } else { Level::Warning }, text);
+        }
+        if merge {
+            let mut frames = if self.work.detect_fresh {
+                Vec::new()
+            } else {
+                std::mem::take(&mut self.work.detections)
+            };
+            self.work.detect_fresh = false;
+            frames.extend(pending);
+            frames.sort_by_key(|f| f.frame);
+            self.work.detect_merged_at = Some(Instant::now());
+            self.set_detections(frames, None);
+        }
+        if finished_now
+            && let Some(job) = self.work.detect_job.as_ref()
+            && job.total > 0
+            && self.work.detect_merged_at.is_some()
+            && job.done + job.skipped == job.total
+            && self
+                .work
+                .messages
+                .last()
+                .is_none_or(|m| !m.text.starts_with("detector finished"))
+        {
+            let text = format!(
+                "detector finished: {} frames, {} boxes",
+                job.done,
+                self.work
+                    .detections
+                    .iter()
+                    .map(|f| f.detections.len())
+                    .sum::<usize>()
+            );
+            self.message(Level::Info, text);
+            self.work.detect_merged_at = None;
+        }
+    }
+
     fn poll_workers(&mut self) {
+        self.poll_detection();
         let picks: Vec<_> = self.work.picks_rx.try_iter().collect();
         for (purpose, path) in picks {
             if let Some(d) = &mut self.work.dialog

@@ -448,6 +448,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                 if app.work.remark.is_none() && ui.button("The table height changed…").clicked() {
                     commands.push(Command::StartRemark);
                 }
+                super::detect::detector_section_ui(ui, app);
             });
         });
 }
@@ -752,6 +753,11 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App) {
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(e, _)| e)
         };
+        zones_overlay_ui(&painter, app);
+        if app.work.painting_zone {
+            zone_painting_ui(&painter, &response, app);
+            return;
+        }
         if response.drag_started_by(egui::PointerButton::Primary)
             && let Some(p) = response.interact_pointer_pos()
         {
@@ -797,6 +803,62 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App) {
             app.work.view.loupe_ui(&painter, texture, p, at);
         }
     });
+}
+
+fn zones_overlay_ui(painter: &egui::Painter, app: &App) {
+    for z in &app.state.detect.filter.zones {
+        let points: Vec<egui::Pos2> = z
+            .polygon_px
+            .iter()
+            .map(|p| app.work.view.screen_from_image(*p))
+            .collect();
+        painter.add(egui::Shape::convex_polygon(
+            points.clone(),
+            Color32::from_rgba_unmultiplied(220, 40, 40, 50),
+            egui::Stroke::new(1.5, Color32::from_rgb(220, 60, 60)),
+        ));
+        if let Some(first) = points.first() {
+            painter.text(
+                *first + egui::vec2(4.0, 4.0),
+                egui::Align2::LEFT_TOP,
+                format!("excluded: {}", z.name),
+                egui::FontId::proportional(12.0),
+                Color32::from_rgb(255, 120, 120),
+            );
+        }
+    }
+}
+
+/// Dragging paints a rectangular exclusion zone (the false-hit filter's).
+fn zone_painting_ui(painter: &egui::Painter, response: &egui::Response, app: &mut App) {
+    let at = response
+        .interact_pointer_pos()
+        .map(|p| app.work.view.image_from_screen(p));
+    if response.drag_started_by(egui::PointerButton::Primary) {
+        // Where the button went down, not where the drag was recognised.
+        let origin = response.ctx.input(|i| i.pointer.press_origin());
+        app.work.zone_start_px = origin.map(|p| app.work.view.image_from_screen(p)).or(at);
+    }
+    if let (Some(a), Some(b)) = (app.work.zone_start_px, at) {
+        let r = egui::Rect::from_two_pos(
+            app.work.view.screen_from_image(a),
+            app.work.view.screen_from_image(b),
+        );
+        painter.rect_stroke(
+            r,
+            0.0,
+            egui::Stroke::new(1.5, Color32::from_rgb(220, 60, 60)),
+            egui::StrokeKind::Middle,
+        );
+        if response.drag_stopped() {
+            let n = app.state.detect.filter.zones.len() + 1;
+            if let Some(z) = super::detect::zone_from_drag(a, b, n) {
+                app.state.detect.filter.zones.push(z);
+            }
+            app.work.zone_start_px = None;
+            app.work.painting_zone = false;
+        }
+    }
 }
 
 fn purpose_title(p: Purpose) -> &'static str {
