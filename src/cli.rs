@@ -368,13 +368,15 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                 out.write_all(b"\n")?;
             }
             (Some(out), _) => {
-                out.write_all(external::write_mot(std::slice::from_ref(&rec)).as_bytes())?
+                out.write_all(external::write_mot(std::slice::from_ref(&rec)).as_bytes())?;
             }
             (None, _) => held.push(rec),
         }
         Ok(())
     };
+    // Detector time per frame; the first frame (engine warm-up) is reported apart.
     let (mut dropped, mut skipped, mut detect_s) = (0usize, 0usize, 0.0f64);
+    let mut first_s: Option<f64> = None;
     match &images {
         Some(files) => {
             let bar = progress_bar(files.paths().len() as u64, "detecting");
@@ -385,7 +387,7 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                     Ok(img) => img.to_rgb8(),
                     Err(e) => {
                         bar.suspend(|| {
-                            eprintln!("skipping frame {frame} ({}): {e}", path.display())
+                            eprintln!("skipping frame {frame} ({}): {e}", path.display());
                         });
                         skipped += 1;
                         continue;
@@ -395,7 +397,11 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                     .process(frame, &PixelsRef::rgb(&image))
                     .with_context(|| format!("frame {frame} ({})", path.display()))?;
                 dropped += out.dropped.len();
-                detect_s += out.detect_time.as_secs_f64();
+                if first_s.is_none() {
+                    first_s = Some(out.detect_time.as_secs_f64());
+                } else {
+                    detect_s += out.detect_time.as_secs_f64();
+                }
                 let mut rec = out.record(time_of(frame));
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
@@ -466,13 +472,15 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     }
     eprintln!(
         "{frames} frames, {boxes} boxes, {dropped} dropped by the filter, {skipped} unreadable frames skipped{}",
-        if frames > 0 && detect_s > 0.0 {
-            format!(
-                ", {:.1} ms per frame in the detector",
-                1e3 * detect_s / frames as f64
-            )
-        } else {
-            String::new()
+        match first_s {
+            Some(first) if frames > 1 => format!(
+                ", {:.1} ms per frame in the detector (mean of frames 2–{frames}; the first took \
+                 {:.1} ms)",
+                1e3 * detect_s / (frames - 1) as f64,
+                1e3 * first
+            ),
+            Some(first) => format!(", {:.1} ms in the detector", 1e3 * first),
+            None => String::new(),
         }
     );
     Ok(())

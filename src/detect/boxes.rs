@@ -226,6 +226,7 @@ impl Letterbox {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::float_cmp)]
     use super::*;
 
     #[test]

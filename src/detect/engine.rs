@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
 use anyhow::{Context as _, Result, anyhow, bail};
-use tract_onnx::prelude::{Framework as _, InferenceModelExt as _};
+use tract_onnx::prelude::Framework as _;
 
 /// Which inference engine to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -312,7 +312,7 @@ impl Model {
                 .with_ignore_value_info(true)
                 .model_for_path(path)
                 .and_then(|m| m.with_input_fact(0, fact))
-                .and_then(|m| m.into_optimized())
+                .and_then(tract_onnx::prelude::InferenceModelExt::into_optimized)
                 .and_then(tract_onnx::prelude::IntoRunnable::into_runnable)
                 .map_err(|e| anyhow!("{}: tract cannot load it: {e:#}", path.display()))?;
             (Inner::Tract(model), "tract 0.23 (pure Rust)".to_owned())

@@ -148,7 +148,7 @@ impl FilterOptions {
             return Some(Rejection::TooLarge);
         }
         if let Some([top, bottom]) = self.table_edge_rows_px
-            && self.hand_labels.iter().any(|l| *l == b.label)
+            && self.hand_labels.contains(&b.label)
         {
             // Most of the box's height inside the band.
             let inside = (y1.min(bottom) - y0.max(top)).max(0.0);

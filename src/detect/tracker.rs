@@ -41,7 +41,11 @@ struct Track {
 impl Track {
     fn predicted(&self) -> [f64; 4] {
         let k = f64::from(self.missed + 1);
-        [0, 1, 2, 3].map(|i| self.bbox[i] + k * self.velocity[i])
+        let mut out = self.bbox;
+        for (o, v) in out.iter_mut().zip(self.velocity) {
+            *o += k * v;
+        }
+        out
     }
 }
 
@@ -137,8 +141,14 @@ impl Tracker {
                     matched_track.get_mut(t),
                 ) {
                     let steps = f64::from(track.missed + 1);
-                    track.velocity =
-                        [0, 1, 2, 3].map(|i| (det.bbox_xyxy_px[i] - track.bbox[i]) / steps);
+                    for ((v, new), old) in track
+                        .velocity
+                        .iter_mut()
+                        .zip(det.bbox_xyxy_px)
+                        .zip(track.bbox)
+                    {
+                        *v = (new - old) / steps;
+                    }
                     track.bbox = det.bbox_xyxy_px;
                     track.missed = 0;
                     *slot = Some(track.id);

@@ -134,8 +134,10 @@ impl WorkspaceDetector {
                 Some(&[r, g, b]) => [r, g, b],
                 _ => [0, 0, 0],
             };
-            let d = (0..3)
-                .map(|k| (i16::from(p[k]) - i16::from(bg[k])).abs())
+            let d = p
+                .iter()
+                .zip(bg)
+                .map(|(&a, &b)| (i16::from(a) - i16::from(b)).abs())
                 .max()
                 .unwrap_or(0);
             *m = u8::from(d > diff_min);
