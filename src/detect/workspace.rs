@@ -173,17 +173,25 @@ impl WorkspaceDetector {
                 };
                 sweep(src, dst, r, keep_if_all);
             }
-            // Columns: scratch → mask, through a transposed column buffer.
-            let mut col = vec![0u8; h];
-            let mut out = vec![0u8; h];
-            for x in 0..w {
-                for (y, v) in col.iter_mut().enumerate() {
-                    *v = self.scratch.get(y * w + x).copied().unwrap_or(0);
+            // Columns: scratch → mask, whole rows at a time (cache-friendly, vectorised): row y
+            // is the AND (erosion) or OR (dilation) of rows y − r ..= y + r.
+            for y in 0..h {
+                let lo = y.saturating_sub(r);
+                let hi = (y + r).min(h - 1);
+                let Some(dst) = self.mask.get_mut(y * w..(y + 1) * w) else {
+                    continue;
+                };
+                if let Some(first) = self.scratch.get(lo * w..(lo + 1) * w) {
+                    dst.copy_from_slice(first);
                 }
-                sweep(&col, &mut out, r, keep_if_all);
-                for (y, v) in out.iter().enumerate() {
-                    if let Some(m) = self.mask.get_mut(y * w + x) {
-                        *m = *v;
+                for yy in lo + 1..=hi {
+                    let Some(src) = self.scratch.get(yy * w..(yy + 1) * w) else {
+                        continue;
+                    };
+                    if keep_if_all {
+                        dst.iter_mut().zip(src).for_each(|(d, s)| *d &= *s);
+                    } else {
+                        dst.iter_mut().zip(src).for_each(|(d, s)| *d |= *s);
                     }
                 }
             }
