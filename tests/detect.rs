@@ -550,7 +550,11 @@ fn bad_external_lines_are_named() {
         "d.jsonl",
     )
     .unwrap_err();
-    assert!(format!("{err:#}").contains("d.jsonl: line 2"), "{err:#}");
+    let text = format!("{err:#}");
+    assert!(
+        text.contains("d.jsonl") && text.contains("line 2"),
+        "{text}"
+    );
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(
         dir.path().join("000000.txt"),

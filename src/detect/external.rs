@@ -92,23 +92,13 @@ pub fn frame_record(
     }
 }
 
-/// Read detections JSONL, naming the line of any error.
+/// Read detections JSONL, naming the file and the line of any error
+/// ([`crate::formats::read_frames`]).
 ///
 /// # Errors
-/// An unreadable file or a malformed line.
+/// An unreadable file, a malformed line, or no frame lines at all.
 pub fn read_jsonl(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
-    let mut out = Vec::new();
-    for (n, line) in reader.lines().enumerate() {
-        let line = line.with_context(|| format!("{name}: reading line {}", n + 1))?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let mut de = serde_json::Deserializer::from_str(&line);
-        let rec: FrameRecord = serde_path_to_error::deserialize(&mut de)
-            .with_context(|| format!("{name}: line {}", n + 1))?;
-        out.push(rec);
-    }
-    Ok(out)
+    crate::formats::read_frames(reader).with_context(|| name.to_owned())
 }
 
 /// Read a MOTChallenge `det.txt`.
