@@ -211,6 +211,37 @@ pub enum ProfileCommand {
         #[arg(long)]
         output: Option<PathBuf>,
     },
+    /// Calibrate the table plane from a sheet of known size lying on it: its four clicked corners
+    /// (raw pixels: near-left, near-right, far-right, far-left) and the profile's intrinsics give H,
+    /// θ and φ, written into `[workspace]` (with `model = "plane"`) and their σ into
+    /// `[uncertainty]`.
+    Sheet {
+        /// The profile to update (needs `[camera]`).
+        #[arg(long)]
+        profile: PathBuf,
+        /// The corners `u,v u,v u,v u,v` (near-left, near-right, far-right, far-left).
+        #[arg(long, num_args = 4, value_parser = parse_pair)]
+        corners: Vec<[f64; 2]>,
+        /// Sheet size: `a4` (0.297 × 0.210 m, long edge near), `a4-portrait`, `letter`,
+        /// `letter-portrait`, or `WIDTHxDEPTH` in metres (the near edge first).
+        #[arg(long, default_value = "a4")]
+        size: String,
+        /// σ of each corner click, pixels (default: the profile's `uncertainty.click_px`, else 0.5).
+        #[arg(long)]
+        click_px: Option<f64>,
+        /// Write the updated profile here instead of over `--profile`.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+    /// Estimate the tilt θ (and roll φ) from the clicked marker with K, H, W and L′, and report
+    /// how far the typed θ and φ disagree with the marker (the health check).
+    Check {
+        /// The profile (needs `[camera]` and the marker's two ends).
+        profile: PathBuf,
+        /// Keep the roll at the profile's value and estimate θ alone.
+        #[arg(long)]
+        fixed_roll: bool,
+    },
     /// Write a profile (or its intrinsics) in another format.
     Export {
         /// The profile.
@@ -553,8 +584,173 @@ fn write_text(path: Option<&Path>, text: &str) -> Result<()> {
     }
 }
 
+/// The health check's limit: above this the marker and the plane disagree enough to warn, per cent
+/// of the marker's distance (1° of tilt error is about 4 % at the demo's geometry).
+pub const HEALTH_WARN_PERCENT: f64 = 1.5;
+
+fn sheet_size(text: &str) -> Result<(f64, f64)> {
+    Ok(match text.to_ascii_lowercase().as_str() {
+        "a4" => (0.297, 0.210),
+        "a4-portrait" => (0.210, 0.297),
+        "letter" => (0.2794, 0.2159),
+        "letter-portrait" => (0.2159, 0.2794),
+        other => {
+            let (w, d) = other.split_once('x').with_context(|| {
+                format!("--size {other:?}: expected a4, letter, or WIDTHxDEPTH in metres")
+            })?;
+            let parse = |v: &str| -> Result<f64> {
+                let x: f64 = v
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("--size: {v:?} is not a number"))?;
+                if !(x > 0.0 && x.is_finite()) {
+                    bail!("--size: {x} must be > 0");
+                }
+                Ok(x)
+            };
+            (parse(w)?, parse(d)?)
+        }
+    })
+}
+
+/// The marker as the plane model sees it, from a validated calibration.
+fn marker_geometry(
+    cal: &crate::solver::Calibration,
+) -> Result<crate::solver::sheet::MarkerGeometry> {
+    let ends = cal.marker().ends_px.context(
+        "the check needs the marker's two clicked ends (marker.left_px, marker.right_px)",
+    )?;
+    Ok(crate::solver::sheet::MarkerGeometry {
+        ends_px: ends,
+        width_m: cal.marker_width_m(),
+        forward_m: cal.marker_distance_m() - cal.camera_offset_m(),
+        camera_height_m: cal.camera_height_m(),
+    })
+}
+
+fn profile_check(path: &Path, fixed_roll: bool) -> Result<()> {
+    use crate::solver::sheet::{estimate_tilt_roll, marker_residuals};
+    let (_, cal) = session::load_profile(path)?;
+    let k = *cal
+        .intrinsics()
+        .context("the check needs [camera] intrinsics (the plane model intersects pixel rays)")?;
+    let m = marker_geometry(&cal)?;
+    let (tilt, roll) = (cal.tilt_rad(), cal.roll_rad());
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{}: typed θ = {:.3}°, φ = {:.3}°",
+        path.display(),
+        tilt.to_degrees(),
+        roll.to_degrees()
+    );
+    let now = marker_residuals(&k, &m, tilt, roll)
+        .context("a marker end lies above the horizon at the typed θ, φ")?;
+    let percent = 100.0 * now.distance_m.abs() / m.forward_m.abs();
+    let _ = writeln!(
+        out,
+        "health: with the typed θ, φ the plane puts the marker at {:+.1} mm ({percent:.2} %) from L′ − X_camera, its width off by {:+.1} mm, skewed by {:+.1} mm",
+        1e3 * now.distance_m,
+        1e3 * now.width_m,
+        1e3 * now.skew_m
+    );
+    match estimate_tilt_roll(&k, &m, tilt, fixed_roll.then_some(roll)) {
+        Ok((t, r, res)) => {
+            let _ = writeln!(
+                out,
+                "estimate: θ = {:.3}° ({:+.3}° from typed), φ = {:.3}° ({:+.3}°); residual width {:+.2} mm",
+                t.to_degrees(),
+                (t - tilt).to_degrees(),
+                r.to_degrees(),
+                (r - roll).to_degrees(),
+                1e3 * res.width_m
+            );
+            // The implied distance change at the marker: the plane depth there, both ways.
+            let _ = writeln!(
+                out,
+                "         using it would move distances at the marker by about {:+.2} %",
+                -100.0 * now.distance_m / m.forward_m
+            );
+        }
+        Err(e) => {
+            let _ = writeln!(out, "estimate: {e}");
+        }
+    }
+    if percent > HEALTH_WARN_PERCENT {
+        let _ = writeln!(
+            out,
+            "WARNING: the marker and the typed tilt/roll disagree by {percent:.2} % (limit {HEALTH_WARN_PERCENT} %): re-measure θ or use the estimate"
+        );
+    }
+    write_text(None, &out)
+}
+
+fn profile_sheet(
+    path: &Path,
+    corners: &[[f64; 2]],
+    size: &str,
+    click_px: Option<f64>,
+    output: Option<&Path>,
+) -> Result<()> {
+    use crate::solver::DistanceModel;
+    let (mut profile, cal) = session::load_profile(path)?;
+    let k = *cal
+        .intrinsics()
+        .context("sheet calibration needs [camera] intrinsics")?;
+    let corners: [[f64; 2]; 4] = corners
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("--corners: give exactly four u,v pairs"))?;
+    let (width, depth) = sheet_size(size)?;
+    let plane = crate::solver::sheet::plane_from_sheet(&k, corners, width, depth)
+        .context("sheet calibration")?;
+    let click = click_px
+        .or_else(|| profile.uncertainty.map(|u| u.click_px).filter(|v| *v > 0.0))
+        .unwrap_or(0.5);
+    let ws = profile
+        .workspace
+        .as_mut()
+        .context("the profile needs [workspace] (W and L′ are kept for the health check)")?;
+    ws.camera_height_m = plane.camera_height_m;
+    ws.camera_tilt_deg = plane.tilt_rad.to_degrees();
+    ws.camera_roll_deg = Some(plane.roll_rad.to_degrees());
+    ws.model = Some(DistanceModel::Plane);
+    let u = profile.uncertainty.get_or_insert_with(Default::default);
+    u.camera_height_m = plane.sigma_per_px[0] * click;
+    u.camera_tilt_deg = plane.sigma_per_px[1].to_degrees() * click;
+    u.camera_roll_deg = plane.sigma_per_px[2].to_degrees() * click;
+    u.click_px = click;
+    // Refuse to write what would not load.
+    crate::solver::Calibration::from_profile(&profile).context("the updated profile")?;
+    let target = output.unwrap_or(path);
+    session::save_profile(target, &profile)?;
+    eprintln!(
+        "sheet {width} × {depth} m: H = {:.4} ± {:.4} m, θ = {:.3} ± {:.3}°, φ = {:.3} ± {:.3}° (corner σ {click} px); reprojection RMS {:.3} px (DLT alone {:.3} px); wrote {}",
+        plane.camera_height_m,
+        plane.sigma_per_px[0] * click,
+        plane.tilt_rad.to_degrees(),
+        plane.sigma_per_px[1].to_degrees() * click,
+        plane.roll_rad.to_degrees(),
+        plane.sigma_per_px[2].to_degrees() * click,
+        plane.rms_px,
+        plane.dlt_rms_px,
+        target.display()
+    );
+    Ok(())
+}
+
 fn profile(cmd: ProfileCommand) -> Result<()> {
     match cmd {
+        ProfileCommand::Sheet {
+            profile,
+            corners,
+            size,
+            click_px,
+            output,
+        } => profile_sheet(&profile, &corners, &size, click_px, output.as_deref()),
+        ProfileCommand::Check {
+            profile,
+            fixed_roll,
+        } => profile_check(&profile, fixed_roll),
         ProfileCommand::Validate { profile } => {
             let (_, cal) = session::load_profile(&profile)?;
             let m = cal.marker();

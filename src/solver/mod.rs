@@ -10,6 +10,8 @@
 //! - [`calibration`]: a validated profile with every derived quantity precomputed: Eq. 13 (L from
 //!   L′), Eq. 7 (on-desk distance), Eq. 11 corrected (in-air distance), Eq. 12 (pixel → 3D) and the
 //!   first-order uncertainty of each distance.
+//! - [`sheet`]: the table plane from K and a sheet's four corners (homography + Levenberg–Marquardt),
+//!   the tilt/roll estimate from the marker, and the marker-against-plane health check.
 //! - [`track`]: the per-track desk/air state and the stateful [`track::Solver`] that turns one
 //!   detection box into one result.
 
@@ -17,6 +19,7 @@ pub mod calibration;
 pub mod camera;
 pub mod error;
 pub mod profile;
+pub mod sheet;
 pub mod track;
 
 pub use calibration::Calibration;
