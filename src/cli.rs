@@ -42,6 +42,29 @@ pub enum Command {
     /// Find boxes in images (YOLO ONNX, palm detector, workspace background model, or boxes from
     /// another program), filter false hits, track, and write detections.
     Detect(Box<DetectArgs>),
+    /// Measure accuracy.
+    #[command(subcommand)]
+    Eval(EvalCommand),
+}
+
+/// `deskrange eval …`.
+#[derive(Debug, Subcommand)]
+pub enum EvalCommand {
+    /// On-desk distance error against real RGB-D frames (`<frame>/{depth.png, camera.json}`), for
+    /// the paper's method, the paper's with estimated tilt, the plane model and sheet calibration.
+    Rgbd {
+        /// A folder of frame folders (or of source folders of frame folders).
+        dir: PathBuf,
+        /// Write `report.md` and `report.json` here (created); the Markdown goes to stdout too.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Perturbation draws per frame.
+        #[arg(long, default_value_t = 10)]
+        draws: usize,
+        /// Seed of the perturbations.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 /// `deskrange detect`.
@@ -307,7 +330,88 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Profile(cmd) => profile(cmd),
         Command::Synth(args) => synth_cmd(&args),
         Command::Detect(args) => detect_cmd(&args),
+        Command::Eval(EvalCommand::Rgbd {
+            dir,
+            out,
+            draws,
+            seed,
+        }) => eval_rgbd(&dir, out.as_deref(), draws, seed),
     }
+}
+
+fn eval_rgbd(dir: &Path, out: Option<&Path>, draws: usize, seed: u64) -> Result<()> {
+    use crate::eval;
+    if draws == 0 {
+        bail!("--draws must be at least 1");
+    }
+    let frames = eval::find_frames(dir)?;
+    let bar = progress_bar(frames.len() as u64, "evaluating");
+    let mut reports = Vec::new();
+    let mut pooled: Vec<Vec<f64>> = vec![Vec::new(); eval::METHODS.len()];
+    let mut failed = vec![0usize; eval::METHODS.len()];
+    for (i, f) in frames.iter().enumerate() {
+        bar.set_position(i as u64);
+        let name = f.strip_prefix(dir).unwrap_or(f).display().to_string();
+        let name = if name.is_empty() {
+            f.display().to_string()
+        } else {
+            name
+        };
+        match eval::eval_frame(f, &name, draws, seed.wrapping_add(i as u64)) {
+            Ok((report, errors)) => {
+                for ((p, e), (fl, m)) in pooled
+                    .iter_mut()
+                    .zip(errors)
+                    .zip(failed.iter_mut().zip(&report.methods))
+                {
+                    p.extend(e);
+                    *fl += m.failed;
+                }
+                reports.push(report);
+            }
+            Err(e) => bar.suspend(|| eprintln!("skipping {name}: {e:#}")),
+        }
+    }
+    bar.finish_and_clear();
+    if reports.is_empty() {
+        bail!("no frame could be evaluated");
+    }
+    let overall = pooled
+        .into_iter()
+        .zip(failed)
+        .zip(eval::METHODS)
+        .map(|((e, f), m)| {
+            let mut e = e;
+            e.sort_by(f64::total_cmp);
+            let pct = |q: f64| {
+                e.get(((e.len().max(1) - 1) as f64 * q).round() as usize)
+                    .map_or(f64::NAN, |v| 100.0 * v)
+            };
+            eval::MethodStats {
+                method: m.to_owned(),
+                median_percent: pct(0.5),
+                p95_percent: pct(0.95),
+                samples: e.len(),
+                failed: f,
+            }
+        })
+        .collect();
+    let report = eval::Report {
+        frames: reports,
+        overall,
+        draws,
+        seed,
+    };
+    let md = eval::markdown(&report);
+    if let Some(out) = out {
+        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        session::write_atomic(&out.join("report.md"), md.as_bytes())?;
+        session::write_atomic(
+            &out.join("report.json"),
+            serde_json::to_string_pretty(&report)?.as_bytes(),
+        )?;
+    }
+    write_text(None, &md)
 }
 
 fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {

@@ -6,6 +6,7 @@
 //!
 //! - `detect`: detectors (YOLO ONNX, palm, workspace background model, external boxes), the
 //!   false-hit filter and the tracker.
+//! - `eval`: accuracy against real RGB-D frames (`deskrange eval rgbd`).
 //! - `formats`: detections JSONL in, results JSONL out, the streaming solve.
 //! - `session`: profiles on disk, atomic writes.
 //! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
@@ -20,6 +21,8 @@ pub mod solver;
 pub mod cli;
 #[cfg(feature = "cli")]
 pub mod detect;
+#[cfg(feature = "cli")]
+pub mod eval;
 #[cfg(feature = "cli")]
 pub mod formats;
 #[cfg(feature = "cli")]

@@ -1,0 +1,655 @@
+//! `deskrange eval rgbd DIR`: on-desk distance accuracy against a real depth sensor.
+//!
+//! For each frame (`<frame>/{color.png, depth.png, camera.json}`): the table plane is fitted to the
+//! sensor's points (RANSAC, then a least-squares refit on the inliers); a virtual marker (W = 0.10 m)
+//! and a virtual A4 sheet are placed on that plane in view; the operator's inputs are perturbed the
+//! way a tape measure and an inclinometer would (H ± 5 mm, θ ± 1°, marker clicks ± 0.5 px, sheet
+//! corners σ 0.3 px); and every table pixel's depth is predicted by each method and compared with
+//! the sensor's reading there.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::solver::camera::{Distortion, Intrinsics};
+use crate::solver::profile::{CameraSection, MarkerSection, WorkspaceSection};
+use crate::solver::sheet::{
+    MarkerGeometry, estimate_tilt_roll, normal_from_tilt_roll, plane_from_sheet,
+    tilt_roll_from_normal,
+};
+use crate::solver::{Calibration, DistanceModel, PROFILE_SCHEMA, Profile};
+use crate::synth::rng::Rng;
+
+type V3 = [f64; 3];
+
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn add(a: V3, b: V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+fn scale(a: V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn unit(a: V3) -> V3 {
+    scale(a, 1.0 / dot(a, a).sqrt().max(1e-300))
+}
+
+/// `camera.json` of a frame.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct FrameCamera {
+    /// Width, pixels.
+    pub width_px: u32,
+    /// Height, pixels.
+    pub height_px: u32,
+    /// fx.
+    pub fx_px: f64,
+    /// fy.
+    pub fy_px: f64,
+    /// cx.
+    pub cx_px: f64,
+    /// cy.
+    pub cy_px: f64,
+    /// Metres per depth unit.
+    pub depth_unit_m: f64,
+}
+
+/// The methods compared.
+pub const METHODS: [&str; 4] = [
+    "paper (measured H, θ)",
+    "paper (estimated θ)",
+    "plane (true roll)",
+    "sheet (0.3 px)",
+];
+
+/// Per-frame results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FrameReport {
+    /// `<source>/<frame>`.
+    pub frame: String,
+    /// Fitted H, metres.
+    pub camera_height_m: f64,
+    /// Fitted θ, degrees.
+    pub tilt_deg: f64,
+    /// Fitted φ, degrees.
+    pub roll_deg: f64,
+    /// Table pixels compared.
+    pub table_pixels: usize,
+    /// RMS distance of the inliers from the fitted plane, millimetres.
+    pub plane_rms_mm: f64,
+    /// Per method: median and p95 of |relative depth error|, per cent, and pixels the method
+    /// could not solve.
+    pub methods: Vec<MethodStats>,
+}
+
+/// One method's statistics.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MethodStats {
+    /// Name (see [`METHODS`]).
+    pub method: String,
+    /// Median |error| / depth, per cent.
+    pub median_percent: f64,
+    /// 95th percentile, per cent.
+    pub p95_percent: f64,
+    /// Predictions made.
+    pub samples: usize,
+    /// Pixels it could not solve (above its horizon, bad calibration draw).
+    pub failed: usize,
+}
+
+/// The whole report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Frames.
+    pub frames: Vec<FrameReport>,
+    /// All frames pooled.
+    pub overall: Vec<MethodStats>,
+    /// Perturbation draws per frame.
+    pub draws: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// Frame folders under `dir` (any depth ≤ 2 holding `depth.png` and `camera.json`), sorted.
+pub fn find_frames(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let has = |p: &Path| p.join("depth.png").is_file() && p.join("camera.json").is_file();
+    if has(dir) {
+        out.push(dir.to_path_buf());
+    }
+    for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let p = entry?.path();
+        if !p.is_dir() {
+            continue;
+        }
+        if has(&p) {
+            out.push(p.clone());
+        }
+        if let Ok(inner) = std::fs::read_dir(&p) {
+            for e in inner.flatten() {
+                if e.path().is_dir() && has(&e.path()) {
+                    out.push(e.path());
+                }
+            }
+        }
+    }
+    out.sort();
+    if out.is_empty() {
+        bail!(
+            "{}: no frame folders with depth.png and camera.json",
+            dir.display()
+        );
+    }
+    Ok(out)
+}
+
+/// Smallest-eigenvalue eigenvector of a symmetric 3×3 matrix (Jacobi rotations).
+#[allow(clippy::indexing_slicing)]
+fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> V3 {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..50 {
+        let (mut p, mut q, mut big) = (0, 1, 0.0);
+        for i in 0..3 {
+            for j in i + 1..3 {
+                if a[i][j].abs() > big {
+                    big = a[i][j].abs();
+                    p = i;
+                    q = j;
+                }
+            }
+        }
+        if big < 1e-18 {
+            break;
+        }
+        let theta = 0.5 * (2.0 * a[p][q]).atan2(a[q][q] - a[p][p]);
+        let (s, c) = theta.sin_cos();
+        for k in 0..3 {
+            let (akp, akq) = (a[k][p], a[k][q]);
+            a[k][p] = c * akp - s * akq;
+            a[k][q] = s * akp + c * akq;
+        }
+        for k in 0..3 {
+            let (apk, aqk) = (a[p][k], a[q][k]);
+            a[p][k] = c * apk - s * aqk;
+            a[q][k] = s * apk + c * aqk;
+        }
+        for row in &mut v {
+            let (vkp, vkq) = (row[p], row[q]);
+            row[p] = c * vkp - s * vkq;
+            row[q] = s * vkp + c * vkq;
+        }
+    }
+    let i = (0..3)
+        .min_by(|&x, &y| a[x][x].total_cmp(&a[y][y]))
+        .unwrap_or(0);
+    [v[0][i], v[1][i], v[2][i]]
+}
+
+/// A plane `n·X + h = 0` with `n` pointing at the camera (so `h > 0` is the camera's height).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    /// Upward unit normal, camera coordinates.
+    pub normal: V3,
+    /// H, metres.
+    pub height_m: f64,
+}
+
+fn refit(points: &[V3]) -> Option<Plane> {
+    let n = points.len() as f64;
+    if points.len() < 3 {
+        return None;
+    }
+    let c = scale(points.iter().fold([0.0; 3], |s, p| add(s, *p)), 1.0 / n);
+    let mut cov = [[0.0; 3]; 3];
+    for p in points {
+        let d = sub(*p, c);
+        for (i, row) in cov.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v += d.get(i).copied().unwrap_or(0.0) * d.get(j).copied().unwrap_or(0.0);
+            }
+        }
+    }
+    let mut normal = unit(smallest_eigenvector(cov));
+    if dot(normal, c) > 0.0 {
+        normal = scale(normal, -1.0);
+    }
+    Some(Plane {
+        normal,
+        height_m: -dot(normal, c),
+    })
+}
+
+/// RANSAC for the dominant plane (1 cm threshold), then two least-squares refits on its inliers.
+pub fn fit_table_plane(points: &[V3], rng: &mut Rng) -> Option<(Plane, Vec<usize>)> {
+    if points.len() < 100 {
+        return None;
+    }
+    let threshold = 0.01;
+    let sample: Vec<usize> = (0..points.len())
+        .step_by((points.len() / 4000).max(1))
+        .collect();
+    let mut best: Option<(Plane, usize)> = None;
+    for _ in 0..400 {
+        let pick = |rng: &mut Rng| (rng.next_u64() % points.len() as u64) as usize;
+        let (a, b, c) = (
+            points.get(pick(rng))?,
+            points.get(pick(rng))?,
+            points.get(pick(rng))?,
+        );
+        let n = cross(sub(*b, *a), sub(*c, *a));
+        if dot(n, n) < 1e-12 {
+            continue;
+        }
+        let mut n = unit(n);
+        if dot(n, *a) > 0.0 {
+            n = scale(n, -1.0);
+        }
+        let plane = Plane {
+            normal: n,
+            height_m: -dot(n, *a),
+        };
+        let count = sample
+            .iter()
+            .filter(|&&i| {
+                points
+                    .get(i)
+                    .is_some_and(|p| (dot(plane.normal, *p) + plane.height_m).abs() < threshold)
+            })
+            .count();
+        if best.is_none_or(|(_, c)| count > c) {
+            best = Some((plane, count));
+        }
+    }
+    let (mut plane, _) = best?;
+    let mut band = threshold;
+    for _ in 0..4 {
+        let inliers: Vec<usize> = (0..points.len())
+            .filter(|&i| {
+                points
+                    .get(i)
+                    .is_some_and(|p| (dot(plane.normal, *p) + plane.height_m).abs() < band)
+            })
+            .collect();
+        let pts: Vec<V3> = inliers
+            .iter()
+            .filter_map(|&i| points.get(i).copied())
+            .collect();
+        plane = refit(&pts)?;
+        // Narrow the band to three times the inliers' RMS (never wider than 1 cm): what is left
+        // is the table, not the bottom centimetre of the objects on it.
+        let rms = (pts
+            .iter()
+            .map(|p| (dot(plane.normal, *p) + plane.height_m).powi(2))
+            .sum::<f64>()
+            / pts.len().max(1) as f64)
+            .sqrt();
+        band = (3.0 * rms).clamp(0.002, threshold);
+    }
+    let inliers = (0..points.len())
+        .filter(|&i| {
+            points
+                .get(i)
+                .is_some_and(|p| (dot(plane.normal, *p) + plane.height_m).abs() < band)
+        })
+        .collect();
+    Some((plane, inliers))
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let at = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted.get(at).copied().unwrap_or(f64::NAN)
+}
+
+fn stats(method: &str, mut errors: Vec<f64>, failed: usize) -> MethodStats {
+    errors.sort_by(f64::total_cmp);
+    MethodStats {
+        method: method.to_owned(),
+        median_percent: 100.0 * percentile(&errors, 0.5),
+        p95_percent: 100.0 * percentile(&errors, 0.95),
+        samples: errors.len(),
+        failed,
+    }
+}
+
+fn camera_section(c: &FrameCamera) -> CameraSection {
+    CameraSection {
+        width_px: c.width_px,
+        height_px: c.height_px,
+        fx_px: c.fx_px,
+        fy_px: c.fy_px,
+        cx_px: c.cx_px,
+        cy_px: c.cy_px,
+        distortion: None,
+    }
+}
+
+fn marker_profile(
+    c: &FrameCamera,
+    h: f64,
+    tilt_deg: f64,
+    w: f64,
+    l: f64,
+    ends: [[f64; 2]; 2],
+    plane: Option<(f64, DistanceModel)>,
+) -> Profile {
+    Profile {
+        schema: Some(PROFILE_SCHEMA.to_owned()),
+        name: None,
+        camera: Some(camera_section(c)),
+        workspace: Some(WorkspaceSection {
+            camera_height_m: h,
+            camera_tilt_deg: tilt_deg,
+            marker_width_m: w,
+            marker_distance_m: l,
+            camera_offset_m: 0.0,
+            camera_roll_deg: plane.map(|p| p.0),
+            model: plane.map(|p| p.1),
+        }),
+        marker: Some(MarkerSection {
+            left_px: Some(ends[0]),
+            right_px: Some(ends[1]),
+            width_px: None,
+            bottom_v_px: None,
+        }),
+        world_from_camera: None,
+        uncertainty: None,
+    }
+}
+
+/// Evaluate one frame folder.
+///
+/// # Errors
+/// Unreadable files, or no table plane found.
+pub fn eval_frame(
+    dir: &Path,
+    name: &str,
+    draws: usize,
+    seed: u64,
+) -> Result<(FrameReport, Vec<Vec<f64>>)> {
+    let camera: FrameCamera = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("camera.json"))
+            .with_context(|| format!("reading {}/camera.json", dir.display()))?,
+    )
+    .with_context(|| format!("{}/camera.json", dir.display()))?;
+    let depth = image::open(dir.join("depth.png"))
+        .with_context(|| format!("reading {}/depth.png", dir.display()))?
+        .to_luma16();
+    if (depth.width(), depth.height()) != (camera.width_px, camera.height_px) {
+        bail!(
+            "{}: depth.png is {}×{}, camera.json says {}×{}",
+            dir.display(),
+            depth.width(),
+            depth.height(),
+            camera.width_px,
+            camera.height_px
+        );
+    }
+    let k = Intrinsics {
+        width_px: camera.width_px,
+        height_px: camera.height_px,
+        fx_px: camera.fx_px,
+        fy_px: camera.fy_px,
+        cx_px: camera.cx_px,
+        cy_px: camera.cy_px,
+        distortion: Distortion::default(),
+    };
+    let ray = |u: f64, v: f64| [(u - k.cx_px) / k.fx_px, (v - k.cy_px) / k.fy_px, 1.0];
+    let mut pixels: Vec<([f64; 2], f64)> = Vec::new();
+    let mut points = Vec::new();
+    for (u, v, p) in depth.enumerate_pixels() {
+        if u % 2 != 0 || v % 2 != 0 || p.0[0] == 0 {
+            continue;
+        }
+        let d = f64::from(p.0[0]) * camera.depth_unit_m;
+        let (uf, vf) = (f64::from(u), f64::from(v));
+        pixels.push(([uf, vf], d));
+        points.push(scale(ray(uf, vf), d));
+    }
+    let mut rng = Rng::new(seed);
+    let (plane, inliers) = fit_table_plane(&points, &mut rng)
+        .with_context(|| format!("{}: no table plane in the depth", dir.display()))?;
+    let rms = (inliers
+        .iter()
+        .filter_map(|&i| points.get(i))
+        .map(|p| (dot(plane.normal, *p) + plane.height_m).powi(2))
+        .sum::<f64>()
+        / inliers.len().max(1) as f64)
+        .sqrt();
+    let (tilt, roll) = tilt_roll_from_normal(plane.normal);
+    let n = plane.normal;
+    let h = plane.height_m;
+    // The camera's heading on the table, and "right" across it (towards +x in the image).
+    let f = unit(sub([0.0, 0.0, 1.0], scale(n, n[2])));
+    let mut across = unit(cross(n, f));
+    if across[0] < 0.0 {
+        across = scale(across, -1.0);
+    }
+    let foot = scale(n, -h);
+    let hit = |px: [f64; 2]| -> Option<V3> {
+        let r = ray(px[0], px[1]);
+        let d = dot(n, r);
+        (d < 0.0).then(|| scale(r, -h / d))
+    };
+    let project = |p: V3| {
+        [
+            k.fx_px * p[0] / p[2] + k.cx_px,
+            k.fy_px * p[1] / p[2] + k.cy_px,
+        ]
+    };
+    let (w, hgt) = (f64::from(camera.width_px), f64::from(camera.height_px));
+    let inside = |p: [f64; 2]| p[0] >= 2.0 && p[1] >= 2.0 && p[0] <= w - 3.0 && p[1] <= hgt - 3.0;
+    // The table point seen lowest in the middle of the image that holds the marker and the sheet.
+    let centre_px = |rows: &[f64]| -> Option<V3> {
+        [0.5, 0.35, 0.65, 0.25, 0.75].iter().find_map(|&fx| {
+            rows.iter().find_map(|&fy| {
+                let p = hit([fx * w, fy * hgt])?;
+                // Table all around the spot (not an object, not a hole in the depth).
+                let near = inliers
+                    .iter()
+                    .filter(|&&i| {
+                        points
+                            .get(i)
+                            .is_some_and(|q| dot(sub(*q, p), sub(*q, p)) < 0.06 * 0.06)
+                    })
+                    .count();
+                (near >= 40).then_some(p)
+            })
+        })
+    };
+    let marker_w = 0.10;
+    let marker_mid =
+        centre_px(&[0.75, 0.7, 0.65, 0.6, 0.55, 0.5, 0.8, 0.45, 0.4]).with_context(|| {
+            format!(
+                "{}: no table in the lower middle of the image for the virtual marker",
+                dir.display()
+            )
+        })?;
+    let marker_ends = [
+        sub(marker_mid, scale(across, 0.5 * marker_w)),
+        add(marker_mid, scale(across, 0.5 * marker_w)),
+    ]
+    .map(project);
+    if !marker_ends.iter().all(|p| inside(*p)) {
+        bail!(
+            "{}: the virtual marker falls outside the image",
+            dir.display()
+        );
+    }
+    let l_prime = dot(f, sub(marker_mid, foot));
+    let sheet_centre = centre_px(&[0.6, 0.55, 0.65, 0.5, 0.7, 0.45]).unwrap_or(marker_mid);
+    let (sw, sd) = (0.297, 0.210);
+    let corner = |a: f64, b: f64| {
+        project(add(
+            sheet_centre,
+            add(scale(across, a * 0.5 * sw), scale(f, b * 0.5 * sd)),
+        ))
+    };
+    let sheet = [
+        corner(-1.0, -1.0),
+        corner(1.0, -1.0),
+        corner(1.0, 1.0),
+        corner(-1.0, 1.0),
+    ];
+
+    // The table pixels to predict (at most ~20 000).
+    let table: Vec<([f64; 2], f64)> = {
+        let step = (inliers.len() / 20_000).max(1);
+        inliers
+            .iter()
+            .step_by(step)
+            .filter_map(|&i| pixels.get(i).copied())
+            .collect()
+    };
+    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); METHODS.len()];
+    let mut failed = vec![0usize; METHODS.len()];
+    let mut record = |m: usize, depth: Option<f64>, truth: f64| match depth {
+        Some(d) if d.is_finite() && d > 0.0 => {
+            if let Some(e) = errors.get_mut(m) {
+                e.push((d - truth).abs() / truth);
+            }
+        }
+        _ => {
+            if let Some(f) = failed.get_mut(m) {
+                *f += 1;
+            }
+        }
+    };
+    // The plane model with the true plane: no draws needed.
+    for (px, truth) in &table {
+        let r = ray(px[0], px[1]);
+        let d = dot(n, r);
+        record(2, (d < 0.0).then(|| -h / d), *truth);
+    }
+    let eq7 = |cal: &Calibration, px: [f64; 2]| -> Option<f64> {
+        let m = cal
+            .measure_box([px[0] - 0.5, px[1] - 1.0, px[0] + 0.5, px[1]])
+            .ok()?;
+        cal.depth_on_table(&m).ok().map(|r| r.depth_m)
+    };
+    for _ in 0..draws {
+        let h_meas = h + rng.range(-0.005, 0.005);
+        let tilt_meas = tilt.to_degrees() + rng.range(-1.0, 1.0);
+        let clicks = marker_ends.map(|[u, v]| [u + rng.range(-0.5, 0.5), v + rng.range(-0.5, 0.5)]);
+        // The paper's method with the measured inputs (no roll: the paper has none).
+        let paper = Calibration::from_profile(&marker_profile(
+            &camera, h_meas, tilt_meas, marker_w, l_prime, clicks, None,
+        ))
+        .ok();
+        // The same with θ estimated from the marker (K, H, W, L′ known; roll taken as 0).
+        let geometry = MarkerGeometry {
+            ends_px: clicks,
+            width_m: marker_w,
+            forward_m: l_prime,
+            camera_height_m: h_meas,
+        };
+        let estimated = estimate_tilt_roll(&k, &geometry, tilt_meas.to_radians(), Some(0.0))
+            .ok()
+            .and_then(|(t, _, _)| {
+                Calibration::from_profile(&marker_profile(
+                    &camera,
+                    h_meas,
+                    t.to_degrees(),
+                    marker_w,
+                    l_prime,
+                    clicks,
+                    None,
+                ))
+                .ok()
+            });
+        // Sheet calibration with 0.3 px corner noise.
+        let noisy = sheet.map(|[u, v]| [u + 0.3 * rng.gaussian(), v + 0.3 * rng.gaussian()]);
+        let sheet_plane = plane_from_sheet(&k, noisy, sw, sd).ok().map(|p| {
+            (
+                normal_from_tilt_roll(p.tilt_rad, p.roll_rad),
+                p.camera_height_m,
+            )
+        });
+        for (px, truth) in &table {
+            record(0, paper.as_ref().and_then(|c| eq7(c, *px)), *truth);
+            record(1, estimated.as_ref().and_then(|c| eq7(c, *px)), *truth);
+            let r = ray(px[0], px[1]);
+            record(
+                3,
+                sheet_plane.and_then(|(sn, sh)| {
+                    let d = dot(sn, r);
+                    (d < 0.0).then(|| -sh / d)
+                }),
+                *truth,
+            );
+        }
+    }
+    let methods = METHODS
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            stats(
+                m,
+                errors.get(i).cloned().unwrap_or_default(),
+                failed.get(i).copied().unwrap_or(0),
+            )
+        })
+        .collect();
+    Ok((
+        FrameReport {
+            frame: name.to_owned(),
+            camera_height_m: h,
+            tilt_deg: tilt.to_degrees(),
+            roll_deg: roll.to_degrees(),
+            table_pixels: table.len(),
+            plane_rms_mm: 1e3 * rms,
+            methods,
+        },
+        errors,
+    ))
+}
+
+/// The Markdown table of a report.
+pub fn markdown(report: &Report) -> String {
+    let mut out = String::new();
+    out.push_str("| frame | H m | θ° | φ° | table px | plane rms mm |");
+    for m in METHODS {
+        out.push_str(&format!(" {m} median / p95 % |"));
+    }
+    out.push('\n');
+    out.push_str("|---|---|---|---|---|---|");
+    for _ in METHODS {
+        out.push_str("---|");
+    }
+    out.push('\n');
+    for f in &report.frames {
+        out.push_str(&format!(
+            "| {} | {:.3} | {:.1} | {:.1} | {} | {:.1} |",
+            f.frame, f.camera_height_m, f.tilt_deg, f.roll_deg, f.table_pixels, f.plane_rms_mm
+        ));
+        for m in &f.methods {
+            out.push_str(&format!(
+                " {:.2} / {:.2} |",
+                m.median_percent, m.p95_percent
+            ));
+        }
+        out.push('\n');
+    }
+    out.push_str("| **all frames** | | | | | |");
+    for m in &report.overall {
+        out.push_str(&format!(
+            " **{:.2} / {:.2}** |",
+            m.median_percent, m.p95_percent
+        ));
+    }
+    out.push('\n');
+    out
+}

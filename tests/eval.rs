@@ -1,0 +1,155 @@
+//! `deskrange eval rgbd` on a synthetic depth frame whose plane is known (an independent look-at
+//! camera renders the table's depth in millimetres), and on the real frames in ../shared.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::float_cmp,
+    missing_docs
+)]
+
+mod common;
+
+use common::TestCamera;
+
+/// A 640×480 depth frame of a bare table seen by `c`, with a box standing on it (to be rejected by
+/// the plane fit), written as `<dir>/{depth.png, camera.json}`.
+fn write_frame(dir: &std::path::Path, c: &TestCamera) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(c.width_px, c.height_px);
+    for (u, v, p) in depth.enumerate_pixels_mut() {
+        let px = [f64::from(u), f64::from(v)];
+        if (280..360).contains(&u) && (150..230).contains(&v) {
+            // A box top 12 cm nearer than the table behind it.
+            if let Some(w) = c.table_point_at_ideal(px) {
+                p.0[0] = ((c.depth(w) - 0.12) * 1000.0).round() as u16;
+            }
+            continue;
+        }
+        p.0[0] = c
+            .table_point_at_ideal(px)
+            .map_or(0, |w| (c.depth(w) * 1000.0).round() as u16);
+    }
+    depth.save(dir.join("depth.png")).unwrap();
+    std::fs::write(
+        dir.join("camera.json"),
+        format!(
+            r#"{{"width_px": {}, "height_px": {}, "fx_px": {}, "fy_px": {}, "cx_px": {}, "cy_px": {}, "depth_unit_m": 0.001, "intrinsics": "synthetic"}}"#,
+            c.width_px, c.height_px, c.fx, c.fy, c.cx, c.cy
+        ),
+    )
+    .unwrap();
+}
+
+#[test]
+fn a_known_plane_is_recovered_and_the_methods_rank_as_they_should() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = TestCamera::new(
+        (640, 480),
+        (600.0, 600.0, 319.5, 239.5),
+        [0.0; 5],
+        0.6,
+        40.0,
+        0.0,
+    )
+    .rolled(10.0);
+    write_frame(&dir.path().join("synthetic/000000"), &c);
+    let (report, _) = deskrange::eval::eval_frame(
+        &dir.path().join("synthetic/000000"),
+        "synthetic/000000",
+        4,
+        3,
+    )
+    .unwrap();
+    assert!(
+        (report.camera_height_m - 0.6).abs() < 2e-3,
+        "H {}",
+        report.camera_height_m
+    );
+    assert!(
+        (report.tilt_deg - 40.0).abs() < 0.2,
+        "θ {}",
+        report.tilt_deg
+    );
+    assert!(
+        (report.roll_deg - 10.0).abs() < 0.2,
+        "φ {}",
+        report.roll_deg
+    );
+    let m = |name: &str| {
+        report
+            .methods
+            .iter()
+            .find(|s| s.method.starts_with(name))
+            .unwrap()
+            .clone()
+    };
+    // Millimetre quantisation only: the plane model is exact to ~0.1 %.
+    assert!(
+        m("plane").median_percent < 0.1 && m("plane").p95_percent < 0.2,
+        "{:?}",
+        m("plane")
+    );
+    assert!(m("sheet").median_percent < 0.5, "{:?}", m("sheet"));
+    // The paper's method ignores the 10° roll: several per cent off.
+    assert!(
+        m("paper (measured").median_percent > 1.0,
+        "{:?}",
+        m("paper (measured")
+    );
+}
+
+#[test]
+fn the_cli_writes_markdown_and_json_for_the_real_frames() {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rgbd");
+    assert!(
+        data.is_dir(),
+        "the RGB-D frames are expected at {}",
+        data.display()
+    );
+    let out = tempfile::tempdir().unwrap();
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["eval", "rgbd"])
+        .arg(data.join("ucn"))
+        .args(["--draws", "2", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
+    assert!(
+        md.contains("| 000000 |") && md.contains("**all frames**"),
+        "{md}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("report.json")).unwrap())
+            .unwrap();
+    let frames = json["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 9);
+    // The goals on the real frames: the plane model with the true roll, median ≤ 0.5 % on every
+    // frame; sheet calibration median ≤ 0.75 %, p95 ≤ 2 %.
+    for f in frames {
+        let by = |name: &str| {
+            f["methods"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|m| m["method"].as_str().unwrap().starts_with(name))
+                .unwrap()
+                .clone()
+        };
+        assert!(
+            by("plane")["median_percent"].as_f64().unwrap() <= 0.5,
+            "{f}"
+        );
+        assert!(
+            by("sheet")["median_percent"].as_f64().unwrap() <= 0.75,
+            "{f}"
+        );
+        assert!(by("sheet")["p95_percent"].as_f64().unwrap() <= 2.0, "{f}");
+    }
+}
