@@ -348,6 +348,8 @@ fn eval_rgbd(dir: &Path, out: Option<&Path>, draws: usize, seed: u64) -> Result<
     let bar = progress_bar(frames.len() as u64, "evaluating");
     let mut reports = Vec::new();
     let mut pooled: Vec<Vec<f64>> = vec![Vec::new(); eval::METHODS.len()];
+    let mut plotted: Vec<Vec<[f64; 4]>> = vec![Vec::new(); eval::METHODS.len()];
+    let mut size_px = [0.0f64; 2];
     let mut failed = vec![0usize; eval::METHODS.len()];
     for (i, f) in frames.iter().enumerate() {
         bar.set_position(i as u64);
@@ -358,7 +360,18 @@ fn eval_rgbd(dir: &Path, out: Option<&Path>, draws: usize, seed: u64) -> Result<
             name
         };
         match eval::eval_frame(f, &name, draws, seed.wrapping_add(i as u64)) {
-            Ok((report, errors)) => {
+            Ok((report, (errors, samples))) => {
+                for (p, s) in plotted.iter_mut().zip(samples) {
+                    p.extend(s);
+                }
+                if let Ok(text) = fs::read_to_string(f.join("camera.json"))
+                    && let Ok(c) = serde_json::from_str::<eval::FrameCamera>(&text)
+                {
+                    size_px = [
+                        size_px[0].max(f64::from(c.width_px)),
+                        size_px[1].max(f64::from(c.height_px)),
+                    ];
+                }
                 for ((p, e), (fl, m)) in pooled
                     .iter_mut()
                     .zip(errors)
@@ -402,9 +415,10 @@ fn eval_rgbd(dir: &Path, out: Option<&Path>, draws: usize, seed: u64) -> Result<
         draws,
         seed,
     };
-    let md = eval::markdown(&report);
+    let mut md = eval::markdown(&report);
     if let Some(out) = out {
         fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        md.push_str(&eval::write_plots(out, &plotted, size_px)?);
         session::write_atomic(&out.join("report.md"), md.as_bytes())?;
         session::write_atomic(
             &out.join("report.json"),

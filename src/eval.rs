@@ -155,7 +155,7 @@ pub fn find_frames(dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Smallest-eigenvalue eigenvector of a symmetric 3×3 matrix (Jacobi rotations).
-#[allow(clippy::indexing_slicing)]
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)]
 fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> V3 {
     let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     for _ in 0..50 {
@@ -370,6 +370,13 @@ fn marker_profile(
     }
 }
 
+/// Per method: the |relative errors| of every prediction, and a subsample of
+/// `[u, v, sensor depth m, signed relative error]` for the plots.
+pub type FrameSamples = (Vec<Vec<f64>>, Vec<Vec<[f64; 4]>>);
+
+/// Plot samples kept per method and frame.
+const PLOT_SAMPLES: usize = 3000;
+
 /// Evaluate one frame folder.
 ///
 /// # Errors
@@ -379,7 +386,7 @@ pub fn eval_frame(
     name: &str,
     draws: usize,
     seed: u64,
-) -> Result<(FrameReport, Vec<Vec<f64>>)> {
+) -> Result<(FrameReport, FrameSamples)> {
     let camera: FrameCamera = serde_json::from_str(
         &std::fs::read_to_string(dir.join("camera.json"))
             .with_context(|| format!("reading {}/camera.json", dir.display()))?,
@@ -515,11 +522,13 @@ pub fn eval_frame(
             .collect()
     };
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); METHODS.len()];
+    let mut signed: Vec<Vec<[f64; 4]>> = vec![Vec::new(); METHODS.len()];
     let mut failed = vec![0usize; METHODS.len()];
-    let mut record = |m: usize, depth: Option<f64>, truth: f64| match depth {
+    let mut record = |m: usize, depth: Option<f64>, px: [f64; 2], truth: f64| match depth {
         Some(d) if d.is_finite() && d > 0.0 => {
-            if let Some(e) = errors.get_mut(m) {
+            if let (Some(e), Some(s)) = (errors.get_mut(m), signed.get_mut(m)) {
                 e.push((d - truth).abs() / truth);
+                s.push([px[0], px[1], truth, (d - truth) / truth]);
             }
         }
         _ => {
@@ -532,7 +541,7 @@ pub fn eval_frame(
     for (px, truth) in &table {
         let r = ray(px[0], px[1]);
         let d = dot(n, r);
-        record(2, (d < 0.0).then(|| -h / d), *truth);
+        record(2, (d < 0.0).then(|| -h / d), *px, *truth);
     }
     let eq7 = |cal: &Calibration, px: [f64; 2]| -> Option<f64> {
         let m = cal
@@ -579,8 +588,8 @@ pub fn eval_frame(
             )
         });
         for (px, truth) in &table {
-            record(0, paper.as_ref().and_then(|c| eq7(c, *px)), *truth);
-            record(1, estimated.as_ref().and_then(|c| eq7(c, *px)), *truth);
+            record(0, paper.as_ref().and_then(|c| eq7(c, *px)), *px, *truth);
+            record(1, estimated.as_ref().and_then(|c| eq7(c, *px)), *px, *truth);
             let r = ray(px[0], px[1]);
             record(
                 3,
@@ -588,6 +597,7 @@ pub fn eval_frame(
                     let d = dot(sn, r);
                     (d < 0.0).then(|| -sh / d)
                 }),
+                *px,
                 *truth,
             );
         }
@@ -613,7 +623,16 @@ pub fn eval_frame(
             plane_rms_mm: 1e3 * rms,
             methods,
         },
-        errors,
+        (
+            errors,
+            signed
+                .into_iter()
+                .map(|v| {
+                    let step = (v.len() / PLOT_SAMPLES).max(1);
+                    v.into_iter().step_by(step).collect()
+                })
+                .collect(),
+        ),
     ))
 }
 
@@ -652,4 +671,60 @@ pub fn markdown(report: &Report) -> String {
     }
     out.push('\n');
     out
+}
+
+/// The three plots (signed error against image row, column and sensor depth), as PNG files in
+/// `out`; returns the Markdown that shows them with a legend.
+///
+/// # Errors
+/// A write error.
+pub fn write_plots(out: &Path, samples: &[Vec<[f64; 4]>], size_px: [f64; 2]) -> Result<String> {
+    use crate::plot::{PALETTE, Series, scatter};
+    let mut md = String::from("\n**Legend:** ");
+    for (i, m) in METHODS.iter().enumerate() {
+        let c = PALETTE.get(i).copied().unwrap_or([0, 0, 0]);
+        md.push_str(&format!("{m}: rgb({}, {}, {}); ", c[0], c[1], c[2]));
+    }
+    md.push_str("signed relative depth error in per cent, clipped to ±10 % for display.\n\n");
+    let max_depth = samples.iter().flatten().map(|s| s[2]).fold(0.0, f64::max);
+    let axes: [(&str, &str, usize, [f64; 2]); 3] = [
+        ("error_vs_row.png", "image row v (px)", 1, [0.0, size_px[1]]),
+        (
+            "error_vs_column.png",
+            "image column u (px)",
+            0,
+            [0.0, size_px[0]],
+        ),
+        (
+            "error_vs_distance.png",
+            "sensor depth (m)",
+            2,
+            [0.0, (max_depth * 10.0).ceil() / 10.0],
+        ),
+    ];
+    for (file, what, axis, x_range) in axes {
+        let series: Vec<Series> = samples
+            .iter()
+            .enumerate()
+            .map(|(i, v)| Series {
+                rgb: PALETTE.get(i).copied().unwrap_or([0, 0, 0]),
+                points: v
+                    .iter()
+                    .map(|s| [s.get(axis).copied().unwrap_or(0.0), 100.0 * s[3]])
+                    .collect(),
+            })
+            .collect();
+        let img = scatter(&series, x_range, [-10.0, 10.0], 900, 420);
+        let mut bytes = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .with_context(|| format!("encoding {file}"))?;
+        crate::session::write_atomic(&out.join(file), &bytes)?;
+        md.push_str(&format!(
+            "![error against {what}]({file})\n\n*Error (%) against {what}.*\n\n"
+        ));
+    }
+    Ok(md)
 }

@@ -28,6 +28,8 @@ pub mod formats;
 #[cfg(feature = "cli")]
 pub mod intrinsics_io;
 #[cfg(feature = "cli")]
+pub mod plot;
+#[cfg(feature = "cli")]
 pub mod session;
 #[cfg(feature = "cli")]
 pub mod source;

@@ -12,7 +12,7 @@
 //! coordinates `n = (−sin φ cos θ, −cos φ cos θ, −sin θ)`; the plane `n·X + H = 0`.
 
 // Fixed-size arrays indexed by loops over their own lengths.
-#![allow(clippy::indexing_slicing)]
+#![allow(clippy::indexing_slicing, clippy::needless_range_loop)]
 
 use crate::solver::camera::Intrinsics;
 use crate::solver::error::DetectionError;
