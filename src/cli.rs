@@ -65,6 +65,22 @@ pub enum EvalCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Every method's error on `deskrange synth` scenes against H, θ, roll, click noise and lens
+    /// distortion, and the in-air method against lift height (1 px box noise).
+    Synth {
+        /// The base scene (default: the embedded demo).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Write `synth-report.md` and `synth-report.json` here (created).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Noise draws per point.
+        #[arg(long, default_value_t = 5)]
+        draws: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 /// `deskrange detect`.
@@ -336,7 +352,42 @@ pub fn run(cli: Cli) -> Result<()> {
             draws,
             seed,
         }) => eval_rgbd(&dir, out.as_deref(), draws, seed),
+        Command::Eval(EvalCommand::Synth {
+            scene,
+            out,
+            draws,
+            seed,
+        }) => eval_synth_cmd(scene.as_deref(), out.as_deref(), draws, seed),
     }
+}
+
+fn eval_synth_cmd(scene: Option<&Path>, out: Option<&Path>, draws: usize, seed: u64) -> Result<()> {
+    if draws == 0 {
+        bail!("--draws must be at least 1");
+    }
+    let base = match scene {
+        Some(p) => Scene::from_toml_str(
+            &fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| p.display().to_string())?,
+        None => Scene::demo()?,
+    };
+    let bar = progress_bar(1, "sweeping");
+    let report = crate::eval::eval_synth(&base, draws, seed, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let md = crate::eval::synth_markdown(&report);
+    if let Some(out) = out {
+        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        session::write_atomic(&out.join("synth-report.md"), md.as_bytes())?;
+        session::write_atomic(
+            &out.join("synth-report.json"),
+            serde_json::to_string_pretty(&report)?.as_bytes(),
+        )?;
+    }
+    write_text(None, &md)
 }
 
 fn eval_rgbd(dir: &Path, out: Option<&Path>, draws: usize, seed: u64) -> Result<()> {

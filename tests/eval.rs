@@ -153,3 +153,44 @@ fn the_cli_writes_markdown_and_json_for_the_real_frames() {
         assert!(by("sheet")["p95_percent"].as_f64().unwrap() <= 2.0, "{f}");
     }
 }
+
+#[test]
+fn synthetic_sweeps_show_the_paper_failing_with_roll_and_the_air_goal_met() {
+    let scene = deskrange::synth::Scene::demo().unwrap();
+    let r = deskrange::eval::eval_synth(&scene, 2, 5, |_, _| {});
+    let roll = r
+        .sweeps
+        .iter()
+        .find(|s| s.parameter.starts_with("roll"))
+        .unwrap();
+    let median = |row: &deskrange::eval::SweepRow, m: &str| {
+        row.methods
+            .iter()
+            .find(|s| s.method.starts_with(m))
+            .unwrap()
+            .median_percent
+    };
+    for row in &roll.rows {
+        assert!(median(row, "plane") < 0.5, "{row:?}");
+        assert!(median(row, "sheet") < 0.75, "{row:?}");
+    }
+    // Eq. 7 ignores the roll: fine at 0°, several per cent at 10°.
+    assert!(median(&roll.rows[0], "paper (measured") < 0.5);
+    assert!(median(&roll.rows[2], "paper (measured") > 3.0);
+    // Every sweep point ran (the demo scene stays in view).
+    for s in &r.sweeps {
+        for row in &s.rows {
+            assert!(
+                row.methods.iter().any(|m| m.samples > 0),
+                "{}: {row:?}",
+                s.parameter
+            );
+        }
+    }
+    // In the air with 1 px box noise: median ≤ 3 %.
+    for l in &r.lift {
+        assert!(l.samples > 0 && l.median_percent <= 3.0, "{l:?}");
+    }
+    let md = deskrange::eval::synth_markdown(&r);
+    assert!(md.contains("**In the air**") && md.contains("roll φ"));
+}

@@ -75,6 +75,10 @@ pub struct SceneWorkspace {
     /// X_camera, metres.
     #[serde(default)]
     pub camera_offset_m: f64,
+    /// φ: the camera's roll about its optical axis, degrees (0: the paper's camera). A rolled
+    /// scene's profile carries it (and so uses the plane model).
+    #[serde(default)]
+    pub camera_roll_deg: f64,
 }
 
 /// A flat marker lying on the table; its bottom (near) edge is what the operator clicks.
@@ -291,7 +295,8 @@ impl Scene {
                 marker_width_m: self.marker.width_m,
                 marker_distance_m: self.marker.distance_m,
                 camera_offset_m: self.workspace.camera_offset_m,
-                camera_roll_deg: None,
+                camera_roll_deg: (self.workspace.camera_roll_deg != 0.0)
+                    .then_some(self.workspace.camera_roll_deg),
                 model: None,
             }),
             marker: Some(marker),
