@@ -753,9 +753,7 @@ fn write_text(path: Option<&Path>, text: &str) -> Result<()> {
     }
 }
 
-/// The health check's limit: above this the marker and the plane disagree enough to warn, per cent
-/// of the marker's distance (1° of tilt error is about 4 % at the demo's geometry).
-pub const HEALTH_WARN_PERCENT: f64 = 1.5;
+pub use crate::solver::sheet::HEALTH_WARN_PERCENT;
 
 fn sheet_size(text: &str) -> Result<(f64, f64)> {
     Ok(match text.to_ascii_lowercase().as_str() {

@@ -17,8 +17,13 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable as _;
 
 fn harness(args: AppArgs, state: State) -> Harness<'static, App> {
+    harness_sized(args, state, egui::vec2(1400.0, 860.0))
+}
+
+/// A taller window, so the whole side panel is on screen (clipped widgets take no clicks).
+fn harness_sized(args: AppArgs, state: State, size: egui::Vec2) -> Harness<'static, App> {
     Harness::builder()
-        .with_size(egui::vec2(1400.0, 860.0))
+        .with_size(size)
         .build_eframe(move |cc| App::with_state(cc.egui_ctx.clone(), state, &args))
 }
 
@@ -532,4 +537,67 @@ fn an_exclusion_zone_is_painted_by_dragging_on_the_image() {
         "{r:?}"
     );
     assert!(!h.state().work.painting_zone);
+}
+
+#[test]
+fn sheet_corners_clicked_on_the_image_calibrate_h_tilt_and_roll() {
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 1500.0),
+    );
+    calibrate_demo(&mut h);
+    // The health check agrees with the typed θ on the demo, and the estimate is 35°.
+    h.get_by_label("Check: the marker against the plane")
+        .click();
+    h.run_steps(20);
+    h.get_by_label_contains("marker vs plane: 0.0");
+    h.get_by_label_contains("estimated θ = 35.00°");
+    // A virtual A4 sheet on the demo table, its corners clicked in order.
+    let scene = deskrange::synth::Scene::demo().unwrap();
+    let cam = scene.camera().unwrap();
+    let corners = [
+        [0.80, 0.1485],
+        [0.80, -0.1485],
+        [1.01, -0.1485],
+        [1.01, 0.1485],
+    ]
+    .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+    // Start from a wrong θ: the sheet fixes it.
+    h.state_mut().work.form.camera_tilt = "38".to_owned();
+    h.state_mut().refresh();
+    h.run_steps(3);
+    h.get_by_label_contains("above the limit");
+    h.get_by_label("Check: the marker against the plane")
+        .click();
+    h.run_steps(5);
+    h.get_by_label("Sheet calibration (no tape measure)")
+        .click();
+    h.run_steps(20);
+    h.get_by_label("Pick sheet corners").click();
+    h.step();
+    for c in corners {
+        let p = h.state().screen_pos_of_image_px(c);
+        click_at(&mut h, p);
+    }
+    assert_eq!(h.state().work.sheet.corners_px.len(), 4);
+    assert!(!h.state().work.sheet.picking);
+    h.get_by_label_contains("H = 0.600");
+    h.get_by_label("Apply to the profile (plane model)").click();
+    h.run_steps(3);
+    let cal = h
+        .state()
+        .work
+        .eval
+        .calibration
+        .as_ref()
+        .expect("the profile is complete")
+        .clone();
+    assert!(
+        (cal.camera_height_m() - 0.6).abs() < 2e-3,
+        "{}",
+        cal.camera_height_m()
+    );
+    assert!((cal.tilt_rad().to_degrees() - 35.0).abs() < 0.1);
+    assert_eq!(cal.model(), deskrange::solver::DistanceModel::Plane);
 }

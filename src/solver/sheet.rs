@@ -42,6 +42,10 @@ fn norm(a: V3) -> f64 {
     dot(a, a).sqrt()
 }
 
+/// The health check's limit: above this the marker and the plane disagree enough to warn, per cent
+/// of the marker's distance (1° of tilt error is about 4 % at the demo's geometry).
+pub const HEALTH_WARN_PERCENT: f64 = 1.5;
+
 /// The table's upward normal in camera coordinates for tilt θ and roll φ.
 pub fn normal_from_tilt_roll(tilt_rad: f64, roll_rad: f64) -> V3 {
     let (st, ct) = tilt_rad.sin_cos();

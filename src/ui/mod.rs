@@ -6,6 +6,7 @@
 //! ([`Work`]: worker handles, textures, channels). `ui` lays out panels; panels push
 //! [`Command`]s, applied once at the end of the frame. Decoding runs on the source's worker thread.
 
+pub mod accuracy;
 pub mod detect;
 pub mod form;
 mod panels;
@@ -413,6 +414,10 @@ pub struct Work {
     pub painting_zone: bool,
     /// Where the zone being painted started (image pixels).
     pub zone_start_px: Option<[f64; 2]>,
+    /// Sheet calibration in progress.
+    pub sheet: accuracy::SheetState,
+    /// Estimate the roll along with the tilt.
+    pub estimate_roll: bool,
 }
 
 /// The app.
@@ -497,6 +502,8 @@ impl App {
                 detect_fresh: false,
                 painting_zone: false,
                 zone_start_px: None,
+                sheet: accuracy::SheetState::default(),
+                estimate_roll: false,
             },
             ctx,
         };

@@ -448,6 +448,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                 if app.work.remark.is_none() && ui.button("The table height changed…").clicked() {
                     commands.push(Command::StartRemark);
                 }
+                super::accuracy::accuracy_section_ui(ui, app);
                 super::detect::detector_section_ui(ui, app);
             });
         });
@@ -732,6 +733,7 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App) {
         if app.state.overlay.marker {
             marker_overlay_ui(&painter, app);
         }
+        super::accuracy::sheet_overlay_ui(&painter, app);
         // Input.
         let hover = response.hover_pos();
         app.work.cursor_px = hover.map(|p| app.work.view.image_from_screen(p));
@@ -781,6 +783,12 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App) {
             app.work.drag = None;
         }
         if response.clicked()
+            && app.work.sheet.picking
+            && let Some(p) = response.interact_pointer_pos()
+        {
+            let at = app.work.view.image_from_screen(p);
+            app.work.sheet.click(at);
+        } else if response.clicked()
             && let (Some(end), Some(p)) = (app.work.pick, response.interact_pointer_pos())
         {
             let at = app.work.view.image_from_screen(p);
@@ -796,7 +804,7 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App) {
             }
             app.work.form.marker_direct = None;
         }
-        if (app.work.pick.is_some() || app.work.drag.is_some())
+        if (app.work.pick.is_some() || app.work.drag.is_some() || app.work.sheet.picking)
             && app.work.view.zoom < 6.0
             && let (Some(p), Some(at)) = (hover, app.work.cursor_px)
         {

@@ -1,0 +1,278 @@
+//! Beyond the paper in the app: the marker-against-plane health check with the tilt (and roll)
+//! estimate, and sheet calibration by clicking a sheet's four corners.
+
+use egui::{Color32, Ui};
+
+use crate::solver::DistanceModel;
+use crate::solver::sheet::{
+    MarkerGeometry, SheetPlane, estimate_tilt_roll, marker_residuals, plane_from_sheet,
+};
+
+/// Corner names in clicking order.
+pub const CORNERS: [&str; 4] = ["near-left", "near-right", "far-right", "far-left"];
+
+/// Sheet sizes offered (name, near edge m, side m).
+pub const SHEET_SIZES: [(&str, f64, f64); 4] = [
+    ("A4, long edge near", 0.297, 0.210),
+    ("A4, short edge near", 0.210, 0.297),
+    ("Letter, long edge near", 0.2794, 0.2159),
+    ("Letter, short edge near", 0.2159, 0.2794),
+];
+
+/// The sheet being calibrated.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SheetState {
+    /// Corners clicked so far (raw pixels), in [`CORNERS`] order.
+    pub corners_px: Vec<[f64; 2]>,
+    /// Picking: the next click places corner `corners_px.len()`.
+    pub picking: bool,
+    /// Near edge and side, metres.
+    pub size_m: Option<(f64, f64)>,
+    /// Custom size as typed ("0.30 x 0.20").
+    pub custom: String,
+}
+
+impl SheetState {
+    /// The size in use (A4 by default).
+    pub fn size(&self) -> (f64, f64) {
+        self.size_m.unwrap_or((SHEET_SIZES[0].1, SHEET_SIZES[0].2))
+    }
+
+    /// A click on the image while picking.
+    pub fn click(&mut self, at: [f64; 2]) {
+        if self.corners_px.len() >= 4 {
+            self.corners_px.clear();
+        }
+        self.corners_px.push(at);
+        self.picking = self.corners_px.len() < 4;
+    }
+}
+
+fn fit(app: &super::App) -> Option<Result<SheetPlane, String>> {
+    let s = &app.work.sheet;
+    let corners: [[f64; 2]; 4] = s.corners_px.clone().try_into().ok()?;
+    let k = match &app.work.eval.calibration {
+        Ok(cal) => *cal.intrinsics()?,
+        Err(_) => {
+            return Some(Err(
+                "fix the profile first: the sheet needs [camera] intrinsics".to_owned(),
+            ));
+        }
+    };
+    let (w, d) = s.size();
+    Some(plane_from_sheet(&k, corners, w, d).map_err(|e| e.to_string()))
+}
+
+/// The health check, the estimate and sheet calibration.
+pub fn accuracy_section_ui(ui: &mut Ui, app: &mut super::App) {
+    ui.separator();
+    egui::CollapsingHeader::new("Check: the marker against the plane")
+        .show(ui, |ui| check_ui(ui, app));
+    egui::CollapsingHeader::new("Sheet calibration (no tape measure)")
+        .show(ui, |ui| sheet_ui(ui, app));
+}
+
+fn check_ui(ui: &mut Ui, app: &mut super::App) {
+    let mut use_estimate: Option<(f64, Option<f64>)> = None;
+    match &app.work.eval.calibration {
+        Ok(cal) => match (cal.intrinsics(), cal.marker().ends_px) {
+            (Some(k), Some(ends)) => {
+                let m = MarkerGeometry {
+                    ends_px: ends,
+                    width_m: cal.marker_width_m(),
+                    forward_m: cal.marker_distance_m() - cal.camera_offset_m(),
+                    camera_height_m: cal.camera_height_m(),
+                };
+                if let Some(r) = marker_residuals(k, &m, cal.tilt_rad(), cal.roll_rad()) {
+                    let percent = 100.0 * r.distance_m.abs() / m.forward_m.abs();
+                    let limit = crate::solver::sheet::HEALTH_WARN_PERCENT;
+                    let colour = if percent > limit {
+                        ui.visuals().error_fg_color
+                    } else {
+                        Color32::from_rgb(80, 170, 90)
+                    };
+                    ui.colored_label(
+                        colour,
+                        format!(
+                            "marker vs plane: {percent:.2} % of its distance (limit {limit} %), width {:+.1} mm, skew {:+.1} mm{}",
+                            1e3 * r.width_m,
+                            1e3 * r.skew_m,
+                            if percent > limit {
+                                " - above the limit: re-measure θ or use the estimate"
+                            } else {
+                                ""
+                            }
+                        ),
+                    );
+                }
+                let free_roll = app.work.estimate_roll;
+                match estimate_tilt_roll(
+                    k,
+                    &m,
+                    cal.tilt_rad(),
+                    (!free_roll).then_some(cal.roll_rad()),
+                ) {
+                    Ok((t, r, _)) => {
+                        ui.label(format!(
+                            "estimated θ = {:.2}° (typed {:.2}°){}",
+                            t.to_degrees(),
+                            cal.tilt_rad().to_degrees(),
+                            if free_roll {
+                                format!(
+                                    ", φ = {:.2}° (typed {:.2}°)",
+                                    r.to_degrees(),
+                                    cal.roll_rad().to_degrees()
+                                )
+                            } else {
+                                String::new()
+                            }
+                        ));
+                        ui.horizontal(|ui| {
+                            if ui.button("Use the estimate").clicked() {
+                                use_estimate =
+                                    Some((t.to_degrees(), free_roll.then_some(r.to_degrees())));
+                            }
+                            ui.checkbox(&mut app.work.estimate_roll, "estimate the roll too");
+                        });
+                    }
+                    Err(e) => {
+                        ui.label(format!("no estimate: {e}"));
+                    }
+                }
+            }
+            _ => {
+                ui.label("needs [camera] intrinsics and the marker's two clicked ends");
+            }
+        },
+        Err(_) => {
+            ui.label("complete the profile first");
+        }
+    }
+    if let Some((tilt, roll)) = use_estimate {
+        app.work.form.camera_tilt = format!("{tilt:.4}");
+        if let Some(r) = roll {
+            app.work.form.camera_roll = format!("{r:.4}");
+        }
+    }
+}
+
+fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
+    let sheet = &mut app.work.sheet;
+    let (w, d) = sheet.size();
+    egui::ComboBox::from_label("sheet")
+        .selected_text(
+            SHEET_SIZES
+                .iter()
+                .find(|(_, a, b)| (*a, *b) == (w, d))
+                .map_or_else(
+                    || format!("custom {w} × {d} m"),
+                    |(n, _, _)| (*n).to_owned(),
+                ),
+        )
+        .show_ui(ui, |ui| {
+            for (name, a, b) in SHEET_SIZES {
+                if ui.selectable_label((a, b) == (w, d), name).clicked() {
+                    sheet.size_m = Some((a, b));
+                }
+            }
+        });
+    ui.horizontal(|ui| {
+        ui.label("custom (near × side, m)");
+        if ui
+            .add(
+                egui::TextEdit::singleline(&mut sheet.custom)
+                    .hint_text("0.30 x 0.20")
+                    .desired_width(90.0),
+            )
+            .changed()
+        {
+            let parts: Vec<f64> = sheet
+                .custom
+                .split(['x', '×', ' '])
+                .filter_map(|p| p.trim().parse::<f64>().ok())
+                .filter(|v| *v > 0.0 && v.is_finite())
+                .collect();
+            if let [a, b] = parts[..] {
+                sheet.size_m = Some((a, b));
+            }
+        }
+    });
+    ui.horizontal(|ui| {
+        if ui.button("Pick sheet corners").clicked() {
+            sheet.corners_px.clear();
+            sheet.picking = true;
+        }
+        if ui.button("Clear corners").clicked() {
+            sheet.corners_px.clear();
+            sheet.picking = false;
+        }
+    });
+    if sheet.picking {
+        let next = CORNERS.get(sheet.corners_px.len()).copied().unwrap_or("");
+        ui.label(format!("click the sheet's {next} corner"));
+    }
+    for (name, c) in CORNERS.iter().zip(&sheet.corners_px) {
+        ui.label(format!("{name}: ({:.1}, {:.1}) px", c[0], c[1]));
+    }
+    let click = app
+        .work
+        .eval
+        .profile
+        .uncertainty
+        .map(|u| u.click_px)
+        .filter(|v| *v > 0.0)
+        .unwrap_or(0.5);
+    match fit(app) {
+        Some(Ok(p)) => {
+            ui.label(format!(
+                "H = {:.4} ± {:.4} m, θ = {:.2} ± {:.2}°, φ = {:.2} ± {:.2}° (corner σ {click} px), reprojection {:.2} px",
+                p.camera_height_m,
+                p.sigma_per_px[0] * click,
+                p.tilt_rad.to_degrees(),
+                p.sigma_per_px[1].to_degrees() * click,
+                p.roll_rad.to_degrees(),
+                p.sigma_per_px[2].to_degrees() * click,
+                p.rms_px
+            ));
+            if ui.button("Apply to the profile (plane model)").clicked() {
+                let f = &mut app.work.form;
+                f.camera_height = super::form::format_length_m(p.camera_height_m);
+                f.camera_tilt = format!("{:.4}", p.tilt_rad.to_degrees());
+                f.camera_roll = format!("{:.4}", p.roll_rad.to_degrees());
+                f.model = Some(DistanceModel::Plane);
+            }
+        }
+        Some(Err(e)) => {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        None => {}
+    }
+}
+
+/// The clicked sheet corners on the image.
+pub fn sheet_overlay_ui(painter: &egui::Painter, app: &super::App) {
+    let pts: Vec<egui::Pos2> = app
+        .work
+        .sheet
+        .corners_px
+        .iter()
+        .map(|p| app.work.view.screen_from_image(*p))
+        .collect();
+    let colour = Color32::from_rgb(60, 200, 230);
+    for (i, p) in pts.iter().enumerate() {
+        painter.circle_stroke(*p, 5.0, egui::Stroke::new(1.5, colour));
+        if let Some(q) = pts
+            .get(i + 1)
+            .or(if pts.len() == 4 { pts.first() } else { None })
+        {
+            painter.line_segment([*p, *q], egui::Stroke::new(1.5, colour));
+        }
+        painter.text(
+            *p + egui::vec2(6.0, -6.0),
+            egui::Align2::LEFT_BOTTOM,
+            CORNERS.get(i).copied().unwrap_or(""),
+            egui::FontId::proportional(12.0),
+            colour,
+        );
+    }
+}
