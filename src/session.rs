@@ -99,6 +99,19 @@ pub struct Session {
     pub detections: Vec<crate::formats::FrameRecord>,
     /// The results as they were computed.
     pub results: Vec<crate::formats::ResultRecord>,
+    /// Tape-measured distances the operator typed (`measured.jsonl`; absent in older sessions).
+    pub measured: Vec<MeasuredRecord>,
+}
+
+/// One tape measure: detection `index` of frame `frame`, as typed (`"0.82"`, `"82 cm"`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MeasuredRecord {
+    /// Frame number.
+    pub frame: u64,
+    /// Detection index within the frame.
+    pub index: usize,
+    /// The distance as typed.
+    pub distance: String,
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -167,6 +180,10 @@ pub fn save_session(root: &Path, session: &Session) -> Result<std::path::PathBuf
             &temp.join("results.jsonl"),
             crate::formats::to_jsonl(&session.results)?.as_bytes(),
         )?;
+        write_atomic(
+            &temp.join("measured.jsonl"),
+            crate::formats::to_jsonl(&session.measured)?.as_bytes(),
+        )?;
         Ok(())
     };
     if let Err(e) = write() {
@@ -232,11 +249,27 @@ pub fn load_session(dir: &Path) -> Result<Session> {
                 .with_context(|| format!("{} line {} is malformed", res_path.display(), i + 1))
         })
         .collect::<Result<_>>()?;
+    let measured_path = dir.join("measured.jsonl");
+    let measured = match fs::read_to_string(&measured_path) {
+        Ok(text) => text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, l)| {
+                serde_json::from_str(l).with_context(|| {
+                    format!("{} line {} is malformed", measured_path.display(), i + 1)
+                })
+            })
+            .collect::<Result<_>>()?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", measured_path.display())),
+    };
     Ok(Session {
         name: header.name,
         profile,
         frames,
         detections,
         results,
+        measured,
     })
 }

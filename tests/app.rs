@@ -601,3 +601,49 @@ fn sheet_corners_clicked_on_the_image_calibrate_h_tilt_and_roll() {
     assert!((cal.tilt_rad().to_degrees() - 35.0).abs() < 0.1);
     assert_eq!(cal.model(), deskrange::solver::DistanceModel::Plane);
 }
+
+#[test]
+fn tape_measured_distances_give_errors_and_a_plot() {
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    h.get_by_label_contains("Errors against the tape measure (0 detections)");
+    // Frame 0, detection 0: the truth's range (the demo's truth file) typed as a tape measure,
+    // 2 % too short for detection 1, and nonsense for detection 2.
+    let truth: Vec<deskrange::synth::TruthRecord> = include_str!("../assets/demo/truth.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let range = |i: usize| {
+        let p = truth[i].point_in_camera_m;
+        (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+    };
+    let frame = h.state().work.detections[0].frame;
+    h.state_mut()
+        .work
+        .measured
+        .insert((frame, 0), format!("{} m", range(0)));
+    h.state_mut()
+        .work
+        .measured
+        .insert((frame, 1), format!("{} cm", 100.0 * range(1) * 0.98));
+    h.state_mut()
+        .work
+        .measured
+        .insert((frame, 2), "abc".to_owned());
+    h.run_steps(3);
+    h.get_by_label_contains("Errors against the tape measure (2 detections)");
+    let points = deskrange::ui::accuracy::tape_points(h.state());
+    assert_eq!(points.len(), 2);
+    assert!(points[0].2.abs() < 1e-6, "{points:?}");
+    assert!(
+        (points[1].2 - (1.0 / 0.98 - 1.0)).abs() < 1e-6,
+        "{points:?}"
+    );
+    h.get_by_label_contains("cannot read \"abc\"");
+    h.get_by_label("image row v").click();
+    h.run_steps(2);
+    assert_eq!(
+        h.state().work.tape_axis,
+        deskrange::ui::accuracy::TapeAxis::Row
+    );
+}

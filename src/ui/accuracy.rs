@@ -276,3 +276,97 @@ pub fn sheet_overlay_ui(painter: &egui::Painter, app: &super::App) {
         );
     }
 }
+
+/// What the tape-error plot puts on its x axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TapeAxis {
+    /// Image column of the contact point.
+    Column,
+    /// Image row of the contact point.
+    Row,
+    /// The solved distance.
+    Distance,
+}
+
+/// The distance a tape measure from the camera gives: the range (with intrinsics) or the depth.
+fn solved_distance(s: &crate::solver::Solution) -> f64 {
+    s.position.map_or(s.depth.depth_m, |p| p.range_m)
+}
+
+/// The relative error of a solution against a typed tape measure (`None`: nothing typed).
+pub fn tape_error(text: &str, s: &crate::solver::Solution) -> Option<Result<f64, String>> {
+    if text.trim().is_empty() {
+        return None;
+    }
+    Some(match super::form::parse_length_m(text) {
+        Ok(m) if m > 0.0 => Ok((solved_distance(s) - m) / m),
+        Ok(_) => Err("must be > 0".to_owned()),
+        Err(e) => Err(e),
+    })
+}
+
+/// Every detection with a tape measure: (contact pixel, solved distance, relative error).
+pub fn tape_points(app: &super::App) -> Vec<([f64; 2], f64, f64)> {
+    let mut out = Vec::new();
+    for (record, outcomes) in app.work.detections.iter().zip(&app.work.outcomes) {
+        for (i, (d, o)) in record.detections.iter().zip(outcomes).enumerate() {
+            let (Some(text), Ok(s)) = (app.work.measured.get(&(record.frame, i)), o) else {
+                continue;
+            };
+            if let Some(Ok(e)) = tape_error(text, s) {
+                let b = d.bbox_xyxy_px;
+                out.push(([0.5 * (b[0] + b[2]), b[3]], solved_distance(s), e));
+            }
+        }
+    }
+    out
+}
+
+/// The errors against the typed tape measures over all frames, plotted against image position or
+/// distance (egui_plot).
+pub fn tape_errors_ui(ui: &mut Ui, app: &mut super::App) {
+    let points = tape_points(app);
+    egui::CollapsingHeader::new(format!("Errors against the tape measure ({} detections)", points.len()))
+        .default_open(true)
+        .show(ui, |ui| {
+            if points.is_empty() {
+                ui.weak("Type tape-measured distances in the table's \"tape m\" column to see the errors here.");
+                return;
+            }
+            let errors: Vec<f64> = points.iter().map(|p| 100.0 * p.2.abs()).collect();
+            let mut sorted = errors.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN);
+            let worst = sorted.last().copied().unwrap_or(f64::NAN);
+            ui.label(format!("|error|: median {median:.2} %, worst {worst:.2} %"));
+            ui.horizontal(|ui| {
+                ui.label("against");
+                ui.selectable_value(&mut app.work.tape_axis, TapeAxis::Column, "image column u");
+                ui.selectable_value(&mut app.work.tape_axis, TapeAxis::Row, "image row v");
+                ui.selectable_value(&mut app.work.tape_axis, TapeAxis::Distance, "distance");
+            });
+            let axis = app.work.tape_axis;
+            let series: Vec<[f64; 2]> = points
+                .iter()
+                .map(|(px, dist, e)| {
+                    let x = match axis {
+                        TapeAxis::Column => px[0],
+                        TapeAxis::Row => px[1],
+                        TapeAxis::Distance => *dist,
+                    };
+                    [x, 100.0 * e]
+                })
+                .collect();
+            egui_plot::Plot::new("tape-errors")
+                .height(200.0)
+                .x_axis_label(match axis {
+                    TapeAxis::Column => "u (px)",
+                    TapeAxis::Row => "v (px)",
+                    TapeAxis::Distance => "distance (m)",
+                })
+                .y_axis_label("error (%)")
+                .show(ui, |plot| {
+                    plot.points(egui_plot::Points::new("detections", series).radius(3.0));
+                });
+        });
+}

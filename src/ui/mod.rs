@@ -418,6 +418,10 @@ pub struct Work {
     pub sheet: accuracy::SheetState,
     /// Estimate the roll along with the tilt.
     pub estimate_roll: bool,
+    /// Tape-measured distances typed per detection: (frame, detection index) → text.
+    pub measured: std::collections::BTreeMap<(u64, usize), String>,
+    /// The x axis of the tape-error plot.
+    pub tape_axis: accuracy::TapeAxis,
 }
 
 /// The app.
@@ -504,6 +508,8 @@ impl App {
                 zone_start_px: None,
                 sheet: accuracy::SheetState::default(),
                 estimate_roll: false,
+                measured: std::collections::BTreeMap::new(),
+                tape_axis: accuracy::TapeAxis::Column,
             },
             ctx,
         };
@@ -804,6 +810,16 @@ impl App {
             frames,
             results: formats::result_records(&self.work.detections, &self.work.outcomes),
             detections: self.work.detections.clone(),
+            measured: self
+                .work
+                .measured
+                .iter()
+                .map(|(&(frame, index), distance)| session::MeasuredRecord {
+                    frame,
+                    index,
+                    distance: distance.clone(),
+                })
+                .collect(),
         };
         let dir = session::save_session(&self.state.sessions_root, &session)?;
         self.message(Level::Info, format!("saved session {}", dir.display()));
@@ -821,6 +837,11 @@ impl App {
             self.set_source(Box::new(ImageFiles::from_paths(paths)?));
         }
         self.set_detections(s.detections, None);
+        self.work.measured = s
+            .measured
+            .into_iter()
+            .map(|m| ((m.frame, m.index), m.distance))
+            .collect();
         self.work.profile_path = None;
         self.set_form(ProfileForm::from_profile(&s.profile));
         self.work.saved_profile = self.work.eval.profile.clone();

@@ -472,13 +472,39 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
         .default_size(520.0)
         .show(ui, |ui| {
             ui.heading("Distances");
+            // Tape-measured distances typed per detection (taken out while the frame's rows
+            // borrow the app, put back below).
+            let mut measured = std::mem::take(&mut app.work.measured);
+            let frame_no = app.current_detections().map(|(r, _)| r.frame);
+            let shown = results_table_ui(ui, app, &mut measured);
+            app.work.measured = measured;
+            if let Some(k) = shown {
+                app.work.sort = if app.work.sort.0 == k {
+                    (k, !app.work.sort.1)
+                } else {
+                    (k, true)
+                };
+            }
+            let _ = frame_no;
+            super::accuracy::tape_errors_ui(ui, app);
+        });
+}
+
+/// This frame's rows; returns the column whose header was clicked.
+fn results_table_ui(
+    ui: &mut Ui,
+    app: &App,
+    measured: &mut std::collections::BTreeMap<(u64, usize), String>,
+) -> Option<SortKey> {
+    {
+        {
             let Some((record, outcomes)) = app.current_detections() else {
                 ui.weak("No detections for this frame.");
-                return;
+                return None;
             };
             let Some(outcomes) = outcomes else {
                 ui.weak("Calibrate to see distances.");
-                return;
+                return None;
             };
             let mut rows: Vec<usize> = (0..record.detections.len()).collect();
             let (key, ascending) = app.work.sort;
@@ -513,7 +539,7 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
             egui_extras::TableBuilder::new(ui)
                 .striped(true)
                 .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
-                .columns(egui_extras::Column::auto().at_least(34.0), 8)
+                .columns(egui_extras::Column::auto().at_least(34.0), 10)
                 .header(20.0, |mut h| {
                     for (label, k) in [
                         ("track", Some(SortKey::Track)),
@@ -524,6 +550,8 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
                         ("x m", None),
                         ("y m", None),
                         ("z m", None),
+                        ("tape m", None),
+                        ("error %", None),
                     ] {
                         h.col(|ui| {
                             let arrow = if Some(key) == k {
@@ -585,6 +613,30 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
                                             };
                                         });
                                     }
+                                    let text = measured.entry((record.frame, i)).or_default();
+                                    row.col(|ui| {
+                                        ui.add(
+                                            egui::TextEdit::singleline(text)
+                                                .hint_text("tape")
+                                                .desired_width(56.0),
+                                        )
+                                        .on_hover_text(
+                                            "Tape-measured distance from the camera (range; the \
+                                             depth without intrinsics), e.g. 0.82 or 82 cm",
+                                        );
+                                    });
+                                    row.col(|ui| {
+                                        match super::accuracy::tape_error(text, s) {
+                                            Some(Ok(e)) => {
+                                                ui.monospace(format!("{:+.2}", 100.0 * e))
+                                            }
+                                            Some(Err(msg)) => ui.colored_label(RED, msg),
+                                            None => ui.weak(""),
+                                        };
+                                    });
+                                    if text.is_empty() {
+                                        measured.remove(&(record.frame, i));
+                                    }
                                 }
                                 Err(e) => {
                                     row.col(|ui| {
@@ -601,14 +653,9 @@ pub fn results_panel_ui(ui: &mut Ui, app: &mut App) {
                         });
                     }
                 });
-            if let Some(k) = clicked {
-                app.work.sort = if app.work.sort.0 == k {
-                    (k, !app.work.sort.1)
-                } else {
-                    (k, true)
-                };
-            }
-        });
+            clicked
+        }
+    }
 }
 
 fn overlay_ui(
