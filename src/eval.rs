@@ -367,6 +367,7 @@ fn marker_profile(
         }),
         world_from_camera: None,
         uncertainty: None,
+        sheet: None,
     }
 }
 

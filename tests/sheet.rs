@@ -289,3 +289,90 @@ fn cli_sheet_writes_h_tilt_roll_and_check_reports_health() {
         .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("must be > 0"));
 }
+
+/// The demo camera's `[camera]` section and an A4 sheet's corners on its table.
+fn demo_sheet_profile(extra: &str) -> String {
+    let scene = deskrange::synth::Scene::demo().unwrap();
+    let cam = scene.camera().unwrap();
+    let corners = [
+        [0.80, 0.1485],
+        [0.80, -0.1485],
+        [1.01, -0.1485],
+        [1.01, 0.1485],
+    ]
+    .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+    let c = &scene.camera;
+    format!(
+        "schema = \"deskrange/profile@1\"\n[camera]\nwidth_px = {}\nheight_px = {}\nfx_px = {}\nfy_px = {}\ncx_px = {}\ncy_px = {}\n[sheet]\nwidth_m = 0.297\ndepth_m = 0.210\ncorners_px = {:?}\n{extra}",
+        c.width_px, c.height_px, c.fx_px, c.fy_px, c.cx_px, c.cy_px, corners
+    )
+}
+
+#[test]
+fn a_profile_with_a_sheet_needs_no_workspace_and_no_marker() {
+    let text = demo_sheet_profile("");
+    let (_, cal) = deskrange::solver::Profile::load_str(&text).unwrap();
+    assert!((cal.camera_height_m() - 0.6).abs() < 1e-9);
+    assert!((cal.tilt_rad().to_degrees() - 35.0).abs() < 1e-7);
+    assert!(cal.roll_rad().abs() < 1e-9);
+    assert_eq!(cal.model(), deskrange::solver::DistanceModel::Plane);
+    // The near edge stands in for the marker: W = 0.297 m at 0.80 m.
+    assert!((cal.marker_width_m() - 0.297).abs() < 1e-12);
+    assert!(
+        (cal.marker_distance_m() - 0.80).abs() < 1e-9,
+        "{}",
+        cal.marker_distance_m()
+    );
+    // The demo's detections solved with it: the truth, to 1e-9.
+    let truth: Vec<deskrange::synth::TruthRecord> = include_str!("../assets/demo/truth.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let frames =
+        deskrange::formats::read_frames(include_str!("../assets/demo/detections.jsonl").as_bytes())
+            .unwrap();
+    let outcomes = deskrange::formats::solve_frames(&cal, &frames);
+    for (o, t) in outcomes.iter().flatten().zip(&truth) {
+        let s = o.as_ref().unwrap();
+        if t.support == deskrange::formats::SupportRecord::Desk {
+            assert!(
+                (s.depth.depth_m - t.depth_m).abs() < 1e-9 * t.depth_m,
+                "{} vs {}",
+                s.depth.depth_m,
+                t.depth_m
+            );
+        }
+    }
+    // With click noise in [uncertainty], σ of H, θ, φ follow from the corners.
+    let (_, noisy) = deskrange::solver::Profile::load_str(&demo_sheet_profile(
+        "[uncertainty]\nclick_px = 0.5\n",
+    ))
+    .unwrap();
+    assert!(noisy.uncertainty().camera_tilt_deg > 0.0 && noisy.uncertainty().camera_height_m > 0.0);
+}
+
+#[test]
+fn bad_sheets_in_a_profile_name_the_field() {
+    let no_camera = "schema = \"deskrange/profile@1\"\n[sheet]\nwidth_m = 0.297\ndepth_m = 0.21\ncorners_px = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]]\n";
+    let e = deskrange::solver::Profile::load_str(no_camera)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sheet") && e.contains("[camera]"), "{e}");
+    let text = demo_sheet_profile("").replace("width_m = 0.297", "width_m = -1.0");
+    let e = deskrange::solver::Profile::load_str(&text)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sheet.width_m"), "{e}");
+    let line = demo_sheet_profile("");
+    let start = line.find("corners_px = ").unwrap();
+    let end = line[start..].find('\n').unwrap() + start;
+    let text = format!(
+        "{}corners_px = [[100.0, 500.0], [200.0, 500.0], [300.0, 500.0], [400.0, 500.0]]{}",
+        &line[..start],
+        &line[end..]
+    );
+    let e = deskrange::solver::Profile::load_str(&text)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sheet.corners_px"), "{e}");
+}

@@ -409,6 +409,109 @@ fn validate_uncertainty(u: &UncertaintySection) -> Result<UncertaintySection, Pr
     })
 }
 
+/// `[workspace]` and `[marker]` as a `[sheet]` implies them: H, θ, φ from the sheet's pose and the
+/// plane model; W, L′ and the marker from the profile where given, else the sheet's near edge
+/// (width `width_m`, its midpoint's forward distance from the camera's foot, its two corners).
+/// The σ of H, θ, φ come from the corner clicks (`uncertainty.click_px`).
+fn workspace_from_sheet(
+    sheet: &crate::solver::profile::SheetSection,
+    intrinsics: Option<&Intrinsics>,
+    workspace: Option<&WorkspaceSection>,
+    marker: Option<&MarkerSection>,
+    uncertainty: &mut UncertaintySection,
+) -> Result<(WorkspaceSection, MarkerSection), ProfileError> {
+    use crate::solver::sheet;
+    let Some(k) = intrinsics else {
+        return Err(ProfileError::invalid(
+            "sheet",
+            "needs [camera] intrinsics (the sheet's pose comes from K)",
+            "no [camera]",
+        ));
+    };
+    for (i, c) in sheet.corners_px.iter().enumerate() {
+        finite(&format!("sheet.corners_px[{i}][0]"), c[0])?;
+        finite(&format!("sheet.corners_px[{i}][1]"), c[1])?;
+    }
+    let plane = sheet::plane_from_sheet(k, sheet.corners_px, sheet.width_m, sheet.depth_m)
+        .map_err(|e| {
+            let field = match e {
+                sheet::PlaneError::Size(f) => f.to_owned(),
+                _ => "sheet.corners_px".to_owned(),
+            };
+            ProfileError::invalid(
+                field,
+                "a rectangle of this size lying on the table, seen by this camera",
+                e,
+            )
+        })?;
+    let tilt_deg = plane.tilt_rad.to_degrees();
+    let roll_deg = plane.roll_rad.to_degrees();
+    let click = uncertainty.click_px;
+    uncertainty.camera_height_m = plane.sigma_per_px[0] * click;
+    uncertainty.camera_tilt_deg = plane.sigma_per_px[1].to_degrees() * click;
+    uncertainty.camera_roll_deg = plane.sigma_per_px[2].to_degrees() * click;
+    let (w, l, offset, m) = match (workspace, marker) {
+        (Some(ws), Some(m)) => (
+            ws.marker_width_m,
+            ws.marker_distance_m,
+            ws.camera_offset_m,
+            *m,
+        ),
+        _ => {
+            // The near edge on the plane: its midpoint's forward distance from the foot.
+            let n = plane.normal_in_camera;
+            let h = plane.camera_height_m;
+            let hit = |p: [f64; 2]| -> Option<[f64; 3]> {
+                let u = k.undistort_pixel(p).ok()?.pixel_px;
+                let r = [(u[0] - k.cx_px) / k.fx_px, (u[1] - k.cy_px) / k.fy_px, 1.0];
+                let d = n[0] * r[0] + n[1] * r[1] + n[2] * r[2];
+                (d < 0.0).then(|| r.map(|v| -h * v / d))
+            };
+            let (Some(a), Some(b)) = (hit(sheet.corners_px[0]), hit(sheet.corners_px[1])) else {
+                return Err(ProfileError::invalid(
+                    "sheet.corners_px",
+                    "near corners below the horizon",
+                    "above it",
+                ));
+            };
+            let f = {
+                let z = [0.0, 0.0, 1.0];
+                let dz = n[2];
+                let v = [z[0] - dz * n[0], z[1] - dz * n[1], z[2] - dz * n[2]];
+                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                v.map(|c| c / len)
+            };
+            let mid = [
+                0.5 * (a[0] + b[0]),
+                0.5 * (a[1] + b[1]),
+                0.5 * (a[2] + b[2]),
+            ];
+            let foot = n.map(|c| -h * c);
+            let forward =
+                f[0] * (mid[0] - foot[0]) + f[1] * (mid[1] - foot[1]) + f[2] * (mid[2] - foot[2]);
+            let marker = MarkerSection {
+                left_px: Some(sheet.corners_px[0]),
+                right_px: Some(sheet.corners_px[1]),
+                width_px: None,
+                bottom_v_px: None,
+            };
+            (sheet.width_m, forward, 0.0, marker)
+        }
+    };
+    Ok((
+        WorkspaceSection {
+            camera_height_m: plane.camera_height_m,
+            camera_tilt_deg: tilt_deg,
+            marker_width_m: w,
+            marker_distance_m: l,
+            camera_offset_m: offset,
+            camera_roll_deg: Some(roll_deg),
+            model: Some(DistanceModel::Plane),
+        },
+        m,
+    ))
+}
+
 impl Calibration {
     /// Validate a profile. See [`Profile::validate`].
     ///
@@ -429,14 +532,26 @@ impl Calibration {
                 });
             }
         }
-        let Some(workspace) = profile.workspace.as_ref() else {
-            return Err(ProfileError::MissingSection("workspace"));
-        };
-        let Some(marker) = profile.marker.as_ref() else {
-            return Err(ProfileError::MissingSection("marker"));
-        };
         let intrinsics = profile.camera.as_ref().map(validate_camera).transpose()?;
-        let uncertainty = validate_uncertainty(&profile.uncertainty.unwrap_or_default())?;
+        let mut uncertainty = validate_uncertainty(&profile.uncertainty.unwrap_or_default())?;
+        // A sheet gives H, θ, φ (and, where they are absent, the workspace and the marker: the
+        // sheet's near edge is a marker of known width at a known distance).
+        let from_sheet = match &profile.sheet {
+            Some(sheet) => Some(workspace_from_sheet(
+                sheet,
+                intrinsics.as_ref(),
+                profile.workspace.as_ref(),
+                profile.marker.as_ref(),
+                &mut uncertainty,
+            )?),
+            None => None,
+        };
+        let (workspace, marker) = match (&from_sheet, &profile.workspace, &profile.marker) {
+            (Some((w, m)), _, _) => (w, m),
+            (None, Some(w), Some(m)) => (w, m),
+            (None, None, _) => return Err(ProfileError::MissingSection("workspace")),
+            (None, _, None) => return Err(ProfileError::MissingSection("marker")),
+        };
         let WorkspaceSection {
             camera_height_m,
             camera_tilt_deg,

@@ -38,6 +38,22 @@ pub struct Profile {
     /// Standard deviations of the operator's inputs, for `sigma_depth_m`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<UncertaintySection>,
+    /// A sheet of known size lying on the table: with `[camera]`, its four corners give H, θ, φ
+    /// (and the plane model); `[workspace]` and `[marker]` are then optional.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sheet: Option<SheetSection>,
+}
+
+/// `[sheet]`: a rectangle lying flat on the table and its four clicked corners.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SheetSection {
+    /// The near edge, metres (A4 long edge: 0.297).
+    pub width_m: f64,
+    /// The side edges, metres (A4: 0.210).
+    pub depth_m: f64,
+    /// Raw pixels, as seen in the image: near-left, near-right, far-right, far-left.
+    pub corners_px: [[f64; 2]; 4],
 }
 
 /// `[camera]`: intrinsics of the raw image.

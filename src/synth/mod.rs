@@ -302,6 +302,7 @@ impl Scene {
             marker: Some(marker),
             world_from_camera: None,
             uncertainty: None,
+            sheet: None,
         }
     }
 

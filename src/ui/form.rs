@@ -159,6 +159,7 @@ impl ProfileForm {
             passthrough: Profile {
                 world_from_camera: p.world_from_camera.clone(),
                 uncertainty: p.uncertainty,
+                sheet: p.sheet,
                 ..Profile::default()
             },
             ..Self::default()
@@ -313,6 +314,7 @@ impl ProfileForm {
             marker,
             world_from_camera: self.passthrough.world_from_camera.clone(),
             uncertainty: self.passthrough.uncertainty,
+            sheet: self.passthrough.sheet,
         };
         let calibration = (|| {
             camera?;
