@@ -83,7 +83,8 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
                     forward_m: cal.marker_distance_m() - cal.camera_offset_m(),
                     camera_height_m: cal.camera_height_m(),
                 };
-                if let Some(r) = marker_residuals(k, &m, cal.tilt_rad(), cal.roll_rad()) {
+                let now = marker_residuals(k, &m, cal.tilt_rad(), cal.roll_rad());
+                if let Some(r) = now {
                     let percent = 100.0 * r.distance_m.abs() / m.forward_m.abs();
                     let limit = crate::solver::sheet::HEALTH_WARN_PERCENT;
                     let colour = if percent > limit {
@@ -114,7 +115,7 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
                 ) {
                     Ok((t, r, _)) => {
                         ui.label(format!(
-                            "estimated θ = {:.2}° (typed {:.2}°){}",
+                            "estimated θ = {:.2}° (typed {:.2}°){}{}",
                             t.to_degrees(),
                             cal.tilt_rad().to_degrees(),
                             if free_roll {
@@ -125,7 +126,11 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
                                 )
                             } else {
                                 String::new()
-                            }
+                            },
+                            now.map_or_else(String::new, |n| format!(
+                                "; using it moves distances at the marker by {:+.2} %",
+                                -100.0 * n.distance_m / m.forward_m
+                            ))
                         ));
                         ui.horizontal(|ui| {
                             if ui.button("Use the estimate").clicked() {
