@@ -316,8 +316,27 @@ impl ProfileForm {
             uncertainty: self.passthrough.uncertainty,
             sheet: self.passthrough.sheet,
         };
+        // A profile calibrated by its `[sheet]` alone needs no workspace or marker typed in.
+        let sheet_only = self.passthrough.sheet.is_some()
+            && [
+                &self.camera_height,
+                &self.camera_tilt,
+                &self.marker_width,
+                &self.marker_distance,
+            ]
+            .iter()
+            .all(|t| t.trim().is_empty())
+            && self.marker_left_px.is_none()
+            && self.marker_right_px.is_none()
+            && self.marker_direct.is_none();
         let calibration = (|| {
             camera?;
+            if sheet_only {
+                return profile.validate().map_err(|e| FieldError {
+                    field: field_of(&e),
+                    message: e.to_string(),
+                });
+            }
             workspace?;
             match (
                 self.marker_left_px,
@@ -371,6 +390,33 @@ mod tests {
         assert_eq!(parse_angle_deg("35°").unwrap(), 35.0);
         assert_eq!(parse_angle_deg(" 35 deg").unwrap(), 35.0);
         assert!(parse_angle_deg("steep").is_err());
+    }
+
+    #[test]
+    fn a_sheet_only_profile_is_complete_in_the_form() {
+        let scene = crate::synth::Scene::demo().unwrap();
+        let cam = scene.camera().unwrap();
+        let corners = [
+            [0.80, 0.1485],
+            [0.80, -0.1485],
+            [1.01, -0.1485],
+            [1.01, 0.1485],
+        ]
+        .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+        let p = Profile {
+            schema: Some(PROFILE_SCHEMA.to_owned()),
+            camera: Some(scene.camera.clone()),
+            sheet: Some(crate::solver::profile::SheetSection {
+                width_m: 0.297,
+                depth_m: 0.21,
+                corners_px: corners,
+            }),
+            ..Profile::default()
+        };
+        let e = ProfileForm::from_profile(&p).evaluate();
+        let cal = e.calibration.expect("the sheet completes the profile");
+        assert!((cal.camera_height_m() - 0.6).abs() < 1e-9);
+        assert_eq!(e.profile.sheet, p.sheet);
     }
 
     #[test]
