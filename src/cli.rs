@@ -45,6 +45,50 @@ pub enum Command {
     /// Measure accuracy.
     #[command(subcommand)]
     Eval(EvalCommand),
+    /// Detect and solve a live MJPEG stream, newest frame first, and send the results to robots
+    /// (JSON lines over TCP or UDP) and/or a file.
+    Live(Box<LiveArgs>),
+}
+
+/// `deskrange live`.
+#[derive(Debug, Args)]
+pub struct LiveArgs {
+    /// The stream: `http://host:port/path` serving `multipart/x-mixed-replace` JPEGs.
+    #[arg(long)]
+    pub mjpeg: String,
+    /// The calibration profile.
+    #[arg(long)]
+    pub profile: PathBuf,
+    /// Detector settings (TOML, `deskrange/detect@1`).
+    #[arg(long)]
+    pub settings: Option<PathBuf>,
+    /// The detector (default: the settings file's, else workspace).
+    #[arg(long, value_enum)]
+    pub backend: Option<crate::detect::BackendKind>,
+    /// Workspace: an image of the empty workspace.
+    #[arg(long)]
+    pub background: Option<PathBuf>,
+    /// Workspace: do not run the palm detector.
+    #[arg(long)]
+    pub no_hands: bool,
+    /// YOLO: the model.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Serve results as JSON lines to every TCP client connecting here (e.g. 127.0.0.1:7000).
+    #[arg(long)]
+    pub serve_tcp: Option<std::net::SocketAddr>,
+    /// Send results as UDP datagrams (one JSON line each) to this address.
+    #[arg(long)]
+    pub udp: Option<std::net::SocketAddr>,
+    /// Also write the results JSONL here (`-`: standard output).
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Stop after this many processed frames (0: run until interrupted).
+    #[arg(long, default_value_t = 0)]
+    pub frames: u64,
+    /// Stop after this many seconds (0: no limit).
+    #[arg(long, default_value_t = 0.0)]
+    pub seconds: f64,
 }
 
 /// `deskrange eval …`.
@@ -352,6 +396,7 @@ pub fn run(cli: Cli) -> Result<()> {
             draws,
             seed,
         }) => eval_rgbd(&dir, out.as_deref(), draws, seed),
+        Command::Live(args) => live_cmd(&args),
         Command::Eval(EvalCommand::Synth {
             scene,
             out,
@@ -359,6 +404,123 @@ pub fn run(cli: Cli) -> Result<()> {
             seed,
         }) => eval_synth_cmd(scene.as_deref(), out.as_deref(), draws, seed),
     }
+}
+
+fn live_cmd(args: &LiveArgs) -> Result<()> {
+    use crate::detect::{DetectSettings, Pipeline, PixelsRef};
+    use crate::live::{LiveStatus, mjpeg, robot};
+    use std::time::{Duration, Instant};
+    let (_, calibration) = session::load_profile(&args.profile)?;
+    let mut solver = Solver::new(calibration);
+    let mut settings = match &args.settings {
+        Some(p) => DetectSettings::load(p)?,
+        None => DetectSettings::default(),
+    };
+    if let Some(b) = args.backend {
+        settings.backend = b;
+    }
+    settings.workspace.background = args.background.clone().or(settings.workspace.background);
+    if args.no_hands {
+        settings.workspace.hands = false;
+    }
+    settings.yolo.model = args.model.clone().or(settings.yolo.model);
+    let detector = settings.build(None)?;
+    eprintln!("detector: {}", detector.describe());
+    let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
+    let mut outputs = Vec::new();
+    if let Some(a) = args.serve_tcp {
+        let o = robot::ResultOutput::tcp(a)?;
+        if let robot::ResultOutput::Tcp { address, .. } = &o {
+            eprintln!("serving results on tcp://{address}");
+        }
+        outputs.push(o);
+    }
+    if let Some(a) = args.udp {
+        outputs.push(robot::ResultOutput::udp(a)?);
+        eprintln!("sending results to udp://{a}");
+    }
+    let mut file = match args.output.as_deref() {
+        Some(p) if p == Path::new("-") => Some(open_output(None)?),
+        Some(p) => Some(open_output(Some(p))?),
+        None => None,
+    };
+    let stats = robot::OutputStats::default();
+    let live = mjpeg::open(&args.mjpeg)?;
+    eprintln!("reading {}", live.describe);
+    let started = Instant::now();
+    let (mut processed, mut latency_s, mut detect_s) = (0u64, 0.0f64, 0.0f64);
+    let mut last_status = LiveStatus::Connecting;
+    loop {
+        if args.frames > 0 && processed >= args.frames {
+            break;
+        }
+        if args.seconds > 0.0 && started.elapsed().as_secs_f64() >= args.seconds {
+            break;
+        }
+        let status = live.status();
+        if status != last_status {
+            match &status {
+                LiveStatus::Retrying {
+                    error,
+                    attempt,
+                    wait,
+                } => {
+                    eprintln!(
+                        "stream lost ({error}); retry {attempt} in {:.1} s",
+                        wait.as_secs_f64()
+                    );
+                }
+                LiveStatus::Streaming => eprintln!("streaming"),
+                _ => {}
+            }
+            last_status = status;
+        }
+        let Some(f) = live.wait(Duration::from_millis(100)) else {
+            continue;
+        };
+        let pixels = PixelsRef::rgba(f.frame.width_px, f.frame.height_px, &f.frame.rgba);
+        let out = match pipeline.process(f.seq, &pixels) {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("frame {}: {e:#}", f.seq);
+                continue;
+            }
+        };
+        detect_s += out.detect_time.as_secs_f64();
+        let rec = out.record(Some(f.time_s));
+        let results: Vec<ResultRecord> = rec
+            .detections
+            .iter()
+            .map(|d| ResultRecord::new(&rec, d, &solver.solve(&d.to_detection())))
+            .collect();
+        for o in &outputs {
+            o.send(&results, &stats)?;
+        }
+        if let Some(w) = file.as_mut() {
+            for r in &results {
+                serde_json::to_writer(&mut *w, r)?;
+                w.write_all(b"\n")?;
+            }
+            w.flush()?;
+        }
+        latency_s += f.decoded_at.elapsed().as_secs_f64();
+        processed += 1;
+    }
+    live.stop();
+    let s = &live.stats;
+    let n = processed.max(1) as f64;
+    eprintln!(
+        "{processed} frames processed in {:.1} s; source: {} decoded, {} dropped (newest frame only), {} corrupt, {} reconnects; {:.1} ms in the detector and {:.1} ms from decode to results per frame; {} result lines sent",
+        started.elapsed().as_secs_f64(),
+        s.frames.load(std::sync::atomic::Ordering::Relaxed),
+        s.dropped.load(std::sync::atomic::Ordering::Relaxed),
+        s.corrupt.load(std::sync::atomic::Ordering::Relaxed),
+        s.reconnects.load(std::sync::atomic::Ordering::Relaxed),
+        1e3 * detect_s / n,
+        1e3 * latency_s / n,
+        stats.lines.load(std::sync::atomic::Ordering::Relaxed)
+    );
+    Ok(())
 }
 
 fn eval_synth_cmd(scene: Option<&Path>, out: Option<&Path>, draws: usize, seed: u64) -> Result<()> {

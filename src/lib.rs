@@ -7,6 +7,8 @@
 //! - `detect`: detectors (YOLO ONNX, palm, workspace background model, external boxes), the
 //!   false-hit filter and the tracker.
 //! - `eval`: accuracy against real RGB-D frames (`deskrange eval rgbd`).
+//! - `live`: live sources (MJPEG over HTTP) on their own threads, newest frame only, and results
+//!   out to robots (TCP/UDP JSON lines).
 //! - `formats`: detections JSONL in, results JSONL out, the streaming solve.
 //! - `session`: profiles on disk, atomic writes.
 //! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
@@ -27,6 +29,8 @@ pub mod eval;
 pub mod formats;
 #[cfg(feature = "cli")]
 pub mod intrinsics_io;
+#[cfg(feature = "cli")]
+pub mod live;
 #[cfg(feature = "cli")]
 pub mod plot;
 #[cfg(feature = "cli")]

@@ -1,0 +1,237 @@
+//! Live sources: each runs on its own thread and hands over only the newest frame (a slower
+//! consumer drops frames, counted, instead of queueing them); a source that dies is reported,
+//! retried with back-off, and never takes the process down.
+//!
+//! - [`mjpeg`]: MJPEG over HTTP (`multipart/x-mixed-replace`), the usual robot/IP-camera stream.
+//! - [`robot`]: results out to robot controllers, JSON lines over loopback TCP or UDP.
+
+pub mod mjpeg;
+pub mod robot;
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use crate::source::Frame;
+
+/// A frame from a live source.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveFrame {
+    /// Sequence number from the source's start (gaps are dropped frames).
+    pub seq: u64,
+    /// Seconds since the source started, when the frame arrived.
+    pub time_s: f64,
+    /// When it was decoded.
+    pub decoded_at: Instant,
+    /// The pixels.
+    pub frame: Arc<Frame>,
+}
+
+/// What a live source is doing.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveStatus {
+    /// Connecting for the first time.
+    Connecting,
+    /// Delivering frames.
+    Streaming,
+    /// Lost: the error, and the retry it waits for.
+    Retrying {
+        /// Why it was lost.
+        error: String,
+        /// Retry number (1 = first).
+        attempt: u32,
+        /// Wait before it.
+        wait: Duration,
+    },
+    /// Stopped by the user.
+    Stopped,
+}
+
+/// Counters of a live source.
+#[derive(Debug, Default)]
+pub struct LiveStats {
+    /// Frames decoded.
+    pub frames: AtomicU64,
+    /// Frames overwritten before anyone took them.
+    pub dropped: AtomicU64,
+    /// Corrupt frames skipped.
+    pub corrupt: AtomicU64,
+    /// Reconnections.
+    pub reconnects: AtomicU64,
+}
+
+/// The newest-frame hand-over between a source thread and its consumer.
+#[derive(Debug, Default)]
+struct Slot {
+    frame: Mutex<Option<LiveFrame>>,
+    ready: Condvar,
+}
+
+/// A running live source.
+#[derive(Debug, Clone)]
+pub struct Live {
+    slot: Arc<Slot>,
+    status: Arc<Mutex<LiveStatus>>,
+    stop: Arc<AtomicBool>,
+    /// Counters.
+    pub stats: Arc<LiveStats>,
+    /// What it reads ("mjpeg http://127.0.0.1:8080/stream").
+    pub describe: String,
+}
+
+/// What a source thread gets to deliver frames and check for stop.
+#[derive(Debug, Clone)]
+pub struct Sink {
+    live: Live,
+    started: Instant,
+    seq: Arc<AtomicU64>,
+}
+
+impl Sink {
+    /// Hand over a frame (replacing an unread one, which counts as dropped).
+    pub fn deliver(&self, frame: Frame) {
+        let seq = self.seq.fetch_add(1, Ordering::Relaxed);
+        let now = Instant::now();
+        let f = LiveFrame {
+            seq,
+            time_s: now.duration_since(self.started).as_secs_f64(),
+            decoded_at: now,
+            frame: Arc::new(frame),
+        };
+        let mut slot = self
+            .live
+            .slot
+            .frame
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        if slot.replace(f).is_some() {
+            self.live.stats.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        self.live.stats.frames.fetch_add(1, Ordering::Relaxed);
+        drop(slot);
+        self.live.slot.ready.notify_all();
+        self.live.set_status(LiveStatus::Streaming);
+    }
+
+    /// Count a corrupt frame (skipped).
+    pub fn corrupt(&self) {
+        self.live.stats.corrupt.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Whether the consumer asked to stop.
+    pub fn stopped(&self) -> bool {
+        self.live.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// Back-off between retries: 0.2 s doubling to 5 s.
+pub fn backoff(attempt: u32) -> Duration {
+    Duration::from_millis((200u64 << attempt.saturating_sub(1).min(5)).min(5000))
+}
+
+impl Live {
+    /// Run `session` on a thread until stopped: each call connects and streams until an error;
+    /// errors are reported and retried with [`backoff`].
+    ///
+    /// # Errors
+    /// The thread could not start.
+    pub fn spawn(
+        describe: String,
+        mut session: impl FnMut(&Sink) -> anyhow::Result<()> + Send + 'static,
+    ) -> anyhow::Result<Self> {
+        let live = Self {
+            slot: Arc::default(),
+            status: Arc::new(Mutex::new(LiveStatus::Connecting)),
+            stop: Arc::default(),
+            stats: Arc::default(),
+            describe,
+        };
+        let sink = Sink {
+            live: live.clone(),
+            started: Instant::now(),
+            seq: Arc::default(),
+        };
+        std::thread::Builder::new()
+            .name("deskrange-live".to_owned())
+            .spawn(move || {
+                let mut attempt = 0;
+                while !sink.stopped() {
+                    let result = session(&sink);
+                    if sink.stopped() {
+                        break;
+                    }
+                    attempt += 1;
+                    let error = match result {
+                        Ok(()) => "the stream ended".to_owned(),
+                        Err(e) => format!("{e:#}"),
+                    };
+                    let wait = backoff(attempt);
+                    sink.live.set_status(LiveStatus::Retrying {
+                        error,
+                        attempt,
+                        wait,
+                    });
+                    sink.live.stats.reconnects.fetch_add(1, Ordering::Relaxed);
+                    // Sleep in small steps so a stop is honoured quickly.
+                    let until = Instant::now() + wait;
+                    while Instant::now() < until && !sink.stopped() {
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                    if matches!(sink.live.status(), LiveStatus::Streaming) {
+                        attempt = 0;
+                    }
+                }
+                sink.live.set_status(LiveStatus::Stopped);
+                sink.live.slot.ready.notify_all();
+            })?;
+        Ok(live)
+    }
+
+    fn set_status(&self, s: LiveStatus) {
+        let mut status = self.status.lock().unwrap_or_else(PoisonError::into_inner);
+        if matches!(s, LiveStatus::Streaming) && matches!(*status, LiveStatus::Streaming) {
+            return;
+        }
+        *status = s;
+    }
+
+    /// What the source is doing now.
+    pub fn status(&self) -> LiveStatus {
+        self.status
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
+    /// Take the newest frame, if one arrived since the last take.
+    pub fn take(&self) -> Option<LiveFrame> {
+        self.slot
+            .frame
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take()
+    }
+
+    /// Wait up to `timeout` for a frame.
+    pub fn wait(&self, timeout: Duration) -> Option<LiveFrame> {
+        let guard = self
+            .slot
+            .frame
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        let (mut guard, _) = self
+            .slot
+            .ready
+            .wait_timeout_while(guard, timeout, |f| {
+                f.is_none() && !self.stop.load(Ordering::Relaxed)
+            })
+            .unwrap_or_else(PoisonError::into_inner);
+        guard.take()
+    }
+
+    /// Ask the thread to stop (it ends after its current read).
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.slot.ready.notify_all();
+    }
+}

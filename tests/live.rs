@@ -1,0 +1,284 @@
+//! Live sources against a loopback MJPEG server written here (it stops mid-stream and comes
+//! back, sends a corrupt part, outpaces a slow consumer), results out over TCP and UDP, and
+//! `deskrange live` end to end.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::float_cmp,
+    missing_docs
+)]
+
+use std::io::{BufRead, BufReader, Write};
+use std::net::{TcpListener, TcpStream, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use deskrange::live::{LiveStatus, mjpeg, robot};
+
+fn jpeg_of(img: &image::RgbImage) -> Vec<u8> {
+    let mut out = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 92)
+        .encode_image(img)
+        .unwrap();
+    out
+}
+
+/// What one connection of the test server sends.
+#[derive(Clone)]
+enum Plan {
+    /// `n` frames, `Content-Length` on every other one, then cut mid-frame.
+    FramesThenCut(usize),
+    /// A corrupt part, then frames until the client goes away.
+    CorruptThenForever,
+}
+
+/// A loopback MJPEG server: connection `i` follows `plans[i]` (the last plan repeats).
+fn serve(frames: Vec<Vec<u8>>, plans: Vec<Plan>, interval: Duration) -> (String, Arc<AtomicBool>) {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/stream", listener.local_addr().unwrap());
+    let done = Arc::new(AtomicBool::new(false));
+    let stop = done.clone();
+    std::thread::spawn(move || {
+        for (i, conn) in listener.incoming().enumerate() {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let Ok(mut s) = conn else { continue };
+            let mut req = BufReader::new(s.try_clone().unwrap());
+            let mut line = String::new();
+            while req.read_line(&mut line).unwrap_or(0) > 2 {
+                line.clear();
+            }
+            let _ = write!(
+                s,
+                "HTTP/1.1 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame\r\n\r\n"
+            );
+            let plan = plans.get(i).or(plans.last()).cloned().unwrap();
+            let part = |s: &mut TcpStream, k: usize, with_len: bool| -> std::io::Result<()> {
+                let j = &frames[k % frames.len()];
+                if with_len {
+                    write!(
+                        s,
+                        "--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\n\r\n",
+                        j.len()
+                    )?;
+                } else {
+                    write!(s, "--frame\r\nContent-Type: image/jpeg\r\n\r\n")?;
+                }
+                s.write_all(j)?;
+                s.write_all(b"\r\n")
+            };
+            match plan {
+                Plan::FramesThenCut(n) => {
+                    for k in 0..n {
+                        if part(&mut s, k, k % 2 == 0).is_err() {
+                            break;
+                        }
+                        std::thread::sleep(interval);
+                    }
+                    // Half a frame, then the cable is pulled.
+                    let j = &frames[0];
+                    let _ = write!(s, "--frame\r\nContent-Length: {}\r\n\r\n", j.len());
+                    let _ = s.write_all(&j[..j.len() / 2]);
+                }
+                Plan::CorruptThenForever => {
+                    let _ = write!(s, "--frame\r\nContent-Length: 10\r\n\r\nnot a jpeg\r\n");
+                    for k in 0.. {
+                        if stop.load(Ordering::Relaxed) || part(&mut s, k, true).is_err() {
+                            break;
+                        }
+                        std::thread::sleep(interval);
+                    }
+                }
+            }
+        }
+    });
+    (url, done)
+}
+
+fn demo_frames() -> Vec<Vec<u8>> {
+    (0..3)
+        .map(|i| {
+            jpeg_of(
+                &image::load_from_memory(deskrange::ui::demo::FRAMES[i])
+                    .unwrap()
+                    .to_rgb8(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_stream_that_dies_is_retried_and_comes_back() {
+    let (url, done) = serve(
+        demo_frames(),
+        vec![Plan::FramesThenCut(5), Plan::CorruptThenForever],
+        Duration::from_millis(20),
+    );
+    let live = mjpeg::open(&url).unwrap();
+    let mut got = 0;
+    let mut saw_retry = false;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline && (got < 12 || !saw_retry) {
+        if let LiveStatus::Retrying { .. } = live.status() {
+            saw_retry = true;
+        }
+        if let Some(f) = live.wait(Duration::from_millis(50)) {
+            assert_eq!((f.frame.width_px, f.frame.height_px), (1280, 800));
+            got += 1;
+        }
+    }
+    assert!(saw_retry, "the cut was reported");
+    assert!(got >= 12, "frames from both connections: {got}");
+    assert!(live.stats.reconnects.load(Ordering::Relaxed) >= 1);
+    assert_eq!(
+        live.stats.corrupt.load(Ordering::Relaxed),
+        1,
+        "the corrupt part is skipped and counted"
+    );
+    assert_eq!(live.status(), LiveStatus::Streaming);
+    live.stop();
+    done.store(true, Ordering::Relaxed);
+}
+
+#[test]
+fn a_slow_consumer_gets_the_newest_frame_and_drops_are_counted() {
+    let (url, done) = serve(
+        demo_frames(),
+        vec![Plan::CorruptThenForever],
+        Duration::from_millis(5),
+    );
+    let live = mjpeg::open(&url).unwrap();
+    let first = live.wait(Duration::from_secs(10)).expect("a first frame");
+    std::thread::sleep(Duration::from_millis(500));
+    let later = live.wait(Duration::from_secs(5)).expect("a later frame");
+    assert!(
+        later.seq > first.seq + 1,
+        "{} then {}",
+        first.seq,
+        later.seq
+    );
+    assert!(live.stats.dropped.load(Ordering::Relaxed) >= 1);
+    live.stop();
+    done.store(true, Ordering::Relaxed);
+}
+
+#[test]
+fn a_server_that_is_not_there_is_reported_not_fatal() {
+    // A port nobody listens on.
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let live = mjpeg::open(&format!("http://127.0.0.1:{port}/")).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let LiveStatus::Retrying { error, .. } = live.status() {
+            assert!(error.contains("connecting to 127.0.0.1"), "{error}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "no retry reported");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    live.stop();
+    assert!(mjpeg::open("https://example.invalid/").is_err());
+}
+
+fn sample_results() -> Vec<deskrange::formats::ResultRecord> {
+    let text = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args([
+            "solve",
+            "--profile",
+            "assets/demo/profile.toml",
+            "--detections",
+            "assets/demo/detections.jsonl",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+        .stdout;
+    String::from_utf8(text)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn results_reach_tcp_clients_and_udp_receivers() {
+    let results = sample_results();
+    let stats = robot::OutputStats::default();
+    let tcp = robot::ResultOutput::tcp("127.0.0.1:0".parse().unwrap()).unwrap();
+    let robot::ResultOutput::Tcp { address, .. } = &tcp else {
+        unreachable!()
+    };
+    let client = TcpStream::connect(address).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while tcp.client_count() == 0 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    tcp.send(&results[..4], &stats).unwrap();
+    let mut lines = BufReader::new(client).lines();
+    for want in &results[..4] {
+        let got: deskrange::formats::ResultRecord =
+            serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap();
+        assert_eq!(&got, want);
+    }
+    let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    rx.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let udp = robot::ResultOutput::udp(rx.local_addr().unwrap()).unwrap();
+    udp.send(&results[4..6], &stats).unwrap();
+    let mut buf = [0u8; 4096];
+    for want in &results[4..6] {
+        let n = rx.recv(&mut buf).unwrap();
+        let got: deskrange::formats::ResultRecord =
+            serde_json::from_str(std::str::from_utf8(&buf[..n]).unwrap().trim()).unwrap();
+        assert_eq!(&got, want);
+    }
+    assert_eq!(stats.lines.load(Ordering::Relaxed), 6);
+}
+
+#[test]
+fn cli_live_detects_and_solves_a_stream() {
+    let (url, done) = serve(
+        demo_frames(),
+        vec![Plan::CorruptThenForever],
+        Duration::from_millis(30),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("results.jsonl");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["live", "--mjpeg", &url, "--profile"])
+        .arg(root.join("assets/demo/profile.toml"))
+        .args(["--backend", "workspace", "--no-hands", "--background"])
+        .arg(root.join("assets/demo/background/empty.png"))
+        .args(["--frames", "6", "--output"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    done.store(true, Ordering::Relaxed);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("6 frames processed") && stderr.contains("1 corrupt"),
+        "{stderr}"
+    );
+    let results: Vec<deskrange::formats::ResultRecord> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // Four objects per frame, all solved, on-desk distances within 3 % of the demo's truth range.
+    assert!(results.len() >= 24, "{}", results.len());
+    assert!(
+        results
+            .iter()
+            .all(|r| r.status == deskrange::formats::Status::Ok)
+    );
+    let depths: Vec<f64> = results.iter().map(|r| r.depth_m.unwrap()).collect();
+    assert!(depths.iter().all(|d| (0.4..2.0).contains(d)), "{depths:?}");
+}
