@@ -696,18 +696,19 @@ fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
 fn detect_cmd(args: &DetectArgs) -> Result<()> {
     use crate::detect::{Pipeline, PixelsRef, external};
     let settings = detect_settings(args)?;
-    let images = args
+    // Images (a file, a folder, a glob) or a video file.
+    let mut images = args
         .images
         .as_deref()
-        .map(crate::source::ImageFiles::open)
+        .map(crate::source::video::open_frames)
         .transpose()?;
-    let first_wh = match &images {
-        Some(files) => match files.paths().first() {
-            Some(p) => Some(
-                image::image_dimensions(p).with_context(|| format!("reading {}", p.display()))?,
-            ),
-            None => None,
-        },
+    let first_wh = match images.as_mut() {
+        Some(source) => {
+            let n = source.frame_count().unwrap_or(0);
+            (0..n)
+                .find_map(|i| source.read(i).ok())
+                .map(|f| (f.width_px, f.height_px))
+        }
         None => None,
     };
     let detector = settings.build(first_wh.map(|(w, h)| [w, h]))?;
@@ -739,25 +740,28 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     // Detector time per frame; the first frame (engine warm-up) is reported apart.
     let (mut dropped, mut skipped, mut detect_s) = (0usize, 0usize, 0.0f64);
     let mut first_s: Option<f64> = None;
-    match &images {
-        Some(files) => {
-            let bar = progress_bar(files.paths().len() as u64, "detecting");
-            for (i, path) in files.paths().iter().enumerate() {
+    match images.as_mut() {
+        Some(source) => {
+            let n = source.frame_count().unwrap_or(0);
+            let bar = progress_bar(n as u64, "detecting");
+            for i in 0..n {
                 bar.set_position(i as u64);
                 let frame = i as u64;
-                let image = match image::open(path) {
-                    Ok(img) => img.to_rgb8(),
+                let image = match source.read(i) {
+                    Ok(f) => f,
                     Err(e) => {
-                        bar.suspend(|| {
-                            eprintln!("skipping frame {frame} ({}): {e}", path.display());
-                        });
+                        bar.suspend(|| eprintln!("skipping frame {frame}: {e:#}"));
                         skipped += 1;
                         continue;
                     }
                 };
+                let where_ = source.locator(i).unwrap_or_default();
                 let out = pipeline
-                    .process(frame, &PixelsRef::rgb(&image))
-                    .with_context(|| format!("frame {frame} ({})", path.display()))?;
+                    .process(
+                        frame,
+                        &PixelsRef::rgba(image.width_px, image.height_px, &image.rgba),
+                    )
+                    .with_context(|| format!("frame {frame} ({where_})"))?;
                 dropped += out.dropped.len();
                 if first_s.is_none() {
                     first_s = Some(out.detect_time.as_secs_f64());

@@ -647,3 +647,38 @@ fn tape_measured_distances_give_errors_and_a_plot() {
         deskrange::ui::accuracy::TapeAxis::Row
     );
 }
+
+#[test]
+fn a_video_file_opens_like_a_folder_of_frames() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("demo.mkv");
+    let out = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-framerate", "30", "-i"])
+        .arg(root.join("assets/demo/frame_%04d.png"))
+        .args(["-c:v", "ffv1"])
+        .arg(&video)
+        .output()
+        .expect("ffmpeg on PATH");
+    assert!(out.status.success());
+    let mut h = harness(AppArgs::default(), State::default());
+    h.step();
+    h.state_mut()
+        .run_command(Command::OpenImages(video.display().to_string()));
+    wait_for_frame(&mut h, 0);
+    assert_eq!(h.state().work.frame_count, 12);
+    assert!(
+        h.state().work.source_label.starts_with("video "),
+        "{}",
+        h.state().work.source_label
+    );
+    h.state_mut().work.current = 7;
+    wait_for_frame(&mut h, 7);
+    let want = image::load_from_memory(deskrange::ui::demo::FRAMES[7])
+        .unwrap()
+        .to_rgba8();
+    assert!(
+        h.state().work.shown.as_ref().unwrap().rgba == want.into_raw(),
+        "frame 7 is exactly the PNG"
+    );
+}

@@ -9,6 +9,8 @@ use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread;
 
+pub mod video;
+
 use anyhow::{Context as _, Result, bail};
 
 /// A decoded frame: RGBA8, row-major.

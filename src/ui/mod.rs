@@ -716,8 +716,8 @@ impl App {
                 );
             }
             Command::OpenImages(spec) => {
-                let files = ImageFiles::open(&spec)?;
-                self.set_source(Box::new(files));
+                let source = crate::source::video::open_frames(&spec)?;
+                self.set_source(source);
             }
             Command::OpenImagePaths(paths) => {
                 let files = ImageFiles::from_paths(paths)?;
