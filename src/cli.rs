@@ -45,6 +45,8 @@ pub enum Command {
     /// Measure accuracy.
     #[command(subcommand)]
     Eval(EvalCommand),
+    /// List the V4L2 cameras (`/dev/video*`).
+    Cameras,
     /// Detect and solve a live MJPEG stream, newest frame first, and send the results to robots
     /// (JSON lines over TCP or UDP) and/or a file.
     Live(Box<LiveArgs>),
@@ -53,9 +55,15 @@ pub enum Command {
 /// `deskrange live`.
 #[derive(Debug, Args)]
 pub struct LiveArgs {
-    /// The stream: `http://host:port/path` serving `multipart/x-mixed-replace` JPEGs.
+    /// An MJPEG stream: `http://host:port/path` serving `multipart/x-mixed-replace` JPEGs.
+    #[arg(long, conflicts_with = "stream", required_unless_present = "stream")]
+    pub mjpeg: Option<String>,
+    /// A V4L2 camera (`/dev/video0`) or a stream FFmpeg reads (`rtsp://…`, `http://…/x.mkv`).
     #[arg(long)]
-    pub mjpeg: String,
+    pub stream: Option<String>,
+    /// Camera frame size `WxH` (V4L2 only; default: the camera's).
+    #[arg(long, value_parser = parse_camera_size)]
+    pub camera_size: Option<[u32; 2]>,
     /// The calibration profile.
     #[arg(long)]
     pub profile: PathBuf,
@@ -188,6 +196,19 @@ pub struct DetectArgs {
     /// Frame rate for `time_s`, Hz (0: leave it out).
     #[arg(long, default_value_t = 0.0)]
     pub frame_rate: f64,
+}
+
+fn parse_camera_size(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("camera size \"{s}\" must be WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let parse = |v: &str| match v.trim().parse::<u32>() {
+        Ok(n) if (16..=16384).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "camera size \"{s}\": {v} must be a whole number of pixels in 16..=16384"
+        )),
+    };
+    Ok([parse(w)?, parse(h)?])
 }
 
 fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
@@ -397,6 +418,16 @@ pub fn run(cli: Cli) -> Result<()> {
             seed,
         }) => eval_rgbd(&dir, out.as_deref(), draws, seed),
         Command::Live(args) => live_cmd(&args),
+        Command::Cameras => {
+            let cams = crate::live::ffmpeg::list_cameras();
+            if cams.is_empty() {
+                eprintln!("no V4L2 cameras (/dev/video*) on this machine");
+            }
+            for c in cams {
+                println!("{c}");
+            }
+            Ok(())
+        }
         Command::Eval(EvalCommand::Synth {
             scene,
             out,
@@ -445,7 +476,11 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
         None => None,
     };
     let stats = robot::OutputStats::default();
-    let live = mjpeg::open(&args.mjpeg)?;
+    let live = match (&args.mjpeg, &args.stream) {
+        (Some(url), _) => mjpeg::open(url)?,
+        (None, Some(input)) => crate::live::ffmpeg::open(input, args.camera_size)?,
+        (None, None) => bail!("give --mjpeg URL or --stream URL|/dev/videoN"),
+    };
     eprintln!("reading {}", live.describe);
     let started = Instant::now();
     let (mut processed, mut latency_s, mut detect_s) = (0u64, 0.0f64, 0.0f64);

@@ -282,3 +282,91 @@ fn cli_live_detects_and_solves_a_stream() {
     let depths: Vec<f64> = results.iter().map(|r| r.depth_m.unwrap()).collect();
     assert!(depths.iter().all(|d| (0.4..2.0).contains(d)), "{depths:?}");
 }
+
+/// A loopback HTTP server that serves `body` to every GET (a "network stream" FFmpeg reads).
+fn serve_file(body: Vec<u8>) -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/clip.mkv", listener.local_addr().unwrap());
+    std::thread::spawn(move || {
+        for conn in listener.incoming() {
+            let Ok(mut s) = conn else { continue };
+            let body = body.clone();
+            std::thread::spawn(move || {
+                let mut req = BufReader::new(s.try_clone().unwrap());
+                let mut line = String::new();
+                while req.read_line(&mut line).unwrap_or(0) > 2 {
+                    line.clear();
+                }
+                let _ = write!(
+                    s,
+                    "HTTP/1.1 200 OK\r\nContent-Type: video/x-matroska\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                    body.len()
+                );
+                let _ = s.write_all(&body);
+            });
+        }
+    });
+    url
+}
+
+#[test]
+fn an_ffmpeg_stream_delivers_frames_and_reconnects_when_it_ends() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip.mkv");
+    let out = std::process::Command::new("ffmpeg")
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc2=size=160x120:rate=10",
+            "-t",
+            "1",
+            "-c:v",
+            "ffv1",
+        ])
+        .arg(&clip)
+        .output()
+        .expect("ffmpeg on PATH");
+    assert!(out.status.success());
+    let url = serve_file(std::fs::read(&clip).unwrap());
+    let live = deskrange::live::ffmpeg::open(&url, None).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut got = 0;
+    while Instant::now() < deadline
+        && (got < 15 || live.stats.reconnects.load(Ordering::Relaxed) == 0)
+    {
+        if let Some(f) = live.wait(Duration::from_millis(50)) {
+            assert_eq!((f.frame.width_px, f.frame.height_px), (160, 120));
+            got += 1;
+        }
+    }
+    assert!(
+        live.stats.reconnects.load(Ordering::Relaxed) >= 1,
+        "the end of the stream is a reconnect"
+    );
+    assert!(got >= 15, "{got} frames");
+    live.stop();
+}
+
+#[test]
+fn a_camera_that_is_not_there_says_so() {
+    let live = deskrange::live::ffmpeg::open("/dev/video97", Some([640, 480])).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let LiveStatus::Retrying { error, .. } = live.status() {
+            assert!(error.contains("no camera at /dev/video97"), "{error}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "no error reported");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    live.stop();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .arg("cameras")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+}

@@ -87,7 +87,7 @@ fn truncated_and_fake_videos_fail_with_the_file_named() {
     match VideoFile::open(&cut) {
         Ok(mut v) => {
             let n = v.frame_count().unwrap();
-            assert!(n < 20 && n >= 5, "{n} frames");
+            assert!((5..20).contains(&n), "{n} frames");
             for i in 0..n {
                 if let Err(e) = v.read(i) {
                     let text = e.to_string();

@@ -3,8 +3,10 @@
 //! retried with back-off, and never takes the process down.
 //!
 //! - [`mjpeg`]: MJPEG over HTTP (`multipart/x-mixed-replace`), the usual robot/IP-camera stream.
+//! - [`ffmpeg`]: V4L2 cameras and network streams (RTSP, HTTP) through the system's FFmpeg.
 //! - [`robot`]: results out to robot controllers, JSON lines over loopback TCP or UDP.
 
+pub mod ffmpeg;
 pub mod mjpeg;
 pub mod robot;
 

@@ -1,0 +1,138 @@
+//! Live input through the system's FFmpeg: V4L2 cameras (`/dev/videoN`) and network streams
+//! (RTSP, HTTP, anything `ffmpeg -i` reads), decoded to raw RGBA on a pipe on the source's own
+//! thread, newest frame only, reconnecting with back-off through [`super::Live`].
+
+use std::io::Read as _;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use anyhow::{Context as _, Result, bail};
+
+use super::{Live, Sink};
+use crate::source::Frame;
+
+/// Whether `input` names a V4L2 device.
+fn is_device(input: &str) -> bool {
+    input.starts_with("/dev/video")
+}
+
+/// The V4L2 devices present (`/dev/video*`), sorted.
+pub fn list_cameras() -> Vec<String> {
+    let mut out: Vec<String> = std::fs::read_dir("/dev")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.path().display().to_string())
+                .filter(|p| is_device(p))
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    out
+}
+
+fn input_args(cmd: &mut Command, input: &str, size: Option<[u32; 2]>) {
+    if is_device(input) {
+        cmd.args(["-f", "v4l2"]);
+        if let Some([w, h]) = size {
+            cmd.args(["-video_size", &format!("{w}x{h}")]);
+        }
+    } else if input.starts_with("rtsp://") {
+        cmd.args(["-rtsp_transport", "tcp"]);
+    }
+    cmd.args(["-i", input]);
+}
+
+/// The stream's frame size.
+fn probe(input: &str, size: Option<[u32; 2]>) -> Result<[u32; 2]> {
+    if is_device(input) && !Path::new(input).exists() {
+        bail!("no camera at {input}");
+    }
+    let mut cmd = Command::new("ffprobe");
+    cmd.args([
+        "-v",
+        "error",
+        "-select_streams",
+        "v:0",
+        "-show_entries",
+        "stream=width,height",
+        "-of",
+        "csv=p=0",
+    ]);
+    if is_device(input) {
+        cmd.args(["-f", "v4l2"]);
+        if let Some([w, h]) = size {
+            cmd.args(["-video_size", &format!("{w}x{h}")]);
+        }
+    }
+    let out = cmd
+        .arg(input)
+        .output()
+        .context("running ffprobe (install FFmpeg: apt-get install ffmpeg)")?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let dims: Vec<u32> = text
+        .trim()
+        .split(',')
+        .filter_map(|v| v.trim().parse().ok())
+        .collect();
+    match dims[..] {
+        [w, h] if out.status.success() && w > 0 && h > 0 => Ok([w, h]),
+        _ => bail!(
+            "{input}: cannot open it: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ),
+    }
+}
+
+fn session(input: &str, size: Option<[u32; 2]>, sink: &Sink) -> Result<()> {
+    let [w, h] = probe(input, size)?;
+    let mut cmd = Command::new("ffmpeg");
+    cmd.args(["-v", "error", "-nostdin"]);
+    input_args(&mut cmd, input, size);
+    cmd.args(["-map", "0:v:0", "-f", "rawvideo", "-pix_fmt", "rgba", "-"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let mut child = cmd.spawn().context("running ffmpeg")?;
+    let mut out = child.stdout.take().context("ffmpeg's output")?;
+    let len = w as usize * h as usize * 4;
+    let result = loop {
+        if sink.stopped() {
+            break Ok(());
+        }
+        let mut rgba = vec![0u8; len];
+        match out.read_exact(&mut rgba) {
+            Ok(()) => sink.deliver(Frame {
+                index: 0,
+                width_px: w,
+                height_px: h,
+                rgba,
+            }),
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break Ok(()),
+            Err(e) => break Err(e).context("reading ffmpeg's frames"),
+        }
+    };
+    let _ = child.kill();
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    let _ = child.wait();
+    match (result, err.trim()) {
+        (Ok(()), "") => Ok(()),
+        (Ok(()), e) if !sink.stopped() => bail!("{input}: {e}"),
+        (r, _) => r,
+    }
+}
+
+/// Start reading a camera (`/dev/videoN`, optionally at `size`) or a stream URL.
+///
+/// # Errors
+/// The thread could not start (a missing camera or a dead URL is reported by the source's
+/// status and retried).
+pub fn open(input: &str, size: Option<[u32; 2]>) -> Result<Live> {
+    let name = input.to_owned();
+    let what = if is_device(input) { "camera" } else { "stream" };
+    Live::spawn(format!("{what} {input}"), move |sink| {
+        session(&name, size, sink)
+    })
+}
