@@ -20,9 +20,9 @@ fn is_device(input: &str) -> bool {
 pub fn list_cameras() -> Vec<String> {
     let mut out: Vec<String> = std::fs::read_dir("/dev")
         .map(|d| {
-            d.filter_map(|e| e.ok())
+            d.filter_map(Result::ok)
                 .map(|e| e.path().display().to_string())
-                .filter(|p| is_device(p))
+                .filter(|p: &String| is_device(p))
                 .collect()
         })
         .unwrap_or_default();
