@@ -149,6 +149,7 @@ pub fn check_session_name(name: &str) -> Result<()> {
 pub fn save_session(root: &Path, session: &Session) -> Result<std::path::PathBuf> {
     check_session_name(&session.name)?;
     fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
+    recover_session(root, &session.name)?;
     let target = root.join(&session.name);
     let stamp = format!(
         "{}-{}",
@@ -207,11 +208,71 @@ pub fn save_session(root: &Path, session: &Session) -> Result<std::path::PathBuf
     Ok(target)
 }
 
-/// Open a session folder.
+/// Finish a save that was interrupted between its two renames (the older session moved aside,
+/// the new one complete but not yet in place): the new one is moved into place. A save
+/// interrupted earlier left the older session in place and only a temporary folder, removed here.
+///
+/// # Errors
+/// The folder cannot be read or renamed.
+pub fn recover_session(root: &Path, name: &str) -> Result<()> {
+    let target = root.join(name);
+    let Ok(entries) = fs::read_dir(root) else {
+        return Ok(());
+    };
+    let (mut temps, mut olds) = (Vec::new(), Vec::new());
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        if let Some(rest) = file.strip_prefix(&format!(".{name}.")) {
+            if rest.starts_with("tmp-") {
+                temps.push(e.path());
+            } else if rest.starts_with("old-") {
+                olds.push(e.path());
+            }
+        }
+    }
+    if !target.exists() {
+        // Only a complete temporary folder can be mid-commit: its session.toml is written first
+        // and the folder is renamed only after every file is in.
+        temps.sort();
+        if let Some(complete) = temps.iter().rev().find(|t| complete_session(t)) {
+            fs::rename(complete, &target)
+                .with_context(|| format!("recovering {}", target.display()))?;
+        } else if let Some(old) = olds.iter().rev().find(|o| complete_session(o)) {
+            fs::rename(old, &target).with_context(|| format!("recovering {}", target.display()))?;
+        }
+    }
+    if target.exists() {
+        for p in temps.iter().chain(&olds) {
+            if p.exists() {
+                let _ = fs::remove_dir_all(p);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether a session folder holds every file a save writes.
+fn complete_session(dir: &Path) -> bool {
+    [
+        "session.toml",
+        "profile.toml",
+        "frames.txt",
+        "detections.jsonl",
+        "results.jsonl",
+        "measured.jsonl",
+    ]
+    .iter()
+    .all(|f| dir.join(f).is_file())
+}
+
+/// Open a session folder (finishing an interrupted save of it first).
 ///
 /// # Errors
 /// A missing or malformed file, naming it.
 pub fn load_session(dir: &Path) -> Result<Session> {
+    if let (Some(root), Some(name)) = (dir.parent(), dir.file_name()) {
+        recover_session(root, &name.to_string_lossy())?;
+    }
     let header_path = dir.join("session.toml");
     let header: SessionFile = toml::from_str(
         &fs::read_to_string(&header_path)
