@@ -21,30 +21,7 @@ use crate::solver::sheet::{
 use crate::solver::{Calibration, DistanceModel, PROFILE_SCHEMA, Profile};
 use crate::synth::rng::Rng;
 
-type V3 = [f64; 3];
-
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn add(a: V3, b: V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-fn scale(a: V3, s: f64) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn unit(a: V3) -> V3 {
-    scale(a, 1.0 / dot(a, a).sqrt().max(1e-300))
-}
+use crate::solver::vec3::{V3, add, cross, dot, scale, sub, unit};
 
 /// `camera.json` of a frame.
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -474,21 +474,12 @@ fn workspace_from_sheet(
                     "above it",
                 ));
             };
-            let f = {
-                let z = [0.0, 0.0, 1.0];
-                let dz = n[2];
-                let v = [z[0] - dz * n[0], z[1] - dz * n[1], z[2] - dz * n[2]];
-                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                v.map(|c| c / len)
-            };
-            let mid = [
-                0.5 * (a[0] + b[0]),
-                0.5 * (a[1] + b[1]),
-                0.5 * (a[2] + b[2]),
-            ];
-            let foot = n.map(|c| -h * c);
-            let forward =
-                f[0] * (mid[0] - foot[0]) + f[1] * (mid[1] - foot[1]) + f[2] * (mid[2] - foot[2]);
+            use crate::solver::vec3::{add, dot, scale, sub, unit};
+            // The camera's heading on the table (the optical axis projected onto it), and the
+            // edge's midpoint ahead of the camera's foot along it.
+            let f = unit(sub([0.0, 0.0, 1.0], scale(n, n[2])));
+            let mid = scale(add(a, b), 0.5);
+            let forward = dot(f, sub(mid, scale(n, -h)));
             let marker = MarkerSection {
                 left_px: Some(sheet.corners_px[0]),
                 right_px: Some(sheet.corners_px[1]),

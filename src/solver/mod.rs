@@ -21,6 +21,7 @@ pub mod error;
 pub mod profile;
 pub mod sheet;
 pub mod track;
+pub mod vec3;
 
 pub use calibration::Calibration;
 pub use camera::{Distortion, Intrinsics, UndistortedPixel};
