@@ -682,3 +682,84 @@ fn a_video_file_opens_like_a_folder_of_frames() {
         "frame 7 is exactly the PNG"
     );
 }
+
+#[test]
+fn bad_files_are_reported_and_leave_the_work_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    let profile_before = h.state().work.eval.profile.clone();
+    let detections_before = h.state().work.detections.clone();
+    let last_error = |h: &Harness<'_, App>| {
+        h.state()
+            .messages()
+            .iter()
+            .rev()
+            .find(|m| m.level == Level::Error)
+            .map(|m| m.text.clone())
+            .unwrap_or_default()
+    };
+    // A profile from a newer schema (confirming the discard of the unsaved calibration).
+    let newer = dir.path().join("newer.toml");
+    std::fs::write(
+        &newer,
+        include_str!("../assets/demo/profile.toml")
+            .replace("deskrange/profile@1", "deskrange/profile@2"),
+    )
+    .unwrap();
+    h.state_mut()
+        .run_command(Command::Confirmed(Box::new(Command::OpenProfile(newer))));
+    h.step();
+    assert!(last_error(&h).contains("profile@2"), "{}", last_error(&h));
+    assert_eq!(h.state().work.eval.profile, profile_before);
+    // A detections file with a bad line.
+    let bad = dir.path().join("dets.jsonl");
+    let mut text = include_str!("../assets/demo/detections.jsonl").to_owned();
+    text.push_str("{\"frame\": 12, \"detections\": [{\"bbox_xyxy_px\": [1, 2, 3]}]}\n");
+    std::fs::write(&bad, text).unwrap();
+    h.state_mut().run_command(Command::OpenDetections(bad));
+    h.step();
+    assert!(last_error(&h).contains("line 13"), "{}", last_error(&h));
+    assert_eq!(h.state().work.detections, detections_before);
+    // A truncated video: opened, its unreadable frames skipped and counted, the rest shown.
+    let full = dir.path().join("full.avi");
+    let out = std::process::Command::new("ffmpeg")
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc2=size=320x240:rate=10",
+            "-t",
+            "2",
+            "-c:v",
+            "mjpeg",
+        ])
+        .arg(&full)
+        .output()
+        .expect("ffmpeg on PATH");
+    assert!(out.status.success());
+    let bytes = std::fs::read(&full).unwrap();
+    let cut = dir.path().join("cut.avi");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    h.state_mut()
+        .run_command(Command::OpenImages(cut.display().to_string()));
+    wait_for_frame(&mut h, 0);
+    assert!(h.state().work.frame_count > 0);
+    assert_eq!(
+        h.state().work.eval.profile,
+        profile_before,
+        "the calibration stays"
+    );
+    // A video that is no video at all: refused by name, the current frames stay.
+    let fake = dir.path().join("fake.mp4");
+    std::fs::write(&fake, "not a video").unwrap();
+    let frames_before = h.state().work.frame_count;
+    h.state_mut()
+        .run_command(Command::OpenImages(fake.display().to_string()));
+    h.step();
+    assert!(last_error(&h).contains("fake.mp4"), "{}", last_error(&h));
+    assert_eq!(h.state().work.frame_count, frames_before);
+}

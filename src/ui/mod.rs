@@ -664,6 +664,17 @@ impl App {
         match command {
             Command::OpenProfile(path) => {
                 let p = session::read_profile(&path)?;
+                // A half-finished profile opens (the form shows what is missing); one of another
+                // schema is refused before anything is replaced.
+                if let Some(schema) = p.schema.as_deref()
+                    && schema != crate::solver::PROFILE_SCHEMA
+                {
+                    anyhow::bail!(
+                        "{} is a {schema:?} profile; this deskrange reads {:?}: nothing was changed",
+                        path.display(),
+                        crate::solver::PROFILE_SCHEMA
+                    );
+                }
                 self.work.profile_path = Some(path.clone());
                 self.set_form(ProfileForm::from_profile(&p));
                 self.work.saved_profile = self.work.eval.profile.clone();
