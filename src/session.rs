@@ -44,11 +44,39 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })();
     if result.is_err() {
         let _ = fs::remove_file(&temp);
-    } else if let Ok(d) = fs::File::open(dir) {
-        // Make the rename itself durable where the platform allows it.
-        let _ = d.sync_all();
+    } else {
+        if let Ok(d) = fs::File::open(dir) {
+            // Make the rename itself durable where the platform allows it.
+            let _ = d.sync_all();
+        }
+        remove_stale_temps(dir, &name.to_string_lossy());
     }
     result
+}
+
+/// Temporary files of `name` left by processes that died mid-write (`.NAME.tmp-PID-N` whose PID
+/// no longer runs; Linux's `/proc` tells): removed. Nothing is removed where that cannot be told.
+fn remove_stale_temps(dir: &Path, name: &str) {
+    let proc_root = Path::new("/proc");
+    if !proc_root.join("self").exists() {
+        return;
+    }
+    let prefix = format!(".{name}.tmp-");
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file.strip_prefix(&prefix) else {
+            continue;
+        };
+        let Some(pid) = rest.split('-').next().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid != std::process::id() && !proc_root.join(pid.to_string()).exists() {
+            let _ = fs::remove_file(e.path());
+        }
+    }
 }
 
 /// Read a profile's TOML without checking its rules (a half-finished profile in the app).

@@ -121,7 +121,15 @@ fn sigkill_during_saves_leaves_the_old_or_the_new_version() {
             "round {round}: detections of the other version"
         );
     }
-    // Nothing but the two files and the session folder is left behind.
+    // The next save clears what the killed writers left behind.
+    session::save_profile(&dir.path().join("profile.toml"), &profiles[0]).unwrap();
+    let mut top: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    top.sort();
+    assert_eq!(top, ["profile.toml", "ready", "sessions"], "{top:?}");
+    // Nothing but the session folder is left in the sessions folder.
     let leftovers: Vec<String> = std::fs::read_dir(dir.path().join("sessions"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
