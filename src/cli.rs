@@ -746,7 +746,22 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
         }
         None => None,
     };
-    let detector = settings.build(first_wh.map(|(w, h)| [w, h]))?;
+    // Boxes from a file with no images are streamed through the filter and tracker line by line
+    // (constant memory) instead of being loaded as a detector.
+    let streaming_boxes =
+        images.is_none() && settings.backend == crate::detect::BackendKind::External;
+    let detector: Box<dyn crate::detect::Detector> = if streaming_boxes {
+        let path =
+            settings.external.path.clone().context(
+                "give --images, or --backend external --boxes FILE to convert boxes alone",
+            )?;
+        Box::new(external::ExternalDetector::new(
+            &[],
+            format!("external boxes streamed from {}", path.display()),
+        ))
+    } else {
+        settings.build(first_wh.map(|(w, h)| [w, h]))?
+    };
     eprintln!("detector: {}", detector.describe());
     let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
     let time_of = |frame: u64| (args.frame_rate > 0.0).then(|| frame as f64 / args.frame_rate);
@@ -819,21 +834,34 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
             if format == external::ExternalFormat::Yolo {
                 bail!("YOLO txt labels are normalised to the image size: give --images too");
             }
-            let input = external::read_path(path, format, None)?;
-            let empty = PixelsRef {
-                width_px: 0,
-                height_px: 0,
-                channels: 3,
-                bytes: &[],
-            };
-            for f in &input {
-                let out = pipeline.process(f.frame, &empty)?;
+            let mut each = |f: formats::FrameRecord| -> Result<()> {
+                let boxes = f.detections.iter().map(external::box_of).collect();
+                let out = pipeline.filter_and_track(f.frame, boxes, std::time::Duration::ZERO);
                 dropped += out.dropped.len();
                 let mut rec = out.record(f.time_s.or_else(|| time_of(f.frame)));
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
-                emit(rec)?;
+                emit(rec)
+            };
+            if format == external::ExternalFormat::Jsonl {
+                let file =
+                    fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+                for (i, line) in BufReader::with_capacity(1 << 16, file).lines().enumerate() {
+                    let line = line
+                        .with_context(|| format!("{}: reading line {}", path.display(), i + 1))?;
+                    if line.trim().is_empty() {
+                        continue;
+                    }
+                    each(
+                        formats::parse_frame_line(&line, i as u64 + 1)
+                            .with_context(|| path.display().to_string())?,
+                    )?;
+                }
+            } else {
+                for f in external::read_path(path, format, None)? {
+                    each(f)?;
+                }
             }
         }
     }

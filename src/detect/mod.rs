@@ -353,14 +353,24 @@ impl Pipeline {
         let start = Instant::now();
         let boxes = self.detector.detect(frame, image)?;
         let detect_time = start.elapsed();
+        Ok(self.filter_and_track(frame, boxes, detect_time))
+    }
+
+    /// Filter and track boxes found elsewhere (a detections file streamed line by line).
+    pub fn filter_and_track(
+        &mut self,
+        frame: u64,
+        boxes: Vec<BoxDetection>,
+        detect_time: Duration,
+    ) -> PipelineFrame {
         let (boxes, dropped) = self.filter.apply(boxes);
         let track_ids = self.tracker.update(&boxes);
-        Ok(PipelineFrame {
+        PipelineFrame {
             frame,
             boxes,
             track_ids,
             dropped,
             detect_time,
-        })
+        }
     }
 }
