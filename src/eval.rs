@@ -786,21 +786,8 @@ fn method_profiles(
     })();
     let sheet = (|| {
         let cam = camera?;
-        let x0 = scene.marker.distance_m + 0.05;
-        let corners = [
-            [x0, 0.1485],
-            [x0, -0.1485],
-            [x0 + 0.21, -0.1485],
-            [x0 + 0.21, 0.1485],
-        ];
-        let mut px = [[0.0; 2]; 4];
-        for (slot, [x, y]) in px.iter_mut().zip(corners) {
-            let p = cam.project_world([x, y, 0.0])?;
-            *slot = [
-                p[0] + click_px * rng.gaussian(),
-                p[1] + click_px * rng.gaussian(),
-            ];
-        }
+        let clean = cam.sheet_corners_px(scene.marker.distance_m + 0.05, 0.297, 0.210)?;
+        let px = clean.map(|[u, v]| [u + click_px * rng.gaussian(), v + click_px * rng.gaussian()]);
         let fit = plane_from_sheet(&cam.intrinsics, px, 0.297, 0.210).ok()?;
         let mut p = synth.profile.clone();
         let ws = p.workspace.as_mut()?;

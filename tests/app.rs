@@ -556,13 +556,7 @@ fn sheet_corners_clicked_on_the_image_calibrate_h_tilt_and_roll() {
     // A virtual A4 sheet on the demo table, its corners clicked in order.
     let scene = deskrange::synth::Scene::demo().unwrap();
     let cam = scene.camera().unwrap();
-    let corners = [
-        [0.80, 0.1485],
-        [0.80, -0.1485],
-        [1.01, -0.1485],
-        [1.01, 0.1485],
-    ]
-    .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+    let corners = cam.sheet_corners_px(0.80, 0.297, 0.21).unwrap();
     // Start from a wrong θ: the sheet fixes it.
     h.state_mut().work.form.camera_tilt = "38".to_owned();
     h.state_mut().refresh();

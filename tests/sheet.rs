@@ -233,13 +233,7 @@ fn cli_sheet_writes_h_tilt_roll_and_check_reports_health() {
     // A4 on the demo table, seen through the demo camera.
     let scene = deskrange::synth::Scene::demo().unwrap();
     let cam = scene.camera().unwrap();
-    let corners = [
-        [0.80, 0.1485],
-        [0.80, -0.1485],
-        [1.01, -0.1485],
-        [1.01, 0.1485],
-    ]
-    .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+    let corners = cam.sheet_corners_px(0.80, 0.297, 0.21).unwrap();
     let args: Vec<String> = corners.iter().map(|[u, v]| format!("{u},{v}")).collect();
     // Start from a wrong θ and H: the sheet fixes them.
     let text = std::fs::read_to_string(&profile).unwrap();
@@ -294,13 +288,7 @@ fn cli_sheet_writes_h_tilt_roll_and_check_reports_health() {
 fn demo_sheet_profile(extra: &str) -> String {
     let scene = deskrange::synth::Scene::demo().unwrap();
     let cam = scene.camera().unwrap();
-    let corners = [
-        [0.80, 0.1485],
-        [0.80, -0.1485],
-        [1.01, -0.1485],
-        [1.01, 0.1485],
-    ]
-    .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+    let corners = cam.sheet_corners_px(0.80, 0.297, 0.21).unwrap();
     let c = &scene.camera;
     format!(
         "schema = \"deskrange/profile@1\"\n[camera]\nwidth_px = {}\nheight_px = {}\nfx_px = {}\nfy_px = {}\ncx_px = {}\ncy_px = {}\n[sheet]\nwidth_m = 0.297\ndepth_m = 0.210\ncorners_px = {:?}\n{extra}",

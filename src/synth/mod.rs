@@ -230,6 +230,30 @@ impl SceneCamera {
     pub fn project_world(&self, p: [f64; 3]) -> Option<[f64; 2]> {
         self.intrinsics.project_to_raw_px(self.camera_from_world(p))
     }
+
+    /// The raw pixels of a sheet lying on the table, its near edge (`width_m`, across the world
+    /// x axis, centred on y = 0) at world x = `near_x_m`, its sides `depth_m` long: near-left,
+    /// near-right, far-right, far-left, the order `[sheet] corners_px` takes. `None` when a corner
+    /// is behind the camera.
+    pub fn sheet_corners_px(
+        &self,
+        near_x_m: f64,
+        width_m: f64,
+        depth_m: f64,
+    ) -> Option<[[f64; 2]; 4]> {
+        let half = 0.5 * width_m;
+        let far = near_x_m + depth_m;
+        let mut out = [[0.0; 2]; 4];
+        for (slot, [x, y]) in out.iter_mut().zip([
+            [near_x_m, half],
+            [near_x_m, -half],
+            [far, -half],
+            [far, half],
+        ]) {
+            *slot = self.project_world([x, y, 0.0])?;
+        }
+        Some(out)
+    }
 }
 
 impl Scene {

@@ -396,13 +396,7 @@ mod tests {
     fn a_sheet_only_profile_is_complete_in_the_form() {
         let scene = crate::synth::Scene::demo().unwrap();
         let cam = scene.camera().unwrap();
-        let corners = [
-            [0.80, 0.1485],
-            [0.80, -0.1485],
-            [1.01, -0.1485],
-            [1.01, 0.1485],
-        ]
-        .map(|[x, y]| cam.project_world([x, y, 0.0]).unwrap());
+        let corners = cam.sheet_corners_px(0.80, 0.297, 0.21).unwrap();
         let p = Profile {
             schema: Some(PROFILE_SCHEMA.to_owned()),
             camera: Some(scene.camera.clone()),
