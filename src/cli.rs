@@ -56,11 +56,20 @@ pub enum Command {
 #[derive(Debug, Args)]
 pub struct LiveArgs {
     /// An MJPEG stream: `http://host:port/path` serving `multipart/x-mixed-replace` JPEGs.
-    #[arg(long, conflicts_with = "stream", required_unless_present = "stream")]
+    #[arg(long, conflicts_with_all = ["stream", "replay"], required_unless_present_any = ["stream", "replay"])]
     pub mjpeg: Option<String>,
     /// A V4L2 camera (`/dev/video0`) or a stream FFmpeg reads (`rtsp://…`, `http://…/x.mkv`).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "replay")]
     pub stream: Option<String>,
+    /// Replay images, a folder, a glob or a video as a live camera at `--replay-fps`, looping.
+    #[arg(long)]
+    pub replay: Option<String>,
+    /// Frame rate of `--replay`, frames per second.
+    #[arg(long, default_value_t = 30.0)]
+    pub replay_fps: f64,
+    /// Print a status line (fps, drops, latency, memory) every this many seconds (0: never).
+    #[arg(long, default_value_t = 0.0)]
+    pub report_every: f64,
     /// Camera frame size `WxH` (V4L2 only; default: the camera's).
     #[arg(long, value_parser = parse_camera_size)]
     pub camera_size: Option<[u32; 2]>,
@@ -97,6 +106,50 @@ pub struct LiveArgs {
     /// Stop after this many seconds (0: no limit).
     #[arg(long, default_value_t = 0.0)]
     pub seconds: f64,
+    /// Rerun logging.
+    #[command(flatten)]
+    pub rerun: RerunArgs,
+}
+
+/// `--rerun` and `--rerun-images`, shared by `gui`, `solve`, `detect` and `live`.
+#[derive(Debug, Args, Default, Clone)]
+pub struct RerunArgs {
+    /// Log to Rerun: `spawn` (start the `rerun` viewer from `pip install rerun-sdk==0.36.3`),
+    /// `connect` or `connect=URL` (a running viewer, default rerun+http://127.0.0.1:9876/proxy),
+    /// or `save=PATH.rrd`.
+    #[arg(long, value_name = "spawn|connect[=URL]|save=PATH")]
+    pub rerun: Option<crate::rerun_log::RerunTarget>,
+    /// How frames go to Rerun.
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub rerun_images: crate::rerun_log::ImageMode,
+}
+
+impl RerunArgs {
+    /// The logger, when `--rerun` was given.
+    ///
+    /// # Errors
+    /// The destination cannot be opened.
+    pub fn start(&self) -> Result<Option<crate::rerun_log::RerunLogger>> {
+        let Some(target) = &self.rerun else {
+            return Ok(None);
+        };
+        let logger = crate::rerun_log::RerunLogger::start(target, self.rerun_images)?;
+        eprintln!("logging to Rerun: {target}");
+        Ok(Some(logger))
+    }
+}
+
+/// Close a logger and say what it did.
+fn finish_rerun(logger: Option<crate::rerun_log::RerunLogger>) -> Result<()> {
+    if let Some(l) = logger {
+        let target = l.target().clone();
+        let counts = l.finish()?;
+        eprintln!(
+            "Rerun ({target}): {} frames logged, {} dropped (queue full)",
+            counts.logged, counts.dropped
+        );
+    }
+    Ok(())
 }
 
 /// `deskrange eval …`.
@@ -196,6 +249,12 @@ pub struct DetectArgs {
     /// Frame rate for `time_s`, Hz (0: leave it out).
     #[arg(long, default_value_t = 0.0)]
     pub frame_rate: f64,
+    /// A profile: with `--rerun`, the boxes are solved and logged with their 3D points.
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
+    /// Rerun logging.
+    #[command(flatten)]
+    pub rerun: RerunArgs,
 }
 
 fn parse_camera_size(s: &str) -> Result<[u32; 2], String> {
@@ -266,6 +325,24 @@ pub struct GuiArgs {
     /// Initial window size in points, `WIDTHxHEIGHT`.
     #[arg(long, value_name = "WxH", value_parser = parse_window_size)]
     pub window_size: Option<[f32; 2]>,
+    /// Rerun logging of the frames the app shows (also in the app's Rerun section).
+    #[command(flatten)]
+    pub rerun: RerunArgs,
+    /// Open an MJPEG stream live (`http://host:port/path`).
+    #[arg(long, conflicts_with_all = ["stream", "replay"])]
+    pub mjpeg: Option<String>,
+    /// Open a V4L2 camera (`/dev/video0`) or an FFmpeg stream (`rtsp://…`) live.
+    #[arg(long, conflicts_with = "replay")]
+    pub stream: Option<String>,
+    /// Camera frame size `WxH` for `--stream /dev/videoN`.
+    #[arg(long, value_parser = parse_camera_size)]
+    pub camera_size: Option<[u32; 2]>,
+    /// Replay images, a folder, a glob or a video as a live source, looping.
+    #[arg(long)]
+    pub replay: Option<String>,
+    /// Frame rate of `--replay`, frames per second.
+    #[arg(long, default_value_t = 30.0)]
+    pub replay_fps: f64,
 }
 
 #[cfg(feature = "gui")]
@@ -294,6 +371,9 @@ pub struct SolveArgs {
     /// Results file; standard output when absent.
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// Rerun logging (no frame is dropped: the solve waits for the logger).
+    #[command(flatten)]
+    pub rerun: RerunArgs,
 }
 
 /// `deskrange profile …`.
@@ -406,6 +486,15 @@ pub fn run(cli: Cli) -> Result<()> {
             play: args.play,
             measure_fps_s: args.measure_fps,
             window_size: args.window_size,
+            rerun: args.rerun.rerun,
+            rerun_images: args.rerun.rerun_images,
+            live: live_input(
+                args.mjpeg.as_deref(),
+                args.stream.as_deref(),
+                args.camera_size,
+                args.replay.as_deref(),
+                args.replay_fps,
+            ),
         }),
         Command::Solve(args) => solve(&args),
         Command::Profile(cmd) => profile(cmd),
@@ -439,7 +528,7 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn live_cmd(args: &LiveArgs) -> Result<()> {
     use crate::detect::{DetectSettings, Pipeline, PixelsRef};
-    use crate::live::{LiveStatus, mjpeg, robot};
+    use crate::live::{LiveStatus, robot};
     use std::time::{Duration, Instant};
     let (_, calibration) = session::load_profile(&args.profile)?;
     let mut solver = Solver::new(calibration);
@@ -476,16 +565,49 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
         None => None,
     };
     let stats = robot::OutputStats::default();
-    let live = match (&args.mjpeg, &args.stream) {
-        (Some(url), _) => mjpeg::open(url)?,
-        (None, Some(input)) => crate::live::ffmpeg::open(input, args.camera_size)?,
-        (None, None) => bail!("give --mjpeg URL or --stream URL|/dev/videoN"),
-    };
+    let rerun = args.rerun.start()?;
+    if let Some(l) = &rerun {
+        l.set_scene(crate::rerun_log::Scene::from_calibration(
+            solver.calibration(),
+        ));
+    }
+    let live = live_input(
+        args.mjpeg.as_deref(),
+        args.stream.as_deref(),
+        args.camera_size,
+        args.replay.as_deref(),
+        args.replay_fps,
+    )
+    .context("give --mjpeg URL, --stream URL|/dev/videoN or --replay IMAGES|VIDEO")?
+    .open()?;
     eprintln!("reading {}", live.describe);
     let started = Instant::now();
     let (mut processed, mut latency_s, mut detect_s) = (0u64, 0.0f64, 0.0f64);
     let mut last_status = LiveStatus::Connecting;
+    // The periodic report: frames and latency since the last one.
+    let mut report_at = (args.report_every > 0.0).then(|| started + Duration::from_secs_f64(args.report_every));
+    let (mut report_frames, mut report_latency_s, mut report_since) = (0u64, 0.0f64, started);
     loop {
+        if let Some(at) = report_at.filter(|at| Instant::now() >= *at) {
+            let now = Instant::now();
+            let span = now.duration_since(report_since).as_secs_f64();
+            let counts = rerun.as_ref().map(crate::rerun_log::RerunLogger::counts).unwrap_or_default();
+            eprintln!(
+                "report t_s={:.0} fps={:.2} processed={processed} source_frames={} source_dropped={} corrupt={} reconnects={} rerun_logged={} rerun_dropped={} latency_ms={:.2} rss_mib={}",
+                now.duration_since(started).as_secs_f64(),
+                report_frames as f64 / span.max(1e-9),
+                live.stats.frames.load(std::sync::atomic::Ordering::Relaxed),
+                live.stats.dropped.load(std::sync::atomic::Ordering::Relaxed),
+                live.stats.corrupt.load(std::sync::atomic::Ordering::Relaxed),
+                live.stats.reconnects.load(std::sync::atomic::Ordering::Relaxed),
+                counts.logged,
+                counts.dropped,
+                1e3 * report_latency_s / report_frames.max(1) as f64,
+                resident_mib().map_or_else(|| "?".to_owned(), |m| format!("{m:.1}")),
+            );
+            (report_frames, report_latency_s, report_since) = (0, 0.0, now);
+            report_at = Some(at + Duration::from_secs_f64(args.report_every));
+        }
         if args.frames > 0 && processed >= args.frames {
             break;
         }
@@ -538,10 +660,24 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
             }
             w.flush()?;
         }
-        latency_s += f.decoded_at.elapsed().as_secs_f64();
+        let latency = f.decoded_at.elapsed().as_secs_f64();
+        latency_s += latency;
+        report_latency_s += latency;
+        report_frames += 1;
         processed += 1;
+        // Live: never wait for the logger; a full queue drops the frame (counted).
+        if let Some(l) = &rerun {
+            l.try_log(crate::rerun_log::FrameLog {
+                frame: rec.frame,
+                time_s: rec.time_s,
+                image: Some(std::sync::Arc::clone(&f.frame)),
+                detections: rec.detections,
+                results,
+            });
+        }
     }
     live.stop();
+    finish_rerun(rerun)?;
     let s = &live.stats;
     let n = processed.max(1) as f64;
     eprintln!(
@@ -765,6 +901,36 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     eprintln!("detector: {}", detector.describe());
     let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
     let time_of = |frame: u64| (args.frame_rate > 0.0).then(|| frame as f64 / args.frame_rate);
+    // With --rerun, every frame goes to the log (waiting for it: nothing is dropped); with a
+    // profile too, its boxes are solved for the 3D view.
+    let rerun = args.rerun.start()?;
+    let mut rerun_solver = match &args.profile {
+        Some(p) => Some(Solver::new(session::load_profile(p)?.1)),
+        None => None,
+    };
+    if let (Some(l), Some(s)) = (&rerun, &rerun_solver) {
+        l.set_scene(crate::rerun_log::Scene::from_calibration(s.calibration()));
+    }
+    let mut to_rerun = |rec: &formats::FrameRecord, image: Option<crate::source::Frame>| {
+        let Some(l) = &rerun else {
+            return Ok(());
+        };
+        let results = match rerun_solver.as_mut() {
+            Some(s) => rec
+                .detections
+                .iter()
+                .map(|d| ResultRecord::new(rec, d, &s.solve(&d.to_detection())))
+                .collect(),
+            None => Vec::new(),
+        };
+        l.log(crate::rerun_log::FrameLog {
+            frame: rec.frame,
+            time_s: rec.time_s,
+            image: image.map(std::sync::Arc::new),
+            detections: rec.detections.clone(),
+            results,
+        })
+    };
     // JSONL and MOT stream out frame by frame; YOLO txt needs every label first.
     let mut output = match args.format {
         external::ExternalFormat::Yolo => None,
@@ -822,6 +988,7 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
+                to_rerun(&rec, Some(image))?;
                 emit(rec)?;
             }
             bar.finish_and_clear();
@@ -842,6 +1009,7 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
+                to_rerun(&rec, None)?;
                 emit(rec)
             };
             if format == external::ExternalFormat::Jsonl {
@@ -868,6 +1036,8 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     if let Some(mut out) = output {
         out.flush()?;
     }
+    drop(to_rerun);
+    finish_rerun(rerun)?;
     if args.format == external::ExternalFormat::Yolo {
         let dir = args
             .output
@@ -915,6 +1085,32 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     Ok(())
 }
 
+/// The live input named by `--mjpeg`, `--stream` (with `--camera-size`) or `--replay` (with
+/// `--replay-fps`).
+fn live_input(
+    mjpeg: Option<&str>,
+    stream: Option<&str>,
+    camera_size: Option<[u32; 2]>,
+    replay: Option<&str>,
+    replay_fps: f64,
+) -> Option<crate::live::LiveInput> {
+    use crate::live::LiveInput;
+    match (mjpeg, stream, replay) {
+        (Some(u), _, _) => Some(LiveInput::Mjpeg(u.to_owned())),
+        (None, Some(s), _) => Some(LiveInput::Stream(s.to_owned(), camera_size)),
+        (None, None, Some(r)) => Some(LiveInput::Replay(r.to_owned(), replay_fps)),
+        (None, None, None) => None,
+    }
+}
+
+/// This process's resident memory, MiB (Linux `/proc/self/status`).
+pub fn resident_mib() -> Option<f64> {
+    let status = fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
 fn progress_bar(total: u64, what: &str) -> ProgressBar {
     if !io::stderr().is_terminal() {
         return ProgressBar::hidden();
@@ -956,13 +1152,35 @@ fn solve(args: &SolveArgs) -> Result<()> {
     } else {
         ProgressBar::hidden()
     };
-    let summary = formats::solve_stream(&mut solver, input, output, |bytes| {
-        if bytes & 0xFFFF < 256 {
-            bar.set_position(bytes);
-        }
-    })
+    let rerun = args.rerun.start()?;
+    if let Some(l) = &rerun {
+        l.set_scene(crate::rerun_log::Scene::from_calibration(
+            solver.calibration(),
+        ));
+    }
+    let summary = formats::solve_stream_observed(
+        &mut solver,
+        input,
+        output,
+        |bytes| {
+            if bytes & 0xFFFF < 256 {
+                bar.set_position(bytes);
+            }
+        },
+        |frame, results| match &rerun {
+            Some(l) => l.log(crate::rerun_log::FrameLog {
+                frame: frame.frame,
+                time_s: frame.time_s,
+                image: None,
+                detections: frame.detections,
+                results,
+            }),
+            None => Ok(()),
+        },
+    )
     .with_context(|| format!("solving {}", args.detections.display()))?;
     bar.finish_and_clear();
+    finish_rerun(rerun)?;
     eprintln!(
         "solved {} detections in {} frames: {} ok, {} errors",
         summary.detections, summary.frames, summary.ok, summary.errors

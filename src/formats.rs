@@ -221,9 +221,24 @@ pub struct SolveSummary {
 /// Per-detection failures are `status: "error"` rows, not errors.
 pub fn solve_stream<R: BufRead, W: Write>(
     solver: &mut Solver,
+    input: R,
+    output: W,
+    on_progress: impl FnMut(u64),
+) -> Result<SolveSummary> {
+    solve_stream_observed(solver, input, output, on_progress, |_, _| Ok(()))
+}
+
+/// [`solve_stream`], handing each frame and its result rows to `on_frame` after they are written
+/// (the Rerun log of `deskrange solve --rerun`).
+///
+/// # Errors
+/// As [`solve_stream`], and what `on_frame` returns.
+pub fn solve_stream_observed<R: BufRead, W: Write>(
+    solver: &mut Solver,
     mut input: R,
     mut output: W,
     mut on_progress: impl FnMut(u64),
+    mut on_frame: impl FnMut(FrameRecord, Vec<ResultRecord>) -> Result<()>,
 ) -> Result<SolveSummary> {
     let mut summary = SolveSummary::default();
     let mut line = String::new();
@@ -245,6 +260,7 @@ pub fn solve_stream<R: BufRead, W: Write>(
         }
         let frame = parse_frame_line(&line, line_number)?;
         summary.frames += 1;
+        let mut rows = Vec::with_capacity(frame.detections.len());
         for detection in &frame.detections {
             let outcome = solver.solve(&detection.to_detection());
             summary.detections += 1;
@@ -253,11 +269,14 @@ pub fn solve_stream<R: BufRead, W: Write>(
             } else {
                 summary.errors += 1;
             }
+            let row = ResultRecord::new(&frame, detection, &outcome);
             out.clear();
-            serde_json::to_writer(&mut out, &ResultRecord::new(&frame, detection, &outcome))?;
+            serde_json::to_writer(&mut out, &row)?;
             out.push(b'\n');
             output.write_all(&out).context("writing results")?;
+            rows.push(row);
         }
+        on_frame(frame, rows)?;
         on_progress(bytes);
     }
     output.flush().context("writing results")?;

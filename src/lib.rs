@@ -14,6 +14,7 @@
 //! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
 //! - `synth`: the synthetic workspace generator.
 //! - `cli`: the command line.
+//! - `rerun_log`: everything sent to a Rerun viewer or `.rrd` file (the one module calling the SDK).
 //! - `source`: frame sources behind one trait, decoded on a worker thread.
 //! - `ui`: the desktop app.
 
@@ -33,6 +34,8 @@ pub mod intrinsics_io;
 pub mod live;
 #[cfg(feature = "cli")]
 pub mod plot;
+#[cfg(feature = "cli")]
+pub mod rerun_log;
 #[cfg(feature = "cli")]
 pub mod session;
 #[cfg(feature = "cli")]

@@ -757,3 +757,81 @@ fn bad_files_are_reported_and_leave_the_work_untouched() {
     assert!(last_error(&h).contains("fake.mp4"), "{}", last_error(&h));
     assert_eq!(h.state().work.frame_count, frames_before);
 }
+
+#[test]
+fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("app.rrd");
+    let mut h = harness(AppArgs::default(), State::default());
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo");
+    h.state_mut()
+        .run_command(Command::OpenProfile(format!("{demo}/profile.toml").into()));
+    h.state_mut().state.detect.backend = deskrange::detect::BackendKind::Workspace;
+    h.state_mut().state.detect.workspace.hands = false;
+    h.state_mut().start_rerun(
+        &deskrange::rerun_log::RerunTarget::Save(rrd.clone()),
+        deskrange::rerun_log::ImageMode::Jpeg,
+    );
+    h.state_mut().start_live(
+        deskrange::live::LiveInput::Replay(demo.to_owned(), 30.0),
+        true,
+    );
+    let mut solved = false;
+    for _ in 0..600 {
+        h.step();
+        let app = h.state();
+        if let Some((record, Some(outcomes))) = app.current_detections()
+            && record.detections.len() == 4
+            && outcomes.iter().all(Result::is_ok)
+            && app.work.live.as_ref().is_some_and(|r| r.shown >= 10)
+        {
+            solved = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(solved, "no solved live frame: {:?}", h.state().messages().last());
+    let run = h.state().work.live.as_ref().unwrap();
+    assert!(run.latency.count > 0);
+    let (mean, p95) = run.latency.mean_p95_ms().unwrap();
+    assert!(mean.is_finite() && p95 >= mean * 0.5);
+    // The section shows the stream's state and counters.
+    h.get_by_label("Live source").click();
+    h.run_steps(4);
+    assert!(h.query_by_label_contains("fps shown").is_some());
+    h.state_mut().stop_live();
+    h.state_mut().stop_rerun();
+    h.step();
+    let last = h.state().messages().last().unwrap().text.clone();
+    assert!(last.contains("frames logged"), "{last}");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
+}
+
+#[test]
+fn a_live_source_that_is_not_there_is_reported_and_retried() {
+    let mut h = harness(AppArgs::default(), State::default());
+    // Nothing listens on port 9 (discard) of the loopback.
+    h.state_mut().start_live(
+        deskrange::live::LiveInput::Mjpeg("http://127.0.0.1:9/stream".to_owned()),
+        false,
+    );
+    let mut retrying = false;
+    for _ in 0..300 {
+        h.step();
+        if let Some(r) = &h.state().work.live
+            && matches!(r.live.status(), deskrange::live::LiveStatus::Retrying { .. })
+        {
+            retrying = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(retrying);
+    // The Live section says so (the app keeps running and retrying).
+    h.get_by_label("Live source").click();
+    h.run_steps(4);
+    assert!(h.query_by_label_contains("lost: ").is_some());
+    h.state_mut().stop_live();
+    h.step();
+    assert!(h.state().work.live.is_none());
+}

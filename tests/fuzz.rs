@@ -1,11 +1,14 @@
 //! Parser and solver fuzzing on the stable toolchain (cargo fuzz needs nightly, which this machine
-//! does not have): proptest generates inputs — byte-level mutations of real files (the seed corpus:
-//! the demo's profile and detections, a ROS camera_info, an OpenCV YAML, MOT lines) and arbitrary
-//! strings and floats — and every entry point must return `Ok` or an `Err`, never panic or hang.
+//! does not have). Two harnesses share the targets of `tests/fuzz_targets`:
+//! - here, proptest: byte-level mutations of real files (the seed corpus: the demo's profile and
+//!   detections, a ROS camera_info, an OpenCV YAML, MOT lines, YOLO txt) and arbitrary strings and
+//!   floats, 2 000 cases per target (`PROPTEST_CASES` for more); failures are shrunk and kept in
+//!   `tests/fuzz.proptest-regressions`;
+//! - `examples/fuzz_drive.rs` (`tools/fuzz.sh`): a havoc-style mutation fuzzer for the long runs
+//!   (10 million executions per target), which saves crashes to `tests/fuzz-crashes/` and its
+//!   corpus to `tests/fuzz-corpus/`.
 //!
-//! `cargo test --test fuzz` runs 2 000 cases per target; `tools/fuzz.sh` runs them for longer
-//! (`PROPTEST_CASES`). A failing input is shrunk by proptest and kept in
-//! `tests/fuzz.proptest-regressions`, replayed on every later run.
+//! Every saved input (corpus and crashes) is replayed by `saved_inputs_replay` on every run.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -13,13 +16,10 @@
     missing_docs
 )]
 
-use proptest::prelude::*;
+mod fuzz_targets;
 
-const PROFILE: &str = include_str!("../assets/demo/profile.toml");
-const DETECTIONS: &str = include_str!("../assets/demo/detections.jsonl");
-const ROS: &str = "image_width: 640\nimage_height: 480\ncamera_name: cam\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.1, 0.01, 0.0, 0.0, 0.0]\n";
-const OPENCV: &str = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 600., 0., 320., 0., 600., 240., 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.1, 0.01, 0., 0., 0. ]\n";
-const MOT: &str = "1,-1,598.5,300.2,83.0,120.0,0.9,-1,-1,-1\n1,2,100,100,10,10,0.5,-1,-1,-1\n2,2,101,100,10,10,0.5,-1,-1,-1\n";
+use fuzz_targets::{TARGETS, Target, VIOLATION};
+use proptest::prelude::*;
 
 fn cases() -> u32 {
     std::env::var("PROPTEST_CASES")
@@ -28,11 +28,23 @@ fn cases() -> u32 {
         .unwrap_or(2000)
 }
 
-/// A seed with a few random byte edits (replace, insert, delete), as a string (lossy).
-fn mutated(seed: &'static str) -> impl Strategy<Value = String> {
+fn target(name: &str) -> &'static Target {
+    TARGETS.iter().find(|t| t.name == name).unwrap()
+}
+
+/// Run a target: refusals are fine, a broken invariant fails the case (a panic fails it too).
+fn check(name: &str, bytes: &[u8]) -> Result<(), TestCaseError> {
+    match (target(name).run)(bytes) {
+        Err(e) if e.starts_with(VIOLATION) => Err(TestCaseError::fail(e)),
+        _ => Ok(()),
+    }
+}
+
+/// A seed with a few random byte edits (replace, insert, delete).
+fn mutated(seed: &'static [u8]) -> impl Strategy<Value = Vec<u8>> {
     let len = seed.len().max(1);
     proptest::collection::vec((0..len, 0u8..=255, 0u8..3), 0..12).prop_map(move |edits| {
-        let mut bytes = seed.as_bytes().to_vec();
+        let mut bytes = seed.to_vec();
         for (at, b, kind) in edits {
             let at = at.min(bytes.len());
             match kind {
@@ -44,55 +56,82 @@ fn mutated(seed: &'static str) -> impl Strategy<Value = String> {
                 _ => {}
             }
         }
-        String::from_utf8_lossy(&bytes).into_owned()
+        bytes
     })
 }
 
-fn any_text(seed: &'static str) -> impl Strategy<Value = String> {
-    prop_oneof![4 => mutated(seed), 1 => ".{0,200}".prop_map(|s: String| s)]
+fn any_input(name: &str) -> impl Strategy<Value = Vec<u8>> {
+    let seed = target(name).seeds[0];
+    prop_oneof![
+        4 => mutated(seed),
+        1 => ".{0,200}".prop_map(String::into_bytes),
+        1 => proptest::collection::vec(any::<u8>(), 0..64),
+    ]
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
 
     #[test]
-    fn profile_loader(text in any_text(PROFILE)) {
-        let _ = deskrange::solver::Profile::load_str(&text);
-    }
+    fn profile_loader(b in any_input("profile")) { check("profile", &b)?; }
 
     #[test]
-    fn detections_jsonl(text in any_text(DETECTIONS)) {
-        let _ = deskrange::formats::read_frames(text.as_bytes());
-        for (i, line) in text.lines().enumerate() {
-            let _ = deskrange::formats::parse_frame_line(line, i as u64 + 1);
+    fn detections_jsonl(b in any_input("detections_jsonl")) { check("detections_jsonl", &b)?; }
+
+    #[test]
+    fn mot_reader(b in any_input("mot")) { check("mot", &b)?; }
+
+    #[test]
+    fn yolo_txt_reader(b in any_input("yolo_txt")) { check("yolo_txt", &b)?; }
+
+    #[test]
+    fn ros_importer(b in any_input("ros_camera_info")) { check("ros_camera_info", &b)?; }
+
+    #[test]
+    fn opencv_importer(b in any_input("opencv_yaml")) { check("opencv_yaml", &b)?; }
+
+    #[test]
+    fn solver_on_arbitrary_floats(
+        b in proptest::array::uniform4(prop_oneof![any::<f64>(), -5000.0..5000.0f64]),
+        hint in 0u8..3,
+    ) {
+        let mut bytes: Vec<u8> = b.iter().flat_map(|v| v.to_le_bytes()).collect();
+        bytes.push(hint);
+        check("solver", &bytes)?;
+    }
+}
+
+/// Every input the long runs saved — the corpus of new error classes and any crash — goes
+/// through its target again: refused or accepted, never a panic or a broken invariant.
+#[test]
+fn saved_inputs_replay() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let mut replayed = 0;
+    for t in TARGETS {
+        let mut files: Vec<std::path::PathBuf> = Vec::new();
+        if let Ok(d) = std::fs::read_dir(root.join("fuzz-corpus").join(t.name)) {
+            files.extend(d.flatten().map(|e| e.path()));
+        }
+        if let Ok(d) = std::fs::read_dir(root.join("fuzz-crashes")) {
+            files.extend(d.flatten().map(|e| e.path()).filter(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with(&format!("{}-", t.name)))
+            }));
+        }
+        for f in files {
+            let bytes = std::fs::read(&f).unwrap();
+            if let Err(e) = (t.run)(&bytes)
+                && e.starts_with(VIOLATION)
+            {
+                panic!("{}: {e}", f.display());
+            }
+            replayed += 1;
+        }
+        // The seeds themselves are accepted.
+        for s in t.seeds {
+            assert_eq!((t.run)(s), Ok(()), "{}: its seed is refused", t.name);
         }
     }
-
-    #[test]
-    fn mot_reader(text in any_text(MOT)) {
-        let _ = deskrange::detect::external::read_mot(text.as_bytes(), "det.txt");
-    }
-
-    #[test]
-    fn ros_and_opencv_importers(ros in any_text(ROS), cv in any_text(OPENCV)) {
-        let _ = deskrange::intrinsics_io::import_intrinsics(&ros, None);
-        let _ = deskrange::intrinsics_io::import_intrinsics(&cv, Some((640, 480)));
-    }
-
-    #[test]
-    fn solver_on_arbitrary_floats(b in proptest::array::uniform4(prop_oneof![any::<f64>(), -5000.0..5000.0f64]), hint in 0u8..3) {
-        let (_, cal) = deskrange::solver::Profile::load_str(PROFILE).unwrap();
-        let mut solver = deskrange::solver::Solver::new(cal);
-        let support = match hint {
-            0 => None,
-            1 => Some(deskrange::solver::Support::Desk),
-            _ => Some(deskrange::solver::Support::Air),
-        };
-        let det = deskrange::solver::Detection { track_id: Some(1), bbox_xyxy_px: b, support };
-        if let Ok(s) = solver.solve(&det) {
-            // What comes out is finite: no NaN ever leaves the solver.
-            prop_assert!(s.depth.depth_m.is_finite() && s.depth.depth_m > 0.0);
-            prop_assert!(s.depth.sigma_depth_m.is_finite());
-        }
-    }
+    eprintln!("replayed {replayed} saved inputs");
 }

@@ -1,12 +1,40 @@
 #!/usr/bin/env bash
-# Long fuzzing runs of tests/fuzz.rs on the stable toolchain: PROPTEST_CASES cases per target
-# (default 1 000 000; ~100 000 per target per 50 s on two cores). The dev profile is used: its
-# dependencies are already optimised (opt-level 2) and a release build would rebuild the whole
-# GUI stack for the dev-dependencies. Failures are shrunk and recorded in
-# tests/fuzz.proptest-regressions, which every later `cargo test` replays.
-#   tools/fuzz.sh [CASES]
+# Long fuzzing runs on the stable toolchain (cargo fuzz needs nightly): the havoc-style mutation
+# fuzzer of examples/fuzz_drive.rs over every target of tests/fuzz_targets (profile TOML,
+# detections JSONL, MOT, YOLO txt, ROS camera_info, OpenCV YAML, the solver on arbitrary floats),
+# EXECS executions each (default 10 000 000), two targets at a time (two cores). Crashes go to
+# tests/fuzz-crashes/, new error classes to tests/fuzz-corpus/ with --save-corpus; both are
+# replayed by every `cargo test --test fuzz`.
+#   tools/fuzz.sh [EXECS] [--save-corpus]
+# The proptest harness runs longer with PROPTEST_CASES=N cargo test --test fuzz.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/deskrange/target}"
-export PROPTEST_CASES="${1:-1000000}"
-time cargo test --test fuzz -- --test-threads 2
+execs="${1:-10000000}"
+extra="${2:-}"
+cargo build --example fuzz_drive
+bin="$CARGO_TARGET_DIR/debug/examples/fuzz_drive"
+log="$(mktemp -d)"
+targets=(profile detections_jsonl mot yolo_txt ros_camera_info opencv_yaml solver)
+pids=()
+start=$(date +%s)
+for i in "${!targets[@]}"; do
+  t="${targets[$i]}"
+  "$bin" --target "$t" --execs "$execs" --seed "$((i + 1))" $extra >"$log/$t.txt" 2>&1 &
+  pids+=($!)
+  # Two at a time.
+  if [ "${#pids[@]}" -ge 2 ]; then
+    wait "${pids[0]}" || true
+    pids=("${pids[@]:1}")
+  fi
+done
+for p in "${pids[@]}"; do wait "$p" || true; done
+echo "| target | executions | crashes | corpus | error classes | time | execs/s |"
+echo "|---|---:|---:|---:|---:|---:|---:|"
+fail=0
+for t in "${targets[@]}"; do
+  grep "^| $t |" "$log/$t.txt" | tail -n 1 || { echo "| $t | did not finish |"; cat "$log/$t.txt"; fail=1; }
+  if grep -q CRASH "$log/$t.txt"; then grep CRASH "$log/$t.txt"; fail=1; fi
+done
+echo "wall time: $(( $(date +%s) - start )) s"
+exit "$fail"

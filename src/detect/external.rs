@@ -213,61 +213,11 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
         .filter(|p| p.extension().is_some_and(|e| e == "txt") && !p.ends_with("classes.txt"))
         .collect();
     files.sort();
-    let [w, h] = ctx.image_wh.map(f64::from);
     let mut out = Vec::new();
     for (frame, file) in files.iter().enumerate() {
         let text =
             std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
-        let mut detections = Vec::new();
-        for (n, line) in text.lines().enumerate() {
-            let fields: Vec<&str> = line.split_whitespace().collect();
-            if fields.is_empty() {
-                continue;
-            }
-            let at = || format!("{}: line {}", file.display(), n + 1);
-            if fields.len() != 5 && fields.len() != 6 {
-                bail!(
-                    "{}: expected `class cx cy w h [conf]`, got {} fields",
-                    at(),
-                    fields.len()
-                );
-            }
-            let class: usize = fields
-                .first()
-                .and_then(|c| c.parse().ok())
-                .with_context(|| format!("{}: the class must be a whole number", at()))?;
-            let label = ctx.names.get(class).with_context(|| {
-                format!(
-                    "{}: class {class} has no name ({} names given)",
-                    at(),
-                    ctx.names.len()
-                )
-            })?;
-            let mut v = [0.0f64; 5];
-            for (k, slot) in v.iter_mut().enumerate() {
-                let text = fields.get(k + 1).copied().unwrap_or("1");
-                *slot = text
-                    .parse()
-                    .ok()
-                    .filter(|x: &f64| x.is_finite())
-                    .with_context(|| {
-                        format!("{}: field {} is not a finite number: {text:?}", at(), k + 2)
-                    })?;
-            }
-            let [cx, cy, bw, bh, conf] = v;
-            detections.push(DetectionRecord {
-                track_id: None,
-                label: Some(label.clone()),
-                score: Some(conf),
-                bbox_xyxy_px: [
-                    (cx - 0.5 * bw) * w - 0.5,
-                    (cy - 0.5 * bh) * h - 0.5,
-                    (cx + 0.5 * bw) * w - 0.5,
-                    (cy + 0.5 * bh) * h - 0.5,
-                ],
-                support: None,
-            });
-        }
+        let detections = parse_yolo_txt(&text, &file.display().to_string(), ctx)?;
         out.push(FrameRecord {
             frame: frame as u64,
             time_s: None,
@@ -275,6 +225,70 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
         });
     }
     Ok(out)
+}
+
+/// Parse one YOLO txt label file (`class cx cy w h [conf]` per line, normalised to the image
+/// size); `name` goes into the errors.
+///
+/// # Errors
+/// A class index with no name, or a malformed line (named by `name` and its number).
+pub fn parse_yolo_txt(text: &str, name: &str, ctx: &YoloTxtContext) -> Result<Vec<DetectionRecord>> {
+    let [w, h] = ctx.image_wh.map(f64::from);
+    let mut detections = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        if fields.is_empty() {
+            continue;
+        }
+        let at = || format!("{name}: line {}", n + 1);
+        if fields.len() != 5 && fields.len() != 6 {
+            bail!(
+                "{}: expected `class cx cy w h [conf]`, got {} fields",
+                at(),
+                fields.len()
+            );
+        }
+        let class: usize = fields
+            .first()
+            .and_then(|c| c.parse().ok())
+            .with_context(|| format!("{}: the class must be a whole number", at()))?;
+        let label = ctx.names.get(class).with_context(|| {
+            format!(
+                "{}: class {class} has no name ({} names given)",
+                at(),
+                ctx.names.len()
+            )
+        })?;
+        let mut v = [0.0f64; 5];
+        for (k, slot) in v.iter_mut().enumerate() {
+            let text = fields.get(k + 1).copied().unwrap_or("1");
+            *slot = text
+                .parse()
+                .ok()
+                .filter(|x: &f64| x.is_finite())
+                .with_context(|| {
+                    format!("{}: field {} is not a finite number: {text:?}", at(), k + 2)
+                })?;
+        }
+        let [cx, cy, bw, bh, conf] = v;
+        let bbox_xyxy_px = [
+            (cx - 0.5 * bw) * w - 0.5,
+            (cy - 0.5 * bh) * h - 0.5,
+            (cx + 0.5 * bw) * w - 0.5,
+            (cy + 0.5 * bh) * h - 0.5,
+        ];
+        if !bbox_xyxy_px.iter().all(|x| x.is_finite()) {
+            bail!("{}: the box is out of range once scaled to the image", at());
+        }
+        detections.push(DetectionRecord {
+            track_id: None,
+            label: Some(label.clone()),
+            score: Some(conf),
+            bbox_xyxy_px,
+            support: None,
+        });
+    }
+    Ok(detections)
 }
 
 /// Write one YOLO txt file per frame (`{frame:06}.txt`) into `dir`; labels not in `names` are

@@ -237,3 +237,92 @@ impl Live {
         self.slot.ready.notify_all();
     }
 }
+
+/// Replay images, a folder, a glob or a video as a live source at `fps`, looping: every frame is
+/// decoded once and kept (so the replay measures the pipeline, not the disk), then delivered on
+/// the source's clock like a camera — the soak test and offline rehearsals of a live setup.
+///
+/// # Errors
+/// The input cannot be opened or has no readable frame.
+pub fn replay(input: &str, fps: f64) -> anyhow::Result<Live> {
+    use anyhow::Context as _;
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        anyhow::bail!("replay rate {fps} frames/s: must be in (0, 1000]");
+    }
+    let mut source = crate::source::video::open_frames(input)?;
+    let n = source
+        .frame_count()
+        .with_context(|| format!("{input}: the replay needs a source with a known length"))?;
+    let mut frames = Vec::with_capacity(n);
+    let mut unreadable = 0u64;
+    for i in 0..n {
+        match source.read(i) {
+            Ok(f) => frames.push(f),
+            Err(_) => unreadable += 1,
+        }
+    }
+    if frames.is_empty() {
+        anyhow::bail!("{input}: no readable frame to replay");
+    }
+    let period = Duration::from_secs_f64(1.0 / fps);
+    let live = Live::spawn(
+        format!("replay of {input} ({} frames) at {fps} fps", frames.len()),
+        move |sink| {
+            let start = Instant::now();
+            for k in 0u64.. {
+                if sink.stopped() {
+                    return Ok(());
+                }
+                let due = start + period.mul_f64(k as f64);
+                let now = Instant::now();
+                if due > now {
+                    std::thread::sleep(due - now);
+                }
+                let i = (k % frames.len() as u64) as usize;
+                if let Some(f) = frames.get(i) {
+                    sink.deliver(f.clone());
+                }
+            }
+            Ok(())
+        },
+    )?;
+    live.stats.corrupt.fetch_add(unreadable, Ordering::Relaxed);
+    Ok(live)
+}
+
+/// What a live source reads, as the command line and the app name it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveInput {
+    /// MJPEG over HTTP (`multipart/x-mixed-replace`).
+    Mjpeg(String),
+    /// A V4L2 camera (`/dev/video0`) or anything FFmpeg reads (`rtsp://…`), with an optional
+    /// camera frame size.
+    Stream(String, Option<[u32; 2]>),
+    /// Images, a folder, a glob or a video replayed at a rate, looping.
+    Replay(String, f64),
+}
+
+impl LiveInput {
+    /// Start reading.
+    ///
+    /// # Errors
+    /// A malformed URL, an unreadable replay input; a camera or server that is not there is
+    /// reported by the source's status and retried instead.
+    pub fn open(&self) -> anyhow::Result<Live> {
+        match self {
+            Self::Mjpeg(url) => mjpeg::open(url),
+            Self::Stream(input, size) => ffmpeg::open(input, *size),
+            Self::Replay(input, fps) => replay(input, *fps),
+        }
+    }
+}
+
+impl std::fmt::Display for LiveInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Mjpeg(u) => write!(f, "MJPEG {u}"),
+            Self::Stream(i, _) => write!(f, "stream {i}"),
+            Self::Replay(i, fps) => write!(f, "replay {i} at {fps} fps"),
+        }
+    }
+}

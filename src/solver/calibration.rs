@@ -19,6 +19,10 @@ pub const ROTATION_TOLERANCE: f64 = 0.01;
 /// A contact point closer than this to the table's horizon row (pixels) has no on-desk distance.
 pub const HORIZON_MARGIN_PX: f64 = 1e-3;
 
+/// Box coordinates beyond this magnitude are refused: no image is that large, and products of such
+/// coordinates overflow (found by fuzzing: a box edge at 1.2e237 px gave an infinite range).
+pub const MAX_BOX_COORD_PX: f64 = 1e7;
+
 /// A rigid transform `target_from_source`: `p_target = rotation · p_source + translation_m`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigidTransform {
@@ -808,6 +812,11 @@ impl Calibration {
                 reason: "must be four finite numbers",
             });
         }
+        if !bbox_xyxy_px.iter().all(|v| v.abs() <= MAX_BOX_COORD_PX) {
+            return Err(DetectionError::BadBox {
+                reason: "must lie within ±10 000 000 px (no image is that large)",
+            });
+        }
         if !(x0 < x1 && y0 <= y1) {
             return Err(DetectionError::BadBox {
                 reason: "must have x0 < x1 and y0 <= y1",
@@ -955,6 +964,15 @@ mod tests {
              marker_width_m = 0.1\nmarker_distance_m = 0.9\ncamera_offset_m = 0.05\n[marker]\nwidth_px = 83.2\nbottom_v_px = 378.9\n{extra}"
         );
         Profile::from_toml_str(&text).unwrap()
+    }
+
+    #[test]
+    fn huge_box_coordinates_are_refused_not_overflowed() {
+        // Found by the fuzzer: range_m came out infinite for this box.
+        let cal = profile("").validate().unwrap();
+        let e = cal.measure_box([0.0, 0.0, 1.204_769_300_117_430_3e237, 0.0]).unwrap_err();
+        assert!(matches!(e, DetectionError::BadBox { .. }), "{e}");
+        assert!(cal.measure_box([-1e7, 0.0, 1e7, 10.0]).is_ok());
     }
 
     #[test]

@@ -9,6 +9,7 @@
 pub mod accuracy;
 pub mod detect;
 pub mod form;
+pub mod live;
 mod panels;
 pub mod view;
 
@@ -105,6 +106,12 @@ pub struct AppArgs {
     pub measure_fps_s: Option<f64>,
     /// Initial window size, points.
     pub window_size: Option<[f32; 2]>,
+    /// Start logging to Rerun here.
+    pub rerun: Option<crate::rerun_log::RerunTarget>,
+    /// How frames go to Rerun.
+    pub rerun_images: crate::rerun_log::ImageMode,
+    /// Open this live source.
+    pub live: Option<crate::live::LiveInput>,
 }
 
 impl AppArgs {
@@ -114,6 +121,7 @@ impl AppArgs {
             && self.images.is_none()
             && self.detections.is_none()
             && self.session.is_none()
+            && self.live.is_none()
     }
 }
 
@@ -165,6 +173,18 @@ pub struct State {
     pub playback_fps: f64,
     /// Detector settings.
     pub detect: crate::detect::DetectSettings,
+    /// The live source form: kind, URL / device / path, replay rate, detector on or off.
+    pub live_kind: live::LiveKind,
+    /// What the live form opens.
+    pub live_input: String,
+    /// Replay rate, frames per second.
+    pub replay_fps: f64,
+    /// Whether live frames go through the detector.
+    pub live_detect: bool,
+    /// Rerun destination (`spawn`, `connect=URL`, `save=PATH`).
+    pub rerun_target: String,
+    /// How frames go to Rerun.
+    pub rerun_images: crate::rerun_log::ImageMode,
 }
 
 impl Default for State {
@@ -177,6 +197,12 @@ impl Default for State {
             sessions_root: PathBuf::from("sessions"),
             playback_fps: 30.0,
             detect: crate::detect::DetectSettings::default(),
+            live_kind: live::LiveKind::default(),
+            live_input: String::new(),
+            replay_fps: 30.0,
+            live_detect: false,
+            rerun_target: "spawn".to_owned(),
+            rerun_images: crate::rerun_log::ImageMode::default(),
         }
     }
 }
@@ -359,7 +385,18 @@ pub struct Work {
     /// The frame on screen.
     pub shown: Option<Arc<Frame>>,
     texture: Option<egui::TextureHandle>,
-    texture_index: Option<usize>,
+    /// Which frame the texture holds: its index, and its sequence number when live.
+    pub(crate) texture_key: Option<(usize, Option<u64>)>,
+    /// The live sequence number of the frame on screen (`None` for file sources).
+    pub shown_seq: Option<u64>,
+    /// The live source, when one is open.
+    pub live: Option<live::LiveRun>,
+    /// The V4L2 cameras last listed.
+    pub cameras: Option<Vec<String>>,
+    /// The Rerun log, when on.
+    pub rerun: Option<crate::rerun_log::RerunLogger>,
+    rerun_scene_for: Option<Profile>,
+    rerun_logged: Option<(usize, Option<u64>, bool)>,
     requested: Option<usize>,
     /// Frames that could not be decoded (skipped and counted).
     pub failed_frames: std::collections::BTreeSet<usize>,
@@ -468,7 +505,13 @@ impl App {
                 current: 0,
                 shown: None,
                 texture: None,
-                texture_index: None,
+                texture_key: None,
+                shown_seq: None,
+                live: None,
+                cameras: None,
+                rerun: None,
+                rerun_scene_for: None,
+                rerun_logged: None,
                 requested: None,
                 failed_frames: std::collections::BTreeSet::new(),
                 playing: args.play || args.measure_fps_s.is_some(),
@@ -528,6 +571,13 @@ impl App {
             if let Some(d) = &args.detections {
                 app.run_command(Command::OpenDetections(d.clone()));
             }
+            if let Some(input) = &args.live {
+                let detect = app.state.live_detect;
+                app.start_live(input.clone(), detect);
+            }
+        }
+        if let Some(t) = &args.rerun {
+            app.start_rerun(t, args.rerun_images);
         }
         app
     }
@@ -581,7 +631,8 @@ impl App {
                 self.work.source = Some(worker);
                 self.work.current = 0;
                 self.work.shown = None;
-                self.work.texture_index = None;
+                self.work.texture_key = None;
+                self.work.shown_seq = None;
                 self.work.requested = None;
                 self.work.failed_frames.clear();
                 self.work.view.fit_pending = true;
@@ -629,6 +680,10 @@ impl App {
 
     /// The detections and results of the frame on screen.
     pub fn current_detections(&self) -> Option<(&FrameRecord, Option<&formats::FrameOutcomes>)> {
+        if let Some(run) = &self.work.live {
+            let (r, outcomes) = run.current.as_ref()?;
+            return Some((&r.record, (!outcomes.is_empty()).then_some(outcomes)));
+        }
         // The frame on screen (while playing, `current` may be one ahead of it).
         let on_screen = self
             .work
@@ -1077,7 +1132,8 @@ impl App {
         let Some(frame) = &self.work.shown else {
             return;
         };
-        if self.work.texture_index == Some(frame.index) {
+        let key = (frame.index, self.work.shown_seq);
+        if self.work.texture_key == Some(key) {
             return;
         }
         let size = [frame.width_px as usize, frame.height_px as usize];
@@ -1091,7 +1147,7 @@ impl App {
             self.work.view.image_size = [frame.width_px, frame.height_px];
             self.work.view.fit_pending = true;
         }
-        self.work.texture_index = Some(frame.index);
+        self.work.texture_key = Some(key);
     }
 
     fn finish_measure(&mut self, now: Instant) {
@@ -1104,6 +1160,16 @@ impl App {
         let started = *m.started.get_or_insert(now);
         let elapsed = now.duration_since(started).as_secs_f64();
         if elapsed >= m.seconds {
+            if let Some(run) = &self.work.live {
+                let (mean, p95) = run.latency.mean_p95_ms().unwrap_or((f64::NAN, f64::NAN));
+                eprintln!(
+                    "live over {elapsed:.1} s: {} frames shown ({:.1} /s), decode → overlay {mean:.2} ms mean, {p95:.2} ms p95, {} dropped at the source, {} before the UI",
+                    run.shown,
+                    run.shown as f64 / elapsed,
+                    run.live.stats.dropped.load(std::sync::atomic::Ordering::Relaxed),
+                    run.ui_dropped()
+                );
+            }
             eprintln!(
                 "measured over {elapsed:.1} s: {:.1} UI frames/s, {:.1} sequence frames/s ({} advanced, {} skipped frames)",
                 m.frames_drawn as f64 / elapsed,
@@ -1127,6 +1193,7 @@ impl eframe::App for App {
         let now = Instant::now();
         self.work.fps.tick(now);
         self.poll_workers();
+        self.poll_live();
         self.advance_playback(now);
         self.request_current();
         self.upload_texture();
@@ -1158,6 +1225,8 @@ impl eframe::App for App {
         );
         ui.ctx()
             .send_viewport_cmd(egui::ViewportCommand::Title(title));
+        self.finish_live_frame();
+        self.log_to_rerun();
         self.finish_measure(now);
     }
 

@@ -9,9 +9,9 @@ use crate::formats::FrameRecord;
 use crate::intrinsics_io::ExportFormat;
 use crate::solver::{DetectionError, Solution, Support};
 
-const RED: Color32 = Color32::from_rgb(230, 70, 60);
-const DESK: Color32 = Color32::from_rgb(70, 210, 110);
-const AIR: Color32 = Color32::from_rgb(255, 170, 40);
+pub(super) const RED: Color32 = Color32::from_rgb(230, 70, 60);
+pub(super) const DESK: Color32 = Color32::from_rgb(70, 210, 110);
+pub(super) const AIR: Color32 = Color32::from_rgb(255, 170, 40);
 const MARKER: Color32 = Color32::from_rgb(255, 60, 200);
 /// Marker ends closer than this to the edge's row count as horizontal, degrees.
 pub const MARKER_LEVEL_TOLERANCE_DEG: f64 = 1.0;
@@ -200,6 +200,26 @@ pub fn status_bar_ui(ui: &mut Ui, app: &App) {
             ui.label(format!("zoom {:.0} %", app.work.view.zoom * 100.0));
             ui.separator();
             ui.label(format!("{:.0} fps", app.work.fps.fps()));
+            if let Some(run) = &app.work.live {
+                ui.separator();
+                ui.label(format!("live {:.0} fps", run.fps.fps()));
+                if let Some((mean, p95)) = run.latency.mean_p95_ms() {
+                    ui.label(format!("decode to overlay {mean:.1} ms (p95 {p95:.1})"));
+                }
+                let dropped = run.live.stats.dropped.load(std::sync::atomic::Ordering::Relaxed)
+                    + run.ui_dropped();
+                if dropped > 0 {
+                    ui.colored_label(AIR, format!("{dropped} dropped"));
+                }
+            }
+            if let Some(l) = &app.work.rerun {
+                let c = l.counts();
+                ui.separator();
+                ui.label(format!("Rerun {} logged", c.logged));
+                if c.dropped > 0 {
+                    ui.colored_label(AIR, format!("{} dropped", c.dropped));
+                }
+            }
             if !app.work.failed_frames.is_empty() {
                 ui.separator();
                 ui.colored_label(
@@ -450,6 +470,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                 }
                 super::accuracy::accuracy_section_ui(ui, app);
                 super::detect::detector_section_ui(ui, app);
+                super::live::live_section_ui(ui, app);
             });
         });
 }

@@ -1,0 +1,729 @@
+//! Everything deskrange sends to a Rerun viewer or `.rrd` file. This is the only module that calls
+//! the Rerun SDK (rerun 0.36.3).
+//!
+//! Logging runs on its own thread behind a bounded queue: [`RerunLogger::try_log`] never blocks
+//! (a full queue drops the frame and counts it), [`RerunLogger::log`] waits (batch runs such as
+//! `deskrange solve --rerun save=…`, where no frame may be lost).
+//!
+//! Entity tree (timelines `frame`, a sequence, and `time`, seconds, when the frames have times):
+//!
+//! | entity | what |
+//! |---|---|
+//! | `world` | the table frame (X forward, Y left, Z up; static `ViewCoordinates` FLU) |
+//! | `world/table` | the table plane as a 10 cm grid over the part the camera sees (static) |
+//! | `world/marker` | the marker's bottom edge on the table (static) |
+//! | `world/camera` | `Transform3D` = `world_from_camera`, `Pinhole` from K, RDF (static) |
+//! | `world/camera/image` | the frame (JPEG, or raw RGBA) |
+//! | `world/camera/image/detections` | 2D boxes, labelled `label #id 0.712 m ± 4 mm (desk)` |
+//! | `world/camera/image/marker` | the clicked marker edge in the image (static) |
+//! | `world/objects/<track_id>` | each tracked object's 3D contact point |
+//! | `world/objects/<track_id>/trajectory` | its last 300 points |
+//! | `world/objects/<track_id>/uncertainty` | ±2σ of its depth along the viewing ray |
+//! | `world/objects/untracked` | the points of detections without a track id |
+//! | `plots/depth_m/<track_id>` | its depth (camera z), metres, as a time series |
+//!
+//! A track that disappears is cleared (recursively) on the next frame.
+
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
+use std::thread::JoinHandle;
+
+use anyhow::{Context as _, Result, anyhow, bail};
+
+use crate::formats::{DetectionRecord, ResultRecord, Status, SupportRecord};
+use crate::solver::vec3;
+use crate::solver::calibration::RigidTransform;
+use crate::solver::{Calibration, Intrinsics};
+use crate::source::Frame;
+
+/// The Rerun application id of every recording.
+pub const APPLICATION_ID: &str = "deskrange";
+/// Points kept per trajectory.
+pub const TRAJECTORY_POINTS: usize = 300;
+/// Frames the logging queue holds before [`RerunLogger::try_log`] drops.
+pub const DEFAULT_QUEUE_FRAMES: usize = 8;
+/// Grid spacing of `world/table`, metres.
+const GRID_STEP_M: f64 = 0.1;
+/// How far the table grid reaches from the camera foot at most, metres.
+const GRID_REACH_M: f64 = 3.0;
+
+/// Where the log goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RerunTarget {
+    /// Start the `rerun` viewer (from `pip install rerun-sdk==0.36.3`) and stream to it.
+    Spawn,
+    /// Stream to a running viewer, e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    Connect(String),
+    /// Write an `.rrd` file (open it with `rerun file.rrd`).
+    Save(PathBuf),
+}
+
+/// The default viewer address.
+pub const DEFAULT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+impl FromStr for RerunTarget {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (kind, value) = match s.split_once('=') {
+            Some((k, v)) => (k, Some(v)),
+            None => (s, None),
+        };
+        match (kind, value) {
+            ("spawn", None) => Ok(Self::Spawn),
+            ("connect", None) => Ok(Self::Connect(DEFAULT_URL.to_owned())),
+            ("connect", Some(url)) if !url.trim().is_empty() => {
+                Ok(Self::Connect(url.trim().to_owned()))
+            }
+            ("save", Some(path)) if !path.trim().is_empty() => {
+                Ok(Self::Save(PathBuf::from(path.trim())))
+            }
+            _ => Err(format!(
+                "rerun destination {s:?}: expected spawn, connect, connect=URL or save=PATH.rrd"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for RerunTarget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Spawn => write!(f, "spawn"),
+            Self::Connect(url) => write!(f, "connect={url}"),
+            Self::Save(p) => write!(f, "save={}", p.display()),
+        }
+    }
+}
+
+/// How frames are logged.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+pub enum ImageMode {
+    /// JPEG, quality 85, encoded on the logging thread (~1/20 of the raw size).
+    #[default]
+    Jpeg,
+    /// Raw RGBA (exact pixels; 4 bytes per pixel).
+    Raw,
+    /// No images.
+    Off,
+}
+
+/// The static part of the scene: camera, table, marker — from a calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// `world_from_camera` of the profile.
+    pub world_from_camera: RigidTransform,
+    /// K and the image size, when the profile has them.
+    pub intrinsics: Option<Intrinsics>,
+    /// The marker's bottom edge in the image, raw pixels (left, right), when clicked.
+    pub marker_raw_px: Option<[[f64; 2]; 2]>,
+    /// The same edge on the table, world metres.
+    pub marker_world_m: Option<[[f64; 3]; 2]>,
+    /// Grid lines on the table (`world/table`), world metres.
+    pub table_grid_m: Vec<[[f64; 3]; 2]>,
+}
+
+impl Scene {
+    /// The scene of a calibration.
+    pub fn from_calibration(calibration: &Calibration) -> Self {
+        let world_from_camera = *calibration.world_from_camera();
+        let intrinsics = calibration.intrinsics().copied();
+        let ends = calibration.marker().ends_px;
+        let marker_raw_px = match (ends, intrinsics) {
+            (Some([a, b]), Some(k)) => Some([k.distort_pixel(a), k.distort_pixel(b)]),
+            (Some(e), None) => Some(e),
+            _ => None,
+        };
+        let marker_world_m = match (ends, intrinsics) {
+            (Some([a, b]), Some(k)) => table_point(&world_from_camera, &k, a)
+                .zip(table_point(&world_from_camera, &k, b))
+                .map(|(a, b)| [a, b]),
+            _ => None,
+        };
+        let table_grid_m = intrinsics
+            .map(|k| table_grid(&world_from_camera, &k))
+            .unwrap_or_default();
+        Self {
+            world_from_camera,
+            intrinsics,
+            marker_raw_px,
+            marker_world_m,
+            table_grid_m,
+        }
+    }
+}
+
+/// The ray through an undistorted pixel, world frame (not normalised).
+fn ray_in_world(world_from_camera: &RigidTransform, k: &Intrinsics, px: [f64; 2]) -> [f64; 3] {
+    let d = [(px[0] - k.cx_px) / k.fx_px, (px[1] - k.cy_px) / k.fy_px, 1.0];
+    let r = &world_from_camera.rotation;
+    [
+        vec3::dot(r[0], d),
+        vec3::dot(r[1], d),
+        vec3::dot(r[2], d),
+    ]
+}
+
+/// Where the ray through an undistorted pixel meets the table (z = 0), if in front of the camera.
+fn table_point(world_from_camera: &RigidTransform, k: &Intrinsics, px: [f64; 2]) -> Option<[f64; 3]> {
+    let c = world_from_camera.translation_m;
+    let d = ray_in_world(world_from_camera, k, px);
+    if !(d[2] < -1e-9) {
+        return None;
+    }
+    let s = -c[2] / d[2];
+    let p = vec3::add(c, vec3::scale(d, s));
+    p.iter().all(|v| v.is_finite()).then_some(p)
+}
+
+/// Grid lines over the table area the image sees, at most [`GRID_REACH_M`] from the camera foot.
+fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 3]; 2]> {
+    let c = world_from_camera.translation_m;
+    let (w, h) = (f64::from(k.width_px), f64::from(k.height_px));
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    // Sample the image border; where a ray misses the table, take its direction to the reach.
+    let n = 16;
+    for i in 0..=n {
+        let t = f64::from(i) / f64::from(n);
+        for px in [[t * w, 0.0], [t * w, h], [0.0, t * h], [w, t * h]] {
+            let p = table_point(world_from_camera, k, px).unwrap_or_else(|| {
+                let d = ray_in_world(world_from_camera, k, px);
+                let flat = vec3::unit([d[0], d[1], 0.0]);
+                vec3::add([c[0], c[1], 0.0], vec3::scale(flat, GRID_REACH_M))
+            });
+            let off = [p[0] - c[0], p[1] - c[1]];
+            let r = off[0].hypot(off[1]);
+            let s = if r > GRID_REACH_M { GRID_REACH_M / r } else { 1.0 };
+            if (c[0] + off[0] * s).is_finite() && (c[1] + off[1] * s).is_finite() {
+                xs.push(c[0] + off[0] * s);
+                ys.push(c[1] + off[1] * s);
+            }
+        }
+    }
+    let (Some(x0), Some(x1)) = (min(&xs), max(&xs)) else {
+        return Vec::new();
+    };
+    let (Some(y0), Some(y1)) = (min(&ys), max(&ys)) else {
+        return Vec::new();
+    };
+    let snap = |v: f64, up: bool| {
+        let q = v / GRID_STEP_M;
+        (if up { q.ceil() } else { q.floor() }) * GRID_STEP_M
+    };
+    let (x0, x1, y0, y1) = (snap(x0, false), snap(x1, true), snap(y0, false), snap(y1, true));
+    let mut lines = Vec::new();
+    let steps = |a: f64, b: f64| ((b - a) / GRID_STEP_M).round() as i64;
+    for i in 0..=steps(x0, x1) {
+        let x = x0 + i as f64 * GRID_STEP_M;
+        lines.push([[x, y0, 0.0], [x, y1, 0.0]]);
+    }
+    for i in 0..=steps(y0, y1) {
+        let y = y0 + i as f64 * GRID_STEP_M;
+        lines.push([[x0, y, 0.0], [x1, y, 0.0]]);
+    }
+    lines
+}
+
+fn min(v: &[f64]) -> Option<f64> {
+    v.iter().copied().reduce(f64::min)
+}
+
+fn max(v: &[f64]) -> Option<f64> {
+    v.iter().copied().reduce(f64::max)
+}
+
+/// One frame to log: its image (optional), its detections and their results (same order).
+#[derive(Debug, Clone)]
+pub struct FrameLog {
+    /// Frame number (the `frame` timeline).
+    pub frame: u64,
+    /// Frame time, seconds (the `time` timeline).
+    pub time_s: Option<f64>,
+    /// The pixels.
+    pub image: Option<Arc<Frame>>,
+    /// The boxes.
+    pub detections: Vec<DetectionRecord>,
+    /// One result per box, or none when the boxes were not solved (no profile): then only the
+    /// 2D boxes are logged.
+    pub results: Vec<ResultRecord>,
+}
+
+/// Counters of a logger.
+#[derive(Debug, Default)]
+pub struct RerunStats {
+    /// Frames logged.
+    pub logged: AtomicU64,
+    /// Frames dropped because the queue was full.
+    pub dropped: AtomicU64,
+}
+
+/// A snapshot of [`RerunStats`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RerunCounts {
+    /// Frames logged.
+    pub logged: u64,
+    /// Frames dropped.
+    pub dropped: u64,
+}
+
+enum Msg {
+    Scene(Box<Scene>),
+    Frame(Box<FrameLog>),
+}
+
+/// A Rerun recording fed from a bounded queue by its own thread.
+pub struct RerunLogger {
+    tx: Option<SyncSender<Msg>>,
+    thread: Option<JoinHandle<Result<()>>>,
+    stats: Arc<RerunStats>,
+    target: RerunTarget,
+}
+
+impl std::fmt::Debug for RerunLogger {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RerunLogger")
+            .field("target", &self.target)
+            .field("logged", &self.counts().logged)
+            .field("dropped", &self.counts().dropped)
+            .finish()
+    }
+}
+
+impl RerunLogger {
+    /// Open the destination and start the logging thread.
+    ///
+    /// # Errors
+    /// The viewer cannot be started (no `rerun` on `PATH`), the address is malformed, or the file
+    /// cannot be created — each named.
+    pub fn start(target: &RerunTarget, images: ImageMode) -> Result<Self> {
+        Self::start_with_queue(target, images, DEFAULT_QUEUE_FRAMES)
+    }
+
+    /// [`Self::start`] with a queue of `queue_frames` frames.
+    ///
+    /// # Errors
+    /// As [`Self::start`].
+    pub fn start_with_queue(
+        target: &RerunTarget,
+        images: ImageMode,
+        queue_frames: usize,
+    ) -> Result<Self> {
+        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
+        let rec = match target {
+            RerunTarget::Spawn => {
+                let opts = rerun::SpawnOptions {
+                    // The viewer must not read the terminal the app was started from.
+                    extra_args: vec!["--bind".to_owned(), "127.0.0.1".to_owned()],
+                    ..Default::default()
+                };
+                builder.spawn_opts(&opts).map_err(|e| {
+                    anyhow!(
+                        "starting the Rerun viewer: {e} (it is the `rerun` program from `pip install rerun-sdk==0.36.3`; is it on PATH?)"
+                    )
+                })?
+            }
+            RerunTarget::Connect(url) => builder
+                .connect_grpc_opts(url.clone())
+                .map_err(|e| anyhow!("connecting to the Rerun viewer at {url}: {e}"))?,
+            RerunTarget::Save(path) => {
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("creating {}", dir.display()))?;
+                }
+                builder
+                    .save(path)
+                    .map_err(|e| anyhow!("creating the Rerun file {}: {e}", path.display()))?
+            }
+        };
+        let (tx, rx) = mpsc::sync_channel(queue_frames.max(1));
+        let stats = Arc::new(RerunStats::default());
+        let thread_stats = Arc::clone(&stats);
+        let thread = std::thread::Builder::new()
+            .name("rerun-log".to_owned())
+            .spawn(move || run(&rec, &rx, images, &thread_stats))
+            .context("starting the Rerun logging thread")?;
+        Ok(Self {
+            tx: Some(tx),
+            thread: Some(thread),
+            stats,
+            target: target.clone(),
+        })
+    }
+
+    /// Where this logger writes.
+    pub fn target(&self) -> &RerunTarget {
+        &self.target
+    }
+
+    /// Log (or re-log, after a re-calibration) the static scene. Waits for room in the queue.
+    pub fn set_scene(&self, scene: Scene) {
+        if let Some(tx) = &self.tx {
+            // A send fails only when the thread ended, whose error `finish` reports.
+            let _ = tx.send(Msg::Scene(Box::new(scene)));
+        }
+    }
+
+    /// Queue a frame without waiting; `false` (and one more drop counted) when the queue is full.
+    pub fn try_log(&self, frame: FrameLog) -> bool {
+        let Some(tx) = &self.tx else {
+            return false;
+        };
+        match tx.try_send(Msg::Frame(Box::new(frame))) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+                self.stats.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+        }
+    }
+
+    /// Queue a frame, waiting for room (no frame is lost).
+    ///
+    /// # Errors
+    /// The logging thread has stopped.
+    pub fn log(&self, frame: FrameLog) -> Result<()> {
+        let tx = self.tx.as_ref().context("the Rerun logger is closed")?;
+        tx.send(Msg::Frame(Box::new(frame)))
+            .map_err(|_| anyhow!("the Rerun logging thread has stopped"))
+    }
+
+    /// Frames logged and dropped so far.
+    pub fn counts(&self) -> RerunCounts {
+        RerunCounts {
+            logged: self.stats.logged.load(Ordering::Relaxed),
+            dropped: self.stats.dropped.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Log what is queued, flush the destination and stop.
+    ///
+    /// # Errors
+    /// What stopped the logging thread.
+    pub fn finish(mut self) -> Result<RerunCounts> {
+        self.close()?;
+        Ok(self.counts())
+    }
+
+    fn close(&mut self) -> Result<()> {
+        drop(self.tx.take());
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| anyhow!("the Rerun logging thread panicked"))?,
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for RerunLogger {
+    fn drop(&mut self) {
+        if let Err(e) = self.close() {
+            eprintln!("rerun: {e:#}");
+        }
+    }
+}
+
+/// What the logging thread remembers between frames.
+#[derive(Default)]
+struct TrackState {
+    trajectories: HashMap<u64, VecDeque<[f32; 3]>>,
+    seen_last_frame: HashSet<u64>,
+}
+
+fn run(
+    rec: &rerun::RecordingStream,
+    rx: &Receiver<Msg>,
+    images: ImageMode,
+    stats: &RerunStats,
+) -> Result<()> {
+    rec.log_static("world", &rerun::ViewCoordinates::FLU())?;
+    let mut tracks = TrackState::default();
+    let mut scene: Option<Scene> = None;
+    while let Ok(msg) = rx.recv() {
+        match msg {
+            Msg::Scene(s) => {
+                log_scene(rec, &s)?;
+                scene = Some(*s);
+            }
+            Msg::Frame(f) => {
+                log_frame(rec, scene.as_ref(), &f, images, &mut tracks)?;
+                stats.logged.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+    rec.flush_blocking()
+        .map_err(|e| anyhow!("flushing the Rerun log: {e}"))?;
+    Ok(())
+}
+
+fn f32x3(p: [f64; 3]) -> [f32; 3] {
+    [p[0] as f32, p[1] as f32, p[2] as f32]
+}
+
+fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<()> {
+    let t = &scene.world_from_camera;
+    // Rerun's Mat3x3 takes columns.
+    let r = t.rotation;
+    let columns = [
+        [r[0][0] as f32, r[1][0] as f32, r[2][0] as f32],
+        [r[0][1] as f32, r[1][1] as f32, r[2][1] as f32],
+        [r[0][2] as f32, r[1][2] as f32, r[2][2] as f32],
+    ];
+    rec.log_static(
+        "world/camera",
+        &rerun::Transform3D::from_translation_mat3x3(f32x3(t.translation_m), columns),
+    )?;
+    if let Some(k) = &scene.intrinsics {
+        let image_from_camera = [
+            [k.fx_px as f32, 0.0, 0.0],
+            [0.0, k.fy_px as f32, 0.0],
+            [k.cx_px as f32, k.cy_px as f32, 1.0],
+        ];
+        rec.log_static(
+            "world/camera",
+            &rerun::Pinhole::new(image_from_camera)
+                .with_resolution([k.width_px as f32, k.height_px as f32])
+                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
+                .with_image_plane_distance(0.2),
+        )?;
+    }
+    if let Some([a, b]) = scene.marker_raw_px {
+        rec.log_static(
+            "world/camera/image/marker",
+            &rerun::LineStrips2D::new([[
+                [a[0] as f32, a[1] as f32],
+                [b[0] as f32, b[1] as f32],
+            ]])
+            .with_colors([rerun::Color::from_rgb(255, 220, 0)])
+            .with_labels(["marker"]),
+        )?;
+    }
+    if let Some([a, b]) = scene.marker_world_m {
+        rec.log_static(
+            "world/marker",
+            &rerun::LineStrips3D::new([[f32x3(a), f32x3(b)]])
+                .with_colors([rerun::Color::from_rgb(255, 220, 0)])
+                .with_radii([rerun::Radius::new_scene_units(0.004)])
+                .with_labels(["marker"]),
+        )?;
+    }
+    if !scene.table_grid_m.is_empty() {
+        rec.log_static(
+            "world/table",
+            &rerun::LineStrips3D::new(
+                scene
+                    .table_grid_m
+                    .iter()
+                    .map(|[a, b]| [f32x3(*a), f32x3(*b)]),
+            )
+            .with_colors([rerun::Color::from_rgb(120, 120, 120)])
+            .with_radii([rerun::Radius::new_ui_points(0.75)]),
+        )?;
+    }
+    Ok(())
+}
+
+/// `cup #3` (label and track id).
+fn unsolved_label(d: &DetectionRecord) -> String {
+    let mut s = d.label.clone().unwrap_or_else(|| "object".to_owned());
+    if let Some(id) = d.track_id {
+        s.push_str(&format!(" #{id}"));
+    }
+    s
+}
+
+/// `cup #3 0.712 m ± 4 mm (desk)`, or why it has no distance.
+pub fn box_label(d: &DetectionRecord, r: &ResultRecord) -> String {
+    let mut s = unsolved_label(d);
+    match (r.status, r.depth_m) {
+        (Status::Ok, Some(depth)) => {
+            s.push_str(&format!(" {depth:.3} m"));
+            if let Some(sigma) = r.sigma_depth_m {
+                s.push_str(&format!(" ± {:.0} mm", sigma * 1e3));
+            }
+            match r.support {
+                Some(SupportRecord::Desk) => s.push_str(" (desk)"),
+                Some(SupportRecord::Air) => s.push_str(" (air)"),
+                _ => {}
+            }
+        }
+        _ => {
+            s.push_str(": ");
+            s.push_str(r.error.as_deref().unwrap_or("no result"));
+        }
+    }
+    s
+}
+
+fn box_color(r: &ResultRecord) -> rerun::Color {
+    match (r.status, r.support) {
+        (Status::Error, _) => rerun::Color::from_rgb(230, 60, 60),
+        (_, Some(SupportRecord::Air)) => rerun::Color::from_rgb(255, 150, 30),
+        _ => rerun::Color::from_rgb(60, 200, 90),
+    }
+}
+
+fn log_frame(
+    rec: &rerun::RecordingStream,
+    scene: Option<&Scene>,
+    f: &FrameLog,
+    images: ImageMode,
+    tracks: &mut TrackState,
+) -> Result<()> {
+    if !f.results.is_empty() && f.detections.len() != f.results.len() {
+        bail!(
+            "frame {}: {} detections but {} results",
+            f.frame,
+            f.detections.len(),
+            f.results.len()
+        );
+    }
+    rec.set_time_sequence("frame", i64::try_from(f.frame).unwrap_or(i64::MAX));
+    if let Some(t) = f.time_s.filter(|t| t.is_finite() && *t >= 0.0) {
+        rec.set_time("time", std::time::Duration::from_secs_f64(t));
+    }
+    if let Some(img) = &f.image {
+        log_image(rec, img, images)?;
+    }
+    let mins: Vec<[f32; 2]> = f
+        .detections
+        .iter()
+        .map(|d| [d.bbox_xyxy_px[0] as f32, d.bbox_xyxy_px[1] as f32])
+        .collect();
+    let sizes: Vec<[f32; 2]> = f
+        .detections
+        .iter()
+        .map(|d| {
+            [
+                (d.bbox_xyxy_px[2] - d.bbox_xyxy_px[0]) as f32,
+                (d.bbox_xyxy_px[3] - d.bbox_xyxy_px[1]) as f32,
+            ]
+        })
+        .collect();
+    let labels: Vec<String> = if f.results.is_empty() {
+        f.detections.iter().map(unsolved_label).collect()
+    } else {
+        f.detections
+            .iter()
+            .zip(&f.results)
+            .map(|(d, r)| box_label(d, r))
+            .collect()
+    };
+    let colors: Vec<rerun::Color> = if f.results.is_empty() {
+        vec![rerun::Color::from_rgb(90, 160, 255); f.detections.len()]
+    } else {
+        f.results.iter().map(box_color).collect()
+    };
+    rec.log(
+        "world/camera/image/detections",
+        &rerun::Boxes2D::from_mins_and_sizes(mins, sizes)
+            .with_labels(labels.clone())
+            .with_colors(colors)
+            .with_show_labels(true),
+    )?;
+
+    let mut seen = HashSet::new();
+    let mut untracked = Vec::new();
+    let mut untracked_labels = Vec::new();
+    for ((d, r), label) in f.detections.iter().zip(&f.results).zip(&labels) {
+        let Some(p) = r.point_in_world_m.filter(|p| p.iter().all(|v| v.is_finite())) else {
+            continue;
+        };
+        let Some(id) = d.track_id else {
+            untracked.push(f32x3(p));
+            untracked_labels.push(label.clone());
+            continue;
+        };
+        seen.insert(id);
+        let base = format!("world/objects/{id}");
+        rec.log(
+            base.as_str(),
+            &rerun::Points3D::new([f32x3(p)])
+                .with_radii([rerun::Radius::new_scene_units(0.012)])
+                .with_colors([box_color(r)])
+                .with_labels([label.as_str()]),
+        )?;
+        let trail = tracks.trajectories.entry(id).or_default();
+        trail.push_back(f32x3(p));
+        while trail.len() > TRAJECTORY_POINTS {
+            trail.pop_front();
+        }
+        rec.log(
+            format!("{base}/trajectory").as_str(),
+            &rerun::LineStrips3D::new([trail.iter().copied().collect::<Vec<_>>()])
+                .with_colors([box_color(r)])
+                .with_radii([rerun::Radius::new_ui_points(1.0)]),
+        )?;
+        if let (Some(depth), Some(sigma), Some(s)) = (r.depth_m, r.sigma_depth_m, scene) {
+            if depth > 0.0 && sigma.is_finite() {
+                let c = s.world_from_camera.translation_m;
+                let along = |k: f64| vec3::add(c, vec3::scale(vec3::sub(p, c), k));
+                let (near, far) = (along(1.0 - 2.0 * sigma / depth), along(1.0 + 2.0 * sigma / depth));
+                rec.log(
+                    format!("{base}/uncertainty").as_str(),
+                    &rerun::LineStrips3D::new([[f32x3(near), f32x3(far)]])
+                        .with_colors([rerun::Color::from_unmultiplied_rgba(255, 255, 255, 160)])
+                        .with_radii([rerun::Radius::new_ui_points(2.0)]),
+                )?;
+            }
+        }
+        if let Some(depth) = r.depth_m {
+            rec.log(
+                format!("plots/depth_m/{id}").as_str(),
+                &rerun::Scalars::new([depth]),
+            )?;
+        }
+    }
+    rec.log(
+        "world/objects/untracked",
+        &rerun::Points3D::new(untracked)
+            .with_radii([rerun::Radius::new_scene_units(0.012)])
+            .with_labels(untracked_labels),
+    )?;
+    for gone in tracks.seen_last_frame.difference(&seen) {
+        rec.log(
+            format!("world/objects/{gone}").as_str(),
+            &rerun::Clear::recursive(),
+        )?;
+        tracks.trajectories.remove(gone);
+    }
+    tracks.seen_last_frame = seen;
+    Ok(())
+}
+
+fn log_image(rec: &rerun::RecordingStream, img: &Frame, mode: ImageMode) -> Result<()> {
+    let wh = [img.width_px, img.height_px];
+    match mode {
+        ImageMode::Off => Ok(()),
+        ImageMode::Raw => {
+            rec.log(
+                "world/camera/image",
+                &rerun::Image::from_rgba32(img.rgba.clone(), wh),
+            )?;
+            Ok(())
+        }
+        ImageMode::Jpeg => {
+            let rgb: Vec<u8> = img
+                .rgba
+                .chunks_exact(4)
+                .flat_map(|p| [p[0], p[1], p[2]])
+                .collect();
+            let mut jpeg = Vec::new();
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85)
+                .encode(&rgb, wh[0], wh[1], image::ExtendedColorType::Rgb8)
+                .context("encoding a frame as JPEG for Rerun")?;
+            rec.log(
+                "world/camera/image",
+                &rerun::EncodedImage::from_file_contents(jpeg)
+                    .with_media_type(rerun::MediaType::JPEG),
+            )?;
+            Ok(())
+        }
+    }
+}

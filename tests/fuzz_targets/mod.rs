@@ -1,0 +1,157 @@
+//! The fuzz targets, shared by the proptest harness (`tests/fuzz.rs`) and the long-run driver
+//! (`examples/fuzz_drive.rs`): each takes arbitrary bytes and must return — `Ok`, or `Err` with a
+//! parser's message — never panic or hang. `Err(Violation…)` marks a broken invariant (a NaN out
+//! of the solver, a non-finite box out of a reader), which counts as a crash.
+#![allow(dead_code)]
+
+/// A broken invariant (as opposed to a refused input).
+pub const VIOLATION: &str = "VIOLATION: ";
+
+/// One target: its name, its seed inputs and the entry point.
+pub struct Target {
+    /// Short name (file names of saved inputs start with it).
+    pub name: &'static str,
+    /// Real inputs the mutations start from.
+    pub seeds: &'static [&'static [u8]],
+    /// The entry point: `Err` is a refused input, or a [`VIOLATION`].
+    pub run: fn(&[u8]) -> Result<(), String>,
+}
+
+pub const PROFILE: &str = include_str!("../../assets/demo/profile.toml");
+pub const DETECTIONS: &str = include_str!("../../assets/demo/detections.jsonl");
+pub const ROS: &str = "image_width: 640\nimage_height: 480\ncamera_name: cam\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.1, 0.01, 0.0, 0.0, 0.0]\n";
+pub const OPENCV: &str = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 600., 0., 320., 0., 600., 240., 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.1, 0.01, 0., 0., 0. ]\n";
+pub const MOT: &str = "1,-1,598.5,300.2,83.0,120.0,0.9,-1,-1,-1\n1,2,100,100,10,10,0.5,-1,-1,-1\n2,2,101,100,10,10,0.5,-1,-1,-1\n";
+pub const YOLO: &str = "0 0.5 0.5 0.1 0.2\n1 0.25 0.75 0.05 0.05 0.9\n\n0 1 1 0.5 0.5 0.3\n";
+/// Four `f64` (a box) and a desk/air hint, little-endian.
+pub const SOLVER_SEED: &[u8] = &[
+    0, 0, 0, 0, 0, 180, 130, 64, // 598.5
+    0, 0, 0, 0, 0, 200, 114, 64, // 300.5
+    0, 0, 0, 0, 0, 112, 133, 64, // 686
+    0, 0, 0, 0, 0, 232, 122, 64, // 430.5
+    0,
+];
+
+fn text(bytes: &[u8]) -> std::borrow::Cow<'_, str> {
+    String::from_utf8_lossy(bytes)
+}
+
+fn finite_boxes(frames: &[deskrange::formats::FrameRecord], what: &str) -> Result<(), String> {
+    for f in frames {
+        for d in &f.detections {
+            if !d.bbox_xyxy_px.iter().all(|v| v.is_finite()) {
+                return Err(format!("{VIOLATION}{what} returned a non-finite box {:?}", d.bbox_xyxy_px));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn profile(bytes: &[u8]) -> Result<(), String> {
+    match deskrange::solver::Profile::load_str(&text(bytes)) {
+        Ok((_, cal)) => {
+            // A profile that loads gives a usable calibration: finite derived values.
+            if !(cal.l_m().is_finite() && cal.camera_height_m().is_finite()) {
+                return Err(format!("{VIOLATION}a loaded profile has a non-finite L or H"));
+            }
+            Ok(())
+        }
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+fn detections_jsonl(bytes: &[u8]) -> Result<(), String> {
+    let t = text(bytes);
+    for (i, line) in t.lines().enumerate() {
+        let _ = deskrange::formats::parse_frame_line(line, i as u64 + 1);
+    }
+    let frames = deskrange::formats::read_frames(t.as_bytes()).map_err(|e| format!("{e:#}"))?;
+    finite_boxes(&frames, "the JSONL reader")
+}
+
+fn mot(bytes: &[u8]) -> Result<(), String> {
+    let frames = deskrange::detect::external::read_mot(bytes, "det.txt").map_err(|e| format!("{e:#}"))?;
+    finite_boxes(&frames, "the MOT reader")
+}
+
+fn yolo_txt(bytes: &[u8]) -> Result<(), String> {
+    let ctx = deskrange::detect::external::YoloTxtContext {
+        image_wh: [1280, 800],
+        names: vec!["cup".to_owned(), "hand".to_owned()],
+    };
+    let d = deskrange::detect::external::parse_yolo_txt(&text(bytes), "labels.txt", &ctx)
+        .map_err(|e| format!("{e:#}"))?;
+    finite_boxes(
+        &[deskrange::formats::FrameRecord { frame: 0, time_s: None, detections: d }],
+        "the YOLO txt reader",
+    )
+}
+
+fn ros_camera_info(bytes: &[u8]) -> Result<(), String> {
+    deskrange::intrinsics_io::import_intrinsics(&text(bytes), None)
+        .map(|_| ())
+        .map_err(|e| format!("{e:#}"))
+}
+
+fn opencv_yaml(bytes: &[u8]) -> Result<(), String> {
+    deskrange::intrinsics_io::import_intrinsics(&text(bytes), Some((640, 480)))
+        .map(|_| ())
+        .map_err(|e| format!("{e:#}"))
+}
+
+thread_local! {
+    static SOLVER: std::cell::RefCell<Option<deskrange::solver::Solver>> = const { std::cell::RefCell::new(None) };
+}
+
+fn solver(bytes: &[u8]) -> Result<(), String> {
+    let mut b = [0.0f64; 4];
+    for (k, v) in b.iter_mut().enumerate() {
+        let mut raw = [0u8; 8];
+        for (j, r) in raw.iter_mut().enumerate() {
+            *r = bytes.get(8 * k + j).copied().unwrap_or(0);
+        }
+        *v = f64::from_le_bytes(raw);
+    }
+    let support = match bytes.get(32).copied().unwrap_or(0) % 3 {
+        0 => None,
+        1 => Some(deskrange::solver::Support::Desk),
+        _ => Some(deskrange::solver::Support::Air),
+    };
+    SOLVER.with(|s| {
+        let mut s = s.borrow_mut();
+        if s.is_none() {
+            let (_, cal) = deskrange::solver::Profile::load_str(PROFILE).map_err(|e| e.to_string())?;
+            *s = Some(deskrange::solver::Solver::new(cal));
+        }
+        let Some(solver) = s.as_mut() else {
+            return Ok(());
+        };
+        // One track across calls: desk references carry over, as in a real sequence.
+        let det = deskrange::solver::Detection { track_id: Some(1), bbox_xyxy_px: b, support };
+        match solver.solve(&det) {
+            Ok(sol) => {
+                if !(sol.depth.depth_m.is_finite() && sol.depth.depth_m > 0.0 && sol.depth.sigma_depth_m.is_finite()) {
+                    return Err(format!("{VIOLATION}the solver returned depth {} ± {} for {b:?}", sol.depth.depth_m, sol.depth.sigma_depth_m));
+                }
+                if let Some(p) = sol.position
+                    && !(p.point_in_world_m.iter().chain(&p.point_in_camera_m).all(|v| v.is_finite()) && p.range_m.is_finite())
+                {
+                    return Err(format!("{VIOLATION}the solver returned a non-finite point for {b:?}"));
+                }
+                Ok(())
+            }
+            Err(e) => Err(e.to_string()),
+        }
+    })
+}
+
+/// Every target.
+pub const TARGETS: &[Target] = &[
+    Target { name: "profile", seeds: &[PROFILE.as_bytes()], run: profile },
+    Target { name: "detections_jsonl", seeds: &[DETECTIONS.as_bytes()], run: detections_jsonl },
+    Target { name: "mot", seeds: &[MOT.as_bytes()], run: mot },
+    Target { name: "yolo_txt", seeds: &[YOLO.as_bytes()], run: yolo_txt },
+    Target { name: "ros_camera_info", seeds: &[ROS.as_bytes()], run: ros_camera_info },
+    Target { name: "opencv_yaml", seeds: &[OPENCV.as_bytes()], run: opencv_yaml },
+    Target { name: "solver", seeds: &[SOLVER_SEED], run: solver },
+];
