@@ -130,10 +130,23 @@ impl RerunArgs {
     /// # Errors
     /// The destination cannot be opened.
     pub fn start(&self) -> Result<Option<crate::rerun_log::RerunLogger>> {
+        self.start_as(false)
+    }
+
+    /// [`Self::start`], for a run without an end (`live`) when `live`.
+    ///
+    /// # Errors
+    /// The destination cannot be opened.
+    pub fn start_as(&self, live: bool) -> Result<Option<crate::rerun_log::RerunLogger>> {
+        use crate::rerun_log::RerunLogger;
         let Some(target) = &self.rerun else {
             return Ok(None);
         };
-        let logger = crate::rerun_log::RerunLogger::start(target, self.rerun_images)?;
+        let logger = if live {
+            RerunLogger::start_live(target, self.rerun_images)?
+        } else {
+            RerunLogger::start(target, self.rerun_images)?
+        };
         eprintln!("logging to Rerun: {target}");
         Ok(Some(logger))
     }
@@ -565,7 +578,7 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
         None => None,
     };
     let stats = robot::OutputStats::default();
-    let rerun = args.rerun.start()?;
+    let rerun = args.rerun.start_as(true)?;
     if let Some(l) = &rerun {
         l.set_scene(crate::rerun_log::Scene::from_calibration(
             solver.calibration(),
@@ -585,21 +598,31 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
     let (mut processed, mut latency_s, mut detect_s) = (0u64, 0.0f64, 0.0f64);
     let mut last_status = LiveStatus::Connecting;
     // The periodic report: frames and latency since the last one.
-    let mut report_at = (args.report_every > 0.0).then(|| started + Duration::from_secs_f64(args.report_every));
+    let mut report_at =
+        (args.report_every > 0.0).then(|| started + Duration::from_secs_f64(args.report_every));
     let (mut report_frames, mut report_latency_s, mut report_since) = (0u64, 0.0f64, started);
     loop {
         if let Some(at) = report_at.filter(|at| Instant::now() >= *at) {
             let now = Instant::now();
             let span = now.duration_since(report_since).as_secs_f64();
-            let counts = rerun.as_ref().map(crate::rerun_log::RerunLogger::counts).unwrap_or_default();
+            let counts = rerun
+                .as_ref()
+                .map(crate::rerun_log::RerunLogger::counts)
+                .unwrap_or_default();
             eprintln!(
                 "report t_s={:.0} fps={:.2} processed={processed} source_frames={} source_dropped={} corrupt={} reconnects={} rerun_logged={} rerun_dropped={} latency_ms={:.2} rss_mib={}",
                 now.duration_since(started).as_secs_f64(),
                 report_frames as f64 / span.max(1e-9),
                 live.stats.frames.load(std::sync::atomic::Ordering::Relaxed),
-                live.stats.dropped.load(std::sync::atomic::Ordering::Relaxed),
-                live.stats.corrupt.load(std::sync::atomic::Ordering::Relaxed),
-                live.stats.reconnects.load(std::sync::atomic::Ordering::Relaxed),
+                live.stats
+                    .dropped
+                    .load(std::sync::atomic::Ordering::Relaxed),
+                live.stats
+                    .corrupt
+                    .load(std::sync::atomic::Ordering::Relaxed),
+                live.stats
+                    .reconnects
+                    .load(std::sync::atomic::Ordering::Relaxed),
                 counts.logged,
                 counts.dropped,
                 1e3 * report_latency_s / report_frames.max(1) as f64,

@@ -17,7 +17,7 @@
 //! | `world/camera/image/detections` | 2D boxes, labelled `label #id 0.712 m ± 4 mm (desk)` |
 //! | `world/camera/image/marker` | the clicked marker edge in the image (static) |
 //! | `world/objects/<track_id>` | each tracked object's 3D contact point |
-//! | `world/objects/<track_id>/trajectory` | its last 300 points |
+//! | `world/objects/<track_id>/trajectory` | its last 120 points (4 s at 30 fps) |
 //! | `world/objects/<track_id>/uncertainty` | ±2σ of its depth along the viewing ray |
 //! | `world/objects/untracked` | the points of detections without a track id |
 //! | `plots/depth_m/<track_id>` | its depth (camera z), metres, as a time series |
@@ -35,15 +35,15 @@ use std::thread::JoinHandle;
 use anyhow::{Context as _, Result, anyhow, bail};
 
 use crate::formats::{DetectionRecord, ResultRecord, Status, SupportRecord};
-use crate::solver::vec3;
 use crate::solver::calibration::RigidTransform;
+use crate::solver::vec3;
 use crate::solver::{Calibration, Intrinsics};
 use crate::source::Frame;
 
 /// The Rerun application id of every recording.
 pub const APPLICATION_ID: &str = "deskrange";
-/// Points kept per trajectory.
-pub const TRAJECTORY_POINTS: usize = 300;
+/// Points kept per trajectory (4 s at 30 fps).
+pub const TRAJECTORY_POINTS: usize = 120;
 /// Frames the logging queue holds before [`RerunLogger::try_log`] drops.
 pub const DEFAULT_QUEUE_FRAMES: usize = 8;
 /// Grid spacing of `world/table`, metres.
@@ -101,7 +101,15 @@ impl std::fmt::Display for RerunTarget {
 
 /// How frames are logged.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
 )]
 pub enum ImageMode {
     /// JPEG, quality 85, encoded on the logging thread (~1/20 of the raw size).
@@ -160,17 +168,21 @@ impl Scene {
 
 /// The ray through an undistorted pixel, world frame (not normalised).
 fn ray_in_world(world_from_camera: &RigidTransform, k: &Intrinsics, px: [f64; 2]) -> [f64; 3] {
-    let d = [(px[0] - k.cx_px) / k.fx_px, (px[1] - k.cy_px) / k.fy_px, 1.0];
+    let d = [
+        (px[0] - k.cx_px) / k.fx_px,
+        (px[1] - k.cy_px) / k.fy_px,
+        1.0,
+    ];
     let r = &world_from_camera.rotation;
-    [
-        vec3::dot(r[0], d),
-        vec3::dot(r[1], d),
-        vec3::dot(r[2], d),
-    ]
+    [vec3::dot(r[0], d), vec3::dot(r[1], d), vec3::dot(r[2], d)]
 }
 
 /// Where the ray through an undistorted pixel meets the table (z = 0), if in front of the camera.
-fn table_point(world_from_camera: &RigidTransform, k: &Intrinsics, px: [f64; 2]) -> Option<[f64; 3]> {
+fn table_point(
+    world_from_camera: &RigidTransform,
+    k: &Intrinsics,
+    px: [f64; 2],
+) -> Option<[f64; 3]> {
     let c = world_from_camera.translation_m;
     let d = ray_in_world(world_from_camera, k, px);
     if !(d[2] < -1e-9) {
@@ -199,7 +211,11 @@ fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 
             });
             let off = [p[0] - c[0], p[1] - c[1]];
             let r = off[0].hypot(off[1]);
-            let s = if r > GRID_REACH_M { GRID_REACH_M / r } else { 1.0 };
+            let s = if r > GRID_REACH_M {
+                GRID_REACH_M / r
+            } else {
+                1.0
+            };
             if (c[0] + off[0] * s).is_finite() && (c[1] + off[1] * s).is_finite() {
                 xs.push(c[0] + off[0] * s);
                 ys.push(c[1] + off[1] * s);
@@ -216,7 +232,12 @@ fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 
         let q = v / GRID_STEP_M;
         (if up { q.ceil() } else { q.floor() }) * GRID_STEP_M
     };
-    let (x0, x1, y0, y1) = (snap(x0, false), snap(x1, true), snap(y0, false), snap(y1, true));
+    let (x0, x1, y0, y1) = (
+        snap(x0, false),
+        snap(x1, true),
+        snap(y0, false),
+        snap(y1, true),
+    );
     let mut lines = Vec::new();
     let steps = |a: f64, b: f64| ((b - a) / GRID_STEP_M).round() as i64;
     for i in 0..=steps(x0, x1) {
@@ -296,23 +317,36 @@ impl std::fmt::Debug for RerunLogger {
 }
 
 impl RerunLogger {
-    /// Open the destination and start the logging thread.
+    /// Open the destination and start the logging thread, for a run with an end (`solve`,
+    /// `detect`): a saved `.rrd` gets Rerun's footer (an index of every chunk, for fast random
+    /// access), which is built in memory as the file grows.
     ///
     /// # Errors
     /// The viewer cannot be started (no `rerun` on `PATH`), the address is malformed, or the file
     /// cannot be created — each named.
     pub fn start(target: &RerunTarget, images: ImageMode) -> Result<Self> {
-        Self::start_with_queue(target, images, DEFAULT_QUEUE_FRAMES)
+        Self::start_with(target, images, DEFAULT_QUEUE_FRAMES, true)
     }
 
-    /// [`Self::start`] with a queue of `queue_frames` frames.
+    /// [`Self::start`] for a run without an end (`live`, the app): a saved `.rrd` has no footer,
+    /// so memory stays flat however long it runs (the footer's index grows by every chunk,
+    /// ~12 MB a minute at 30 fps; `rerun rrd optimize` adds it afterwards).
     ///
     /// # Errors
     /// As [`Self::start`].
-    pub fn start_with_queue(
+    pub fn start_live(target: &RerunTarget, images: ImageMode) -> Result<Self> {
+        Self::start_with(target, images, DEFAULT_QUEUE_FRAMES, false)
+    }
+
+    /// [`Self::start`] with a queue of `queue_frames` frames, and a footer on saved files or not.
+    ///
+    /// # Errors
+    /// As [`Self::start`].
+    pub fn start_with(
         target: &RerunTarget,
         images: ImageMode,
         queue_frames: usize,
+        rrd_footer: bool,
     ) -> Result<Self> {
         let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
         let rec = match target {
@@ -336,9 +370,18 @@ impl RerunLogger {
                     std::fs::create_dir_all(dir)
                         .with_context(|| format!("creating {}", dir.display()))?;
                 }
-                builder
-                    .save(path)
-                    .map_err(|e| anyhow!("creating the Rerun file {}: {e}", path.display()))?
+                let sink = rerun::sink::FileSink::with_options(
+                    path,
+                    rerun::sink::FileSinkOptions {
+                        write_footer: rrd_footer,
+                    },
+                )
+                .map_err(|e| anyhow!("creating the Rerun file {}: {e}", path.display()))?;
+                let rec = builder
+                    .buffered()
+                    .map_err(|e| anyhow!("starting the Rerun recording: {e}"))?;
+                rec.set_sink(Box::new(sink));
+                rec
             }
         };
         let (tx, rx) = mpsc::sync_channel(queue_frames.max(1));
@@ -496,12 +539,9 @@ fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<()> {
     if let Some([a, b]) = scene.marker_raw_px {
         rec.log_static(
             "world/camera/image/marker",
-            &rerun::LineStrips2D::new([[
-                [a[0] as f32, a[1] as f32],
-                [b[0] as f32, b[1] as f32],
-            ]])
-            .with_colors([rerun::Color::from_rgb(255, 220, 0)])
-            .with_labels(["marker"]),
+            &rerun::LineStrips2D::new([[[a[0] as f32, a[1] as f32], [b[0] as f32, b[1] as f32]]])
+                .with_colors([rerun::Color::from_rgb(255, 220, 0)])
+                .with_labels(["marker"]),
         )?;
     }
     if let Some([a, b]) = scene.marker_world_m {
@@ -632,7 +672,10 @@ fn log_frame(
     let mut untracked = Vec::new();
     let mut untracked_labels = Vec::new();
     for ((d, r), label) in f.detections.iter().zip(&f.results).zip(&labels) {
-        let Some(p) = r.point_in_world_m.filter(|p| p.iter().all(|v| v.is_finite())) else {
+        let Some(p) = r
+            .point_in_world_m
+            .filter(|p| p.iter().all(|v| v.is_finite()))
+        else {
             continue;
         };
         let Some(id) = d.track_id else {
@@ -664,7 +707,10 @@ fn log_frame(
             if depth > 0.0 && sigma.is_finite() {
                 let c = s.world_from_camera.translation_m;
                 let along = |k: f64| vec3::add(c, vec3::scale(vec3::sub(p, c), k));
-                let (near, far) = (along(1.0 - 2.0 * sigma / depth), along(1.0 + 2.0 * sigma / depth));
+                let (near, far) = (
+                    along(1.0 - 2.0 * sigma / depth),
+                    along(1.0 + 2.0 * sigma / depth),
+                );
                 rec.log(
                     format!("{base}/uncertainty").as_str(),
                     &rerun::LineStrips3D::new([[f32x3(near), f32x3(far)]])

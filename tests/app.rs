@@ -777,7 +777,9 @@ fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
         true,
     );
     let mut solved = false;
-    for _ in 0..600 {
+    // A generous deadline: the detector runs on a loaded CI machine too.
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while std::time::Instant::now() < deadline {
         h.step();
         let app = h.state();
         if let Some((record, Some(outcomes))) = app.current_detections()
@@ -790,7 +792,11 @@ fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert!(solved, "no solved live frame: {:?}", h.state().messages().last());
+    assert!(
+        solved,
+        "no solved live frame: {:?}",
+        h.state().messages().last()
+    );
     let run = h.state().work.live.as_ref().unwrap();
     assert!(run.latency.count > 0);
     let (mean, p95) = run.latency.mean_p95_ms().unwrap();
@@ -819,7 +825,10 @@ fn a_live_source_that_is_not_there_is_reported_and_retried() {
     for _ in 0..300 {
         h.step();
         if let Some(r) = &h.state().work.live
-            && matches!(r.live.status(), deskrange::live::LiveStatus::Retrying { .. })
+            && matches!(
+                r.live.status(),
+                deskrange::live::LiveStatus::Retrying { .. }
+            )
         {
             retrying = true;
             break;

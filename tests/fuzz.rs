@@ -4,7 +4,7 @@
 //!   detections, a ROS camera_info, an OpenCV YAML, MOT lines, YOLO txt) and arbitrary strings and
 //!   floats, 2 000 cases per target (`PROPTEST_CASES` for more); failures are shrunk and kept in
 //!   `tests/fuzz.proptest-regressions`;
-//! - `examples/fuzz_drive.rs` (`tools/fuzz.sh`): a havoc-style mutation fuzzer for the long runs
+//! - `src/bin/fuzz_drive.rs` (`tools/fuzz.sh`): a havoc-style mutation fuzzer for the long runs
 //!   (10 million executions per target), which saves crashes to `tests/fuzz-crashes/` and its
 //!   corpus to `tests/fuzz-corpus/`.
 //!

@@ -370,3 +370,36 @@ fn a_camera_that_is_not_there_says_so() {
         .unwrap();
     assert!(out.status.success());
 }
+
+#[test]
+fn a_replay_loops_on_its_own_clock() {
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo");
+    let t0 = Instant::now();
+    let live = deskrange::live::replay(demo, 100.0).unwrap();
+    assert!(live.describe.contains("12 frames"), "{}", live.describe);
+    let started = Instant::now();
+    let mut seqs = Vec::new();
+    while started.elapsed() < Duration::from_millis(400) {
+        if let Some(f) = live.wait(Duration::from_millis(50)) {
+            assert_eq!((f.frame.width_px, f.frame.height_px), (1280, 800));
+            seqs.push(f.seq);
+        }
+    }
+    live.stop();
+    // 100 fps for 0.4 s: past the 12 frames, so it looped; delivered in order.
+    assert!(seqs.len() > 12, "{} frames", seqs.len());
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]));
+    let delivered = live.stats.frames.load(Ordering::Relaxed);
+    // Never ahead of its clock: one frame per 10 ms since it started (read after the count).
+    let allowed = (t0.elapsed().as_secs_f64() * 100.0).floor() as u64 + 1;
+    assert!(
+        delivered <= allowed,
+        "{delivered} frames, the clock allows {allowed}"
+    );
+    for bad in [0.0, -1.0, f64::NAN, 5000.0] {
+        let e = deskrange::live::replay(demo, bad).unwrap_err();
+        assert!(e.to_string().contains("replay rate"), "{e}");
+    }
+    let e = deskrange::live::replay("/nonexistent/frames", 30.0).unwrap_err();
+    assert!(format!("{e:#}").contains("/nonexistent/frames"), "{e:#}");
+}

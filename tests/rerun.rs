@@ -86,7 +86,11 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
         .arg(format!("save={}", rrd.display()))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("12 frames logged, 0 dropped"), "{stderr}");
     let chunks = chunks(&rrd);
@@ -109,7 +113,10 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
         for k in 0..3 {
             let want = p[k].as_f64().unwrap();
             let got = f64::from(values[0].0[k]);
-            assert!((got - want).abs() <= 1e-6 * want.abs().max(1.0), "track {id} frame {frame}: {got} vs {want}");
+            assert!(
+                (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "track {id} frame {frame}: {got} vs {want}"
+            );
         }
         checked += 1;
     }
@@ -123,13 +130,14 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     assert_eq!(logged, checked);
 
     // The depth series equal depth_m.
-    let scalars = rows::<rerun::components::Scalar>(&chunks, rerun::Scalars::descriptor_scalars().component);
+    let scalars =
+        rows::<rerun::components::Scalar>(&chunks, rerun::Scalars::descriptor_scalars().component);
     for r in rows_read.iter().filter(|r| r["status"] == "ok") {
         let id = r["track_id"].as_u64().unwrap();
         let frame = r["frame"].as_i64().unwrap();
         let series = &scalars[&format!("plots/depth_m/{id}")];
         let (_, v) = series.iter().find(|(f, _)| *f == Some(frame)).unwrap();
-        assert_eq!(v[0].0 .0, r["depth_m"].as_f64().unwrap());
+        assert_eq!(v[0].0.0, r["depth_m"].as_f64().unwrap());
     }
 
     // The camera: world_from_camera of the profile (H = 0.6 m, θ = 35°, X = 0, no roll) by the
@@ -142,43 +150,66 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     let t = &translations["world/camera"];
     assert_eq!(t.len(), 1);
     assert_eq!(t[0].0, None, "the camera is static");
-    assert_eq!(t[0].1[0].0 .0, [0.0, 0.0, h as f32]);
+    assert_eq!(t[0].1[0].0.0, [0.0, 0.0, h as f32]);
     let mats = rows::<rerun::components::TransformMat3x3>(
         &chunks,
         rerun::Transform3D::descriptor_mat3x3().component,
     );
-    let m = mats["world/camera"][0].1[0].0 .0;
+    let m = mats["world/camera"][0].1[0].0.0;
     // Columns: the camera's x, y, z axes in the world.
     let want = [
-        0.0, -1.0, 0.0, //
-        -th.sin(), 0.0, -th.cos(), //
-        th.cos(), 0.0, -th.sin(),
+        0.0,
+        -1.0,
+        0.0, //
+        -th.sin(),
+        0.0,
+        -th.cos(), //
+        th.cos(),
+        0.0,
+        -th.sin(),
     ];
     for k in 0..9 {
-        assert!((f64::from(m[k]) - want[k]).abs() < 1e-6, "mat3x3[{k}] {} vs {}", m[k], want[k]);
+        assert!(
+            (f64::from(m[k]) - want[k]).abs() < 1e-6,
+            "mat3x3[{k}] {} vs {}",
+            m[k],
+            want[k]
+        );
     }
     let k = rows::<rerun::components::PinholeProjection>(
         &chunks,
         rerun::Pinhole::descriptor_image_from_camera().component,
     );
-    let k = k["world/camera"][0].1[0].0 .0;
+    let k = k["world/camera"][0].1[0].0.0;
     assert_eq!(k, [900.0, 0.0, 0.0, 0.0, 900.0, 0.0, 639.5, 399.5, 1.0]);
 
     // Boxes: as many per frame as detections, the label with the distance.
-    let labels = rows::<rerun::components::Text>(&chunks, rerun::Boxes2D::descriptor_labels().component);
+    let labels =
+        rows::<rerun::components::Text>(&chunks, rerun::Boxes2D::descriptor_labels().component);
     let boxes = &labels["world/camera/image/detections"];
     assert_eq!(boxes.len(), 12);
     let first = boxes.iter().find(|(f, _)| *f == Some(0)).unwrap();
     assert_eq!(first.1.len(), 4);
-    assert!(first.1.iter().any(|t| t.as_str().starts_with("cup #3 ") && t.as_str().ends_with("(desk)")), "{:?}", first.1);
+    assert!(
+        first
+            .1
+            .iter()
+            .any(|t| t.as_str().starts_with("cup #3 ") && t.as_str().ends_with("(desk)")),
+        "{:?}",
+        first.1
+    );
     // The marker and the table grid are there (static).
     assert!(points.is_empty() || !chunks.is_empty());
-    let strips = rows::<rerun::components::LineStrip3D>(&chunks, rerun::LineStrips3D::descriptor_strips().component);
+    let strips = rows::<rerun::components::LineStrip3D>(
+        &chunks,
+        rerun::LineStrips3D::descriptor_strips().component,
+    );
     assert!(strips["world/table"][0].1.len() > 10);
     let marker = &strips["world/marker"][0].1[0].0;
     // The marker lies on the table, 0.1 m wide.
     assert!(marker.iter().all(|p| p.z().abs() < 1e-6));
-    let w = ((marker[0].x() - marker[1].x()).powi(2) + (marker[0].y() - marker[1].y()).powi(2)).sqrt();
+    let w =
+        ((marker[0].x() - marker[1].x()).powi(2) + (marker[0].y() - marker[1].y()).powi(2)).sqrt();
     assert!((w - 0.1).abs() < 1e-4, "marker width {w}");
 }
 
@@ -187,22 +218,42 @@ fn detect_logs_jpeg_frames_with_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("detect.rrd");
     let out = bin()
-        .args(["detect", "--images", &demo(""), "--backend", "workspace", "--no-hands"])
-        .args(["--background", &demo("background/empty.png"), "--profile", &demo("profile.toml")])
+        .args([
+            "detect",
+            "--images",
+            &demo(""),
+            "--backend",
+            "workspace",
+            "--no-hands",
+        ])
+        .args([
+            "--background",
+            &demo("background/empty.png"),
+            "--profile",
+            &demo("profile.toml"),
+        ])
         .arg("--output")
         .arg(dir.path().join("d.jsonl"))
         .arg("--rerun")
         .arg(format!("save={}", rrd.display()))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let chunks = chunks(&rrd);
-    let blobs = rows::<rerun::components::Blob>(&chunks, rerun::EncodedImage::descriptor_blob().component);
+    let blobs =
+        rows::<rerun::components::Blob>(&chunks, rerun::EncodedImage::descriptor_blob().component);
     let images = &blobs["world/camera/image"];
     assert_eq!(images.len(), 12);
     let jpeg = image::load_from_memory(&images[0].1[0].0).unwrap();
     assert_eq!((jpeg.width(), jpeg.height()), (1280, 800));
-    let pts = rows::<rerun::components::Position3D>(&chunks, rerun::Points3D::descriptor_positions().component);
+    let pts = rows::<rerun::components::Position3D>(
+        &chunks,
+        rerun::Points3D::descriptor_positions().component,
+    );
     assert!(pts.keys().any(|k| k.starts_with("world/objects/")));
 }
 
@@ -219,7 +270,8 @@ fn frame(w: u32, h: u32, index: usize) -> Arc<deskrange::source::Frame> {
 fn a_full_queue_drops_and_counts_instead_of_waiting() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("drops.rrd");
-    let logger = RerunLogger::start_with_queue(&RerunTarget::Save(rrd.clone()), ImageMode::Jpeg, 1).unwrap();
+    let logger =
+        RerunLogger::start_with(&RerunTarget::Save(rrd.clone()), ImageMode::Jpeg, 1, true).unwrap();
     let mut accepted = 0;
     for i in 0..60 {
         if logger.try_log(FrameLog {
@@ -235,8 +287,14 @@ fn a_full_queue_drops_and_counts_instead_of_waiting() {
     let counts = logger.finish().unwrap();
     assert_eq!(counts.logged, accepted);
     assert_eq!(counts.logged + counts.dropped, 60);
-    assert!(counts.dropped > 0, "JPEG encoding 60 HD frames cannot keep up with a loop");
-    let blobs = rows::<rerun::components::Blob>(&chunks(&rrd), rerun::EncodedImage::descriptor_blob().component);
+    assert!(
+        counts.dropped > 0,
+        "JPEG encoding 60 HD frames cannot keep up with a loop"
+    );
+    let blobs = rows::<rerun::components::Blob>(
+        &chunks(&rrd),
+        rerun::EncodedImage::descriptor_blob().component,
+    );
     assert_eq!(blobs["world/camera/image"].len() as u64, counts.logged);
 }
 
@@ -247,10 +305,19 @@ fn raw_images_are_exact() {
     let logger = RerunLogger::start(&RerunTarget::Save(rrd.clone()), ImageMode::Raw).unwrap();
     let f = frame(64, 48, 7);
     logger
-        .log(FrameLog { frame: 3, time_s: None, image: Some(Arc::clone(&f)), detections: Vec::new(), results: Vec::new() })
+        .log(FrameLog {
+            frame: 3,
+            time_s: None,
+            image: Some(Arc::clone(&f)),
+            detections: Vec::new(),
+            results: Vec::new(),
+        })
         .unwrap();
     logger.finish().unwrap();
-    let buffers = rows::<rerun::components::ImageBuffer>(&chunks(&rrd), rerun::Image::descriptor_buffer().component);
+    let buffers = rows::<rerun::components::ImageBuffer>(
+        &chunks(&rrd),
+        rerun::Image::descriptor_buffer().component,
+    );
     let (at, b) = &buffers["world/camera/image"][0];
     assert_eq!(*at, Some(3));
     let bytes: &[u8] = &b[0].0.0;
@@ -262,13 +329,20 @@ fn destinations_parse_and_bad_ones_are_named() {
     assert_eq!("spawn".parse::<RerunTarget>(), Ok(RerunTarget::Spawn));
     assert_eq!(
         "connect".parse::<RerunTarget>(),
-        Ok(RerunTarget::Connect(deskrange::rerun_log::DEFAULT_URL.to_owned()))
+        Ok(RerunTarget::Connect(
+            deskrange::rerun_log::DEFAULT_URL.to_owned()
+        ))
     );
     assert_eq!(
         "connect=rerun+http://10.0.0.2:9876/proxy".parse::<RerunTarget>(),
-        Ok(RerunTarget::Connect("rerun+http://10.0.0.2:9876/proxy".to_owned()))
+        Ok(RerunTarget::Connect(
+            "rerun+http://10.0.0.2:9876/proxy".to_owned()
+        ))
     );
-    assert_eq!("save=a.rrd".parse::<RerunTarget>(), Ok(RerunTarget::Save("a.rrd".into())));
+    assert_eq!(
+        "save=a.rrd".parse::<RerunTarget>(),
+        Ok(RerunTarget::Save("a.rrd".into()))
+    );
     for bad in ["", "save", "save=", "spawn=x", "viewer"] {
         let e = bad.parse::<RerunTarget>().unwrap_err();
         assert!(e.contains("expected spawn, connect"), "{bad:?}: {e}");
@@ -278,10 +352,22 @@ fn destinations_parse_and_bad_ones_are_named() {
     std::fs::write(&file, "x").unwrap();
     let e = RerunLogger::start(&RerunTarget::Save(file.join("x.rrd")), ImageMode::Off).unwrap_err();
     assert!(format!("{e:#}").contains("not-a-dir"), "{e:#}");
-    let e = RerunLogger::start(&RerunTarget::Connect("not a url".into()), ImageMode::Off).unwrap_err();
+    let e =
+        RerunLogger::start(&RerunTarget::Connect("not a url".into()), ImageMode::Off).unwrap_err();
     assert!(format!("{e:#}").contains("not a url"), "{e:#}");
     // The CLI names the flag's problem.
-    let out = bin().args(["solve", "--profile", "p", "--detections", "d", "--rerun", "viewer"]).output().unwrap();
+    let out = bin()
+        .args([
+            "solve",
+            "--profile",
+            "p",
+            "--detections",
+            "d",
+            "--rerun",
+            "viewer",
+        ])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("expected spawn, connect"));
 }
@@ -291,8 +377,22 @@ fn live_replay_logs_to_rerun_without_blocking() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("live.rrd");
     let out = bin()
-        .args(["live", "--replay", &demo(""), "--replay-fps", "30", "--frames", "20"])
-        .args(["--profile", &demo("profile.toml"), "--background", &demo("background/empty.png"), "--no-hands"])
+        .args([
+            "live",
+            "--replay",
+            &demo(""),
+            "--replay-fps",
+            "30",
+            "--frames",
+            "20",
+        ])
+        .args([
+            "--profile",
+            &demo("profile.toml"),
+            "--background",
+            &demo("background/empty.png"),
+            "--no-hands",
+        ])
         .arg("--rerun")
         .arg(format!("save={}", rrd.display()))
         .output()
@@ -305,5 +405,8 @@ fn live_replay_logs_to_rerun_without_blocking() {
     let logged = labels["world/camera/image/detections"].len();
     // Frames are logged or dropped (counted), never waited for.
     assert!(logged > 0 && logged <= 20, "{logged}");
-    assert!(stderr.contains(&format!("{logged} frames logged")), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{logged} frames logged")),
+        "{stderr}"
+    );
 }

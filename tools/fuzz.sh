@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Long fuzzing runs on the stable toolchain (cargo fuzz needs nightly): the havoc-style mutation
-# fuzzer of examples/fuzz_drive.rs over every target of tests/fuzz_targets (profile TOML,
+# fuzzer of src/bin/fuzz_drive.rs over every target of tests/fuzz_targets (profile TOML,
 # detections JSONL, MOT, YOLO txt, ROS camera_info, OpenCV YAML, the solver on arbitrary floats),
 # EXECS executions each (default 10 000 000), two targets at a time (two cores). Crashes go to
 # tests/fuzz-crashes/, new error classes to tests/fuzz-corpus/ with --save-corpus; both are
@@ -12,8 +12,8 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/deskrange/target}"
 execs="${1:-10000000}"
 extra="${2:-}"
-cargo build --example fuzz_drive
-bin="$CARGO_TARGET_DIR/debug/examples/fuzz_drive"
+cargo build --release --no-default-features --features fuzzing --bin fuzz_drive
+bin="$CARGO_TARGET_DIR/release/fuzz_drive"
 log="$(mktemp -d)"
 targets=(profile detections_jsonl mot yolo_txt ros_camera_info opencv_yaml solver)
 pids=()

@@ -232,7 +232,11 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
 ///
 /// # Errors
 /// A class index with no name, or a malformed line (named by `name` and its number).
-pub fn parse_yolo_txt(text: &str, name: &str, ctx: &YoloTxtContext) -> Result<Vec<DetectionRecord>> {
+pub fn parse_yolo_txt(
+    text: &str,
+    name: &str,
+    ctx: &YoloTxtContext,
+) -> Result<Vec<DetectionRecord>> {
     let [w, h] = ctx.image_wh.map(f64::from);
     let mut detections = Vec::new();
     for (n, line) in text.lines().enumerate() {

@@ -970,7 +970,9 @@ mod tests {
     fn huge_box_coordinates_are_refused_not_overflowed() {
         // Found by the fuzzer: range_m came out infinite for this box.
         let cal = profile("").validate().unwrap();
-        let e = cal.measure_box([0.0, 0.0, 1.204_769_300_117_430_3e237, 0.0]).unwrap_err();
+        let e = cal
+            .measure_box([0.0, 0.0, 1.204_769_300_117_430_3e237, 0.0])
+            .unwrap_err();
         assert!(matches!(e, DetectionError::BadBox { .. }), "{e}");
         assert!(cal.measure_box([-1e7, 0.0, 1e7, 10.0]).is_ok());
     }

@@ -218,6 +218,20 @@ impl Solver {
             }
         };
         let position = cal.position(m.contact_px, depth.depth_m);
+        // A finite depth far beyond any table (an in-air reading against a degenerate desk
+        // reference, found by fuzzing) can still overflow the 3D point.
+        if let Some(p) = &position
+            && !(p
+                .point_in_camera_m
+                .iter()
+                .chain(&p.point_in_world_m)
+                .all(|v| v.is_finite())
+                && p.range_m.is_finite())
+        {
+            return Err(DetectionError::NonFinite {
+                quantity: "3D position",
+            });
+        }
         if support == Support::Desk
             && let Some(id) = detection.track_id
         {

@@ -84,8 +84,13 @@ pub struct LiveRun {
     thread: Option<JoinHandle<()>>,
     /// Whether the detector runs on each newest frame.
     pub detecting: bool,
-    /// Frame → overlay latency (decode done → the overlay of that frame built).
+    /// Frame → overlay latency (decode done → the overlay of that frame built), which includes
+    /// the wait for the UI's next frame.
     pub latency: LatencyMeter,
+    /// The app's own part of it: the UI took the frame → its overlay built (solving, texture
+    /// upload, drawing the boxes and labels).
+    pub overlay: LatencyMeter,
+    picked_at: Option<Instant>,
     /// The frame on screen, its detections and their results.
     pub current: Option<(LiveResult, FrameOutcomes)>,
     /// Whether the frame on screen still needs its latency taken.
@@ -134,6 +139,8 @@ impl LiveRun {
             thread: Some(thread),
             detecting,
             latency: LatencyMeter::default(),
+            overlay: LatencyMeter::default(),
+            picked_at: None,
             current: None,
             latency_pending: false,
             solver: None,
@@ -156,7 +163,11 @@ impl LiveRun {
     /// Take the newest result, solving its boxes with `calibration` (the solver keeps the tracks'
     /// desk references between frames; a changed profile starts a fresh one). `true` when a new
     /// frame arrived.
-    pub fn poll(&mut self, profile: &Profile, calibration: Option<&crate::solver::Calibration>) -> bool {
+    pub fn poll(
+        &mut self,
+        profile: &Profile,
+        calibration: Option<&crate::solver::Calibration>,
+    ) -> bool {
         let newest = self
             .shared
             .newest
@@ -166,6 +177,7 @@ impl LiveRun {
         let Some(result) = newest else {
             return false;
         };
+        self.picked_at = Some(Instant::now());
         let outcomes = match calibration {
             Some(cal) => {
                 if self.solver.as_ref().is_none_or(|(p, _)| p != profile) {
@@ -248,7 +260,10 @@ fn worker(
         let record = match pipeline.as_mut() {
             Some(p) => {
                 let f = &frame.frame;
-                match p.process(frame.seq, &PixelsRef::rgba(f.width_px, f.height_px, &f.rgba)) {
+                match p.process(
+                    frame.seq,
+                    &PixelsRef::rgba(f.width_px, f.height_px, &f.rgba),
+                ) {
                     Ok(out) => {
                         shared.detected.fetch_add(1, Ordering::Relaxed);
                         shared.detect_ms_x1000.fetch_add(
@@ -315,7 +330,8 @@ impl App {
     /// Open a live source (replacing the file source on screen).
     pub fn start_live(&mut self, input: LiveInput, with_detector: bool) {
         self.stop_live();
-        let detector = with_detector.then(|| (self.state.detect.clone(), self.work.background.clone()));
+        let detector =
+            with_detector.then(|| (self.state.detect.clone(), self.work.background.clone()));
         let ctx = self.ctx.clone();
         match LiveRun::start(input.clone(), detector, move || ctx.request_repaint()) {
             Ok(run) => {
@@ -367,6 +383,9 @@ impl App {
         {
             let ms = r.frame.decoded_at.elapsed().as_secs_f64() * 1e3;
             run.latency.push(ms);
+            if let Some(t) = run.picked_at {
+                run.overlay.push(t.elapsed().as_secs_f64() * 1e3);
+            }
             run.latency_pending = false;
         }
     }
@@ -374,7 +393,7 @@ impl App {
     /// Start logging to Rerun.
     pub fn start_rerun(&mut self, target: &RerunTarget, images: ImageMode) {
         self.work.rerun = None;
-        match RerunLogger::start(target, images) {
+        match RerunLogger::start_live(target, images) {
             Ok(l) => {
                 self.work.rerun = Some(l);
                 self.work.rerun_scene_for = None;
@@ -419,7 +438,11 @@ impl App {
         let Some(frame) = self.work.shown.clone() else {
             return;
         };
-        let key = (frame.index, self.work.shown_seq, self.work.rerun_scene_for.is_some());
+        let key = (
+            frame.index,
+            self.work.shown_seq,
+            self.work.rerun_scene_for.is_some(),
+        );
         if self.work.rerun_logged == Some(key) {
             return;
         }
@@ -434,7 +457,12 @@ impl App {
                         .collect(),
                     _ => Vec::new(),
                 };
-                (record.frame, record.time_s, record.detections.clone(), results)
+                (
+                    record.frame,
+                    record.time_s,
+                    record.detections.clone(),
+                    results,
+                )
             }
             None => (
                 self.work.shown_seq.unwrap_or(frame.index as u64),
@@ -467,7 +495,11 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
         ui.add_enabled_ui(!running, |ui| {
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut app.state.live_kind, LiveKind::Mjpeg, "MJPEG");
-                ui.selectable_value(&mut app.state.live_kind, LiveKind::Stream, "Camera / stream");
+                ui.selectable_value(
+                    &mut app.state.live_kind,
+                    LiveKind::Stream,
+                    "Camera / stream",
+                );
                 ui.selectable_value(&mut app.state.live_kind, LiveKind::Replay, "Replay");
             });
             let hint = match app.state.live_kind {
@@ -491,7 +523,8 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
                         }
                         Some(c) => {
                             for cam in c.clone() {
-                                let dev = cam.split_whitespace().next().unwrap_or_default().to_owned();
+                                let dev =
+                                    cam.split_whitespace().next().unwrap_or_default().to_owned();
                                 if ui.small_button(&cam).clicked() {
                                     app.state.live_input = dev;
                                 }
@@ -508,7 +541,10 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
                         .suffix(" fps"),
                 );
             }
-            ui.checkbox(&mut app.state.live_detect, "Run the detector on each newest frame");
+            ui.checkbox(
+                &mut app.state.live_detect,
+                "Run the detector on each newest frame",
+            );
         });
         ui.horizontal(|ui| {
             if running {
@@ -516,7 +552,11 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
                     app.stop_live();
                 }
             } else if ui.button("Connect").clicked() {
-                match form_input(app.state.live_kind, &app.state.live_input, app.state.replay_fps) {
+                match form_input(
+                    app.state.live_kind,
+                    &app.state.live_input,
+                    app.state.replay_fps,
+                ) {
                     Ok(input) => app.start_live(input, app.state.live_detect),
                     Err(e) => app.message(Level::Error, format!("live: {e}")),
                 }
@@ -587,7 +627,10 @@ fn live_stats_ui(ui: &mut Ui, run: &LiveRun) {
         } => {
             ui.colored_label(
                 super::panels::AIR,
-                format!("lost: {error}; retry {attempt} in {:.1} s", wait.as_secs_f64()),
+                format!(
+                    "lost: {error}; retry {attempt} in {:.1} s",
+                    wait.as_secs_f64()
+                ),
             );
         }
         LiveStatus::Stopped => {
@@ -606,6 +649,9 @@ fn live_stats_ui(ui: &mut Ui, run: &LiveRun) {
     ));
     if let Some((mean, p95)) = run.latency.mean_p95_ms() {
         ui.monospace(format!("decode to overlay {mean:.2} ms (p95 {p95:.2} ms)"));
+    }
+    if let Some((mean, p95)) = run.overlay.mean_p95_ms() {
+        ui.monospace(format!("  of which the app {mean:.2} ms (p95 {p95:.2} ms)"));
     }
     if let Some(ms) = run.detect_ms() {
         ui.monospace(format!("detector {ms:.1} ms per frame"));

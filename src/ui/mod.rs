@@ -1161,12 +1161,16 @@ impl App {
         let elapsed = now.duration_since(started).as_secs_f64();
         if elapsed >= m.seconds {
             if let Some(run) = &self.work.live {
-                let (mean, p95) = run.latency.mean_p95_ms().unwrap_or((f64::NAN, f64::NAN));
+                let (mean, p95) = run.latency.mean_p95_ms().unwrap_or_default();
+                let (own, own_p95) = run.overlay.mean_p95_ms().unwrap_or_default();
                 eprintln!(
-                    "live over {elapsed:.1} s: {} frames shown ({:.1} /s), decode → overlay {mean:.2} ms mean, {p95:.2} ms p95, {} dropped at the source, {} before the UI",
+                    "live over {elapsed:.1} s: {} frames shown ({:.1} /s), decode to overlay {mean:.2} ms mean, {p95:.2} ms p95 (the app's part, frame taken to overlay built: {own:.2} ms mean, {own_p95:.2} ms p95), {} dropped at the source, {} before the UI",
                     run.shown,
                     run.shown as f64 / elapsed,
-                    run.live.stats.dropped.load(std::sync::atomic::Ordering::Relaxed),
+                    run.live
+                        .stats
+                        .dropped
+                        .load(std::sync::atomic::Ordering::Relaxed),
                     run.ui_dropped()
                 );
             }

@@ -206,7 +206,11 @@ pub fn status_bar_ui(ui: &mut Ui, app: &App) {
                 if let Some((mean, p95)) = run.latency.mean_p95_ms() {
                     ui.label(format!("decode to overlay {mean:.1} ms (p95 {p95:.1})"));
                 }
-                let dropped = run.live.stats.dropped.load(std::sync::atomic::Ordering::Relaxed)
+                let dropped = run
+                    .live
+                    .stats
+                    .dropped
+                    .load(std::sync::atomic::Ordering::Relaxed)
                     + run.ui_dropped();
                 if dropped > 0 {
                     ui.colored_label(AIR, format!("{dropped} dropped"));

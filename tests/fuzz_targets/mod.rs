@@ -1,5 +1,5 @@
 //! The fuzz targets, shared by the proptest harness (`tests/fuzz.rs`) and the long-run driver
-//! (`examples/fuzz_drive.rs`): each takes arbitrary bytes and must return — `Ok`, or `Err` with a
+//! (`src/bin/fuzz_drive.rs`): each takes arbitrary bytes and must return — `Ok`, or `Err` with a
 //! parser's message — never panic or hang. `Err(Violation…)` marks a broken invariant (a NaN out
 //! of the solver, a non-finite box out of a reader), which counts as a crash.
 #![allow(dead_code)]
@@ -23,13 +23,12 @@ pub const ROS: &str = "image_width: 640\nimage_height: 480\ncamera_name: cam\nca
 pub const OPENCV: &str = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 600., 0., 320., 0., 600., 240., 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.1, 0.01, 0., 0., 0. ]\n";
 pub const MOT: &str = "1,-1,598.5,300.2,83.0,120.0,0.9,-1,-1,-1\n1,2,100,100,10,10,0.5,-1,-1,-1\n2,2,101,100,10,10,0.5,-1,-1,-1\n";
 pub const YOLO: &str = "0 0.5 0.5 0.1 0.2\n1 0.25 0.75 0.05 0.05 0.9\n\n0 1 1 0.5 0.5 0.3\n";
-/// Four `f64` (a box) and a desk/air hint, little-endian.
+/// Two detections of track 1 (see `solver`): on the desk, then lifted (its box wider).
 pub const SOLVER_SEED: &[u8] = &[
-    0, 0, 0, 0, 0, 180, 130, 64, // 598.5
-    0, 0, 0, 0, 0, 200, 114, 64, // 300.5
-    0, 0, 0, 0, 0, 112, 133, 64, // 686
-    0, 0, 0, 0, 0, 232, 122, 64, // 430.5
-    0,
+    0, 0, 0, 0, 0, 180, 130, 64, 0, 0, 0, 0, 0, 200, 114, 64, 0, 0, 0, 0, 0, 112, 133, 64, 0, 0, 0,
+    0, 0, 232, 122, 64, 1, // desk: [598.5, 300.5, 686, 430.5]
+    0, 0, 0, 0, 0, 112, 130, 64, 0, 0, 0, 0, 0, 64, 111, 64, 0, 0, 0, 0, 0, 176, 133, 64, 0, 0, 0,
+    0, 0, 192, 119, 64, 2, // air: [590, 250, 694, 380]
 ];
 
 fn text(bytes: &[u8]) -> std::borrow::Cow<'_, str> {
@@ -40,7 +39,10 @@ fn finite_boxes(frames: &[deskrange::formats::FrameRecord], what: &str) -> Resul
     for f in frames {
         for d in &f.detections {
             if !d.bbox_xyxy_px.iter().all(|v| v.is_finite()) {
-                return Err(format!("{VIOLATION}{what} returned a non-finite box {:?}", d.bbox_xyxy_px));
+                return Err(format!(
+                    "{VIOLATION}{what} returned a non-finite box {:?}",
+                    d.bbox_xyxy_px
+                ));
             }
         }
     }
@@ -52,7 +54,9 @@ fn profile(bytes: &[u8]) -> Result<(), String> {
         Ok((_, cal)) => {
             // A profile that loads gives a usable calibration: finite derived values.
             if !(cal.l_m().is_finite() && cal.camera_height_m().is_finite()) {
-                return Err(format!("{VIOLATION}a loaded profile has a non-finite L or H"));
+                return Err(format!(
+                    "{VIOLATION}a loaded profile has a non-finite L or H"
+                ));
             }
             Ok(())
         }
@@ -62,15 +66,13 @@ fn profile(bytes: &[u8]) -> Result<(), String> {
 
 fn detections_jsonl(bytes: &[u8]) -> Result<(), String> {
     let t = text(bytes);
-    for (i, line) in t.lines().enumerate() {
-        let _ = deskrange::formats::parse_frame_line(line, i as u64 + 1);
-    }
     let frames = deskrange::formats::read_frames(t.as_bytes()).map_err(|e| format!("{e:#}"))?;
     finite_boxes(&frames, "the JSONL reader")
 }
 
 fn mot(bytes: &[u8]) -> Result<(), String> {
-    let frames = deskrange::detect::external::read_mot(bytes, "det.txt").map_err(|e| format!("{e:#}"))?;
+    let frames =
+        deskrange::detect::external::read_mot(bytes, "det.txt").map_err(|e| format!("{e:#}"))?;
     finite_boxes(&frames, "the MOT reader")
 }
 
@@ -82,7 +84,11 @@ fn yolo_txt(bytes: &[u8]) -> Result<(), String> {
     let d = deskrange::detect::external::parse_yolo_txt(&text(bytes), "labels.txt", &ctx)
         .map_err(|e| format!("{e:#}"))?;
     finite_boxes(
-        &[deskrange::formats::FrameRecord { frame: 0, time_s: None, detections: d }],
+        &[deskrange::formats::FrameRecord {
+            frame: 0,
+            time_s: None,
+            detections: d,
+        }],
         "the YOLO txt reader",
     )
 }
@@ -100,58 +106,109 @@ fn opencv_yaml(bytes: &[u8]) -> Result<(), String> {
 }
 
 thread_local! {
-    static SOLVER: std::cell::RefCell<Option<deskrange::solver::Solver>> = const { std::cell::RefCell::new(None) };
+    static CALIBRATION: deskrange::solver::Calibration = match deskrange::solver::Profile::load_str(PROFILE) {
+        Ok((_, cal)) => cal,
+        Err(e) => panic!("the demo profile: {e}"),
+    };
 }
 
+/// Bytes per detection of the solver target: four `f64` (a box) and a byte for the desk/air hint
+/// and the track.
+const DETECTION_BYTES: usize = 33;
+
+/// A sequence of up to eight detections, on a fresh solver (so a saved input replays alone):
+/// each 33 bytes, four little-endian `f64` and a byte whose low bits give the hint (none, desk,
+/// air) and the track (1 or 2).
 fn solver(bytes: &[u8]) -> Result<(), String> {
-    let mut b = [0.0f64; 4];
-    for (k, v) in b.iter_mut().enumerate() {
-        let mut raw = [0u8; 8];
-        for (j, r) in raw.iter_mut().enumerate() {
-            *r = bytes.get(8 * k + j).copied().unwrap_or(0);
+    let mut solver = CALIBRATION.with(|c| deskrange::solver::Solver::new(c.clone()));
+    let mut last = Ok(());
+    for chunk in bytes.chunks(DETECTION_BYTES).take(8) {
+        let mut b = [0.0f64; 4];
+        for (k, v) in b.iter_mut().enumerate() {
+            let mut raw = [0u8; 8];
+            for (j, r) in raw.iter_mut().enumerate() {
+                *r = chunk.get(8 * k + j).copied().unwrap_or(0);
+            }
+            *v = f64::from_le_bytes(raw);
         }
-        *v = f64::from_le_bytes(raw);
-    }
-    let support = match bytes.get(32).copied().unwrap_or(0) % 3 {
-        0 => None,
-        1 => Some(deskrange::solver::Support::Desk),
-        _ => Some(deskrange::solver::Support::Air),
-    };
-    SOLVER.with(|s| {
-        let mut s = s.borrow_mut();
-        if s.is_none() {
-            let (_, cal) = deskrange::solver::Profile::load_str(PROFILE).map_err(|e| e.to_string())?;
-            *s = Some(deskrange::solver::Solver::new(cal));
-        }
-        let Some(solver) = s.as_mut() else {
-            return Ok(());
+        let flags = chunk.get(32).copied().unwrap_or(0);
+        let support = match flags % 3 {
+            0 => None,
+            1 => Some(deskrange::solver::Support::Desk),
+            _ => Some(deskrange::solver::Support::Air),
         };
-        // One track across calls: desk references carry over, as in a real sequence.
-        let det = deskrange::solver::Detection { track_id: Some(1), bbox_xyxy_px: b, support };
-        match solver.solve(&det) {
+        let det = deskrange::solver::Detection {
+            track_id: Some(1 + u64::from((flags >> 2) & 1)),
+            bbox_xyxy_px: b,
+            support,
+        };
+        last = match solver.solve(&det) {
             Ok(sol) => {
-                if !(sol.depth.depth_m.is_finite() && sol.depth.depth_m > 0.0 && sol.depth.sigma_depth_m.is_finite()) {
-                    return Err(format!("{VIOLATION}the solver returned depth {} ± {} for {b:?}", sol.depth.depth_m, sol.depth.sigma_depth_m));
+                if !(sol.depth.depth_m.is_finite()
+                    && sol.depth.depth_m > 0.0
+                    && sol.depth.sigma_depth_m.is_finite())
+                {
+                    return Err(format!(
+                        "{VIOLATION}the solver returned depth {} ± {} for {b:?}",
+                        sol.depth.depth_m, sol.depth.sigma_depth_m
+                    ));
                 }
                 if let Some(p) = sol.position
-                    && !(p.point_in_world_m.iter().chain(&p.point_in_camera_m).all(|v| v.is_finite()) && p.range_m.is_finite())
+                    && !(p
+                        .point_in_world_m
+                        .iter()
+                        .chain(&p.point_in_camera_m)
+                        .all(|v| v.is_finite())
+                        && p.range_m.is_finite())
                 {
-                    return Err(format!("{VIOLATION}the solver returned a non-finite point for {b:?}"));
+                    return Err(format!(
+                        "{VIOLATION}the solver returned a non-finite point {:?} (depth {} m) for {b:?}",
+                        p.point_in_camera_m, sol.depth.depth_m
+                    ));
                 }
                 Ok(())
             }
             Err(e) => Err(e.to_string()),
-        }
-    })
+        };
+    }
+    last
 }
 
 /// Every target.
 pub const TARGETS: &[Target] = &[
-    Target { name: "profile", seeds: &[PROFILE.as_bytes()], run: profile },
-    Target { name: "detections_jsonl", seeds: &[DETECTIONS.as_bytes()], run: detections_jsonl },
-    Target { name: "mot", seeds: &[MOT.as_bytes()], run: mot },
-    Target { name: "yolo_txt", seeds: &[YOLO.as_bytes()], run: yolo_txt },
-    Target { name: "ros_camera_info", seeds: &[ROS.as_bytes()], run: ros_camera_info },
-    Target { name: "opencv_yaml", seeds: &[OPENCV.as_bytes()], run: opencv_yaml },
-    Target { name: "solver", seeds: &[SOLVER_SEED], run: solver },
+    Target {
+        name: "profile",
+        seeds: &[PROFILE.as_bytes()],
+        run: profile,
+    },
+    Target {
+        name: "detections_jsonl",
+        seeds: &[DETECTIONS.as_bytes()],
+        run: detections_jsonl,
+    },
+    Target {
+        name: "mot",
+        seeds: &[MOT.as_bytes()],
+        run: mot,
+    },
+    Target {
+        name: "yolo_txt",
+        seeds: &[YOLO.as_bytes()],
+        run: yolo_txt,
+    },
+    Target {
+        name: "ros_camera_info",
+        seeds: &[ROS.as_bytes()],
+        run: ros_camera_info,
+    },
+    Target {
+        name: "opencv_yaml",
+        seeds: &[OPENCV.as_bytes()],
+        run: opencv_yaml,
+    },
+    Target {
+        name: "solver",
+        seeds: &[SOLVER_SEED],
+        run: solver,
+    },
 ];

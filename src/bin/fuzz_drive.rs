@@ -8,12 +8,14 @@
 //! --test fuzz` replays on every run, as it replays the corpus saved with `--save-corpus`.
 //!
 //! ```text
-//! cargo run --example fuzz_drive -- [--execs N] [--target NAME|all] [--seed S] [--save-corpus]
+//! cargo run --release --no-default-features --features fuzzing --bin fuzz_drive -- \
+//!     [--execs N] [--target NAME|all] [--seed S] [--save-corpus]
 //! ```
-//! `tools/fuzz.sh` runs it for the README's figures.
+//! (a binary behind the `fuzzing` feature rather than an example, so that a release build of it
+//! does not build the app's dev-dependencies). `tools/fuzz.sh` runs it for the README's figures.
 #![allow(clippy::print_stdout, missing_docs)]
 
-#[path = "../tests/fuzz_targets/mod.rs"]
+#[path = "../../tests/fuzz_targets/mod.rs"]
 mod fuzz_targets;
 
 use std::collections::HashSet;
@@ -27,19 +29,73 @@ use fuzz_targets::{TARGETS, Target, VIOLATION};
 /// An execution running longer than this is a hang.
 const HANG_LIMIT: Duration = Duration::from_secs(10);
 /// Largest input, bytes.
-const MAX_LEN: usize = 64 * 1024;
+const MAX_LEN: usize = 16 * 1024;
 /// Most inputs kept per target.
 const MAX_CORPUS: usize = 512;
 
 const TOKENS: &[&[u8]] = &[
-    b"NaN", b"nan", b"inf", b"-inf", b"1e309", b"-1e309", b"1e-320", b"-0", b"0", b"-1",
-    b"18446744073709551616", b"9223372036854775807", b"4294967296", b"0.5", b"1.0e3", b"null",
-    b"true", b"false", b"\"\"", b"[]", b"{}", b"[", b"]", b"{", b"}", b",", b":", b"=", b"\n",
-    b"\r\n", b"\t", b" ", b"#", b"'", b"\"", b"\\u0000", b"\xff\xfe", b"\xc3\xa9", b"[workspace]",
-    b"[camera]", b"[marker]", b"[sheet]", b"[uncertainty]", b"schema", b"model = \"plane\"",
-    b"camera_roll_deg", b"data: [", b"rows: 3", b"cols: 3", b"!!opencv-matrix", b"%YAML:1.0",
-    b"---", b"- ", b"&a", b"*a", b"<<: *a", b"\"detections\":[", b"\"bbox_xyxy_px\":[",
-    b"\"track_id\":", b"\"support\":\"air\"", b"\"frame\":", b"-1,-1,-1",
+    b"NaN",
+    b"nan",
+    b"inf",
+    b"-inf",
+    b"1e309",
+    b"-1e309",
+    b"1e-320",
+    b"-0",
+    b"0",
+    b"-1",
+    b"18446744073709551616",
+    b"9223372036854775807",
+    b"4294967296",
+    b"0.5",
+    b"1.0e3",
+    b"null",
+    b"true",
+    b"false",
+    b"\"\"",
+    b"[]",
+    b"{}",
+    b"[",
+    b"]",
+    b"{",
+    b"}",
+    b",",
+    b":",
+    b"=",
+    b"\n",
+    b"\r\n",
+    b"\t",
+    b" ",
+    b"#",
+    b"'",
+    b"\"",
+    b"\\u0000",
+    b"\xff\xfe",
+    b"\xc3\xa9",
+    b"[workspace]",
+    b"[camera]",
+    b"[marker]",
+    b"[sheet]",
+    b"[uncertainty]",
+    b"schema",
+    b"model = \"plane\"",
+    b"camera_roll_deg",
+    b"data: [",
+    b"rows: 3",
+    b"cols: 3",
+    b"!!opencv-matrix",
+    b"%YAML:1.0",
+    b"---",
+    b"- ",
+    b"&a",
+    b"*a",
+    b"<<: *a",
+    b"\"detections\":[",
+    b"\"bbox_xyxy_px\":[",
+    b"\"track_id\":",
+    b"\"support\":\"air\"",
+    b"\"frame\":",
+    b"-1,-1,-1",
 ];
 
 const INTERESTING_BYTES: &[u8] = b"\x00\xff\x7f\x80\"\n-.e9[]{},:= #'\\0";
@@ -144,7 +200,9 @@ fn mutate(input: &mut Vec<u8>, corpus: &[Vec<u8>], rng: &mut Rng) {
                         while input.get(e).is_some_and(u8::is_ascii_digit) {
                             e += 1;
                         }
-                        let token = *rng.pick(TOKENS.get(..14).unwrap_or(TOKENS)).unwrap_or(&&b"0"[..]);
+                        let token = *rng
+                            .pick(TOKENS.get(..14).unwrap_or(TOKENS))
+                            .unwrap_or(&&b"0"[..]);
                         input.splice(s..e, token.iter().copied());
                     }
                 }
@@ -184,15 +242,21 @@ fn corpus_dir(target: &str) -> PathBuf {
 fn save_crash(target: &str, input: &[u8], why: &str) {
     let dir = crash_dir();
     let _ = std::fs::create_dir_all(&dir);
-    let hash = input
-        .iter()
-        .fold(0xcbf2_9ce4_8422_2325_u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3));
+    let hash = input.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3)
+    });
     let path = dir.join(format!("{target}-{hash:016x}.bin"));
     let _ = std::fs::write(&path, input);
     println!("CRASH in {target}: {why} → {}", path.display());
 }
 
-fn run_target(target: &Target, execs: u64, seed: u64, current: &Mutex<(String, Vec<u8>)>, tick: &AtomicU64) -> Outcome {
+fn run_target(
+    target: &Target,
+    execs: u64,
+    seed: u64,
+    current: &Mutex<(String, Vec<u8>)>,
+    tick: &AtomicU64,
+) -> Outcome {
     let mut rng = Rng(seed ^ 0x9E37_79B9_7F4A_7C15 ^ (target.name.len() as u64) << 32);
     let mut corpus: Vec<Vec<u8>> = target.seeds.iter().map(|s| s.to_vec()).collect();
     if let Ok(entries) = std::fs::read_dir(corpus_dir(target.name)) {
@@ -272,7 +336,9 @@ fn main() {
             .and_then(|i| args.get(i + 1))
             .cloned()
     };
-    let execs: u64 = value("--execs").and_then(|v| v.parse().ok()).unwrap_or(1_000_000);
+    let execs: u64 = value("--execs")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1_000_000);
     let seed: u64 = value("--seed").and_then(|v| v.parse().ok()).unwrap_or(1);
     let only = value("--target").unwrap_or_else(|| "all".to_owned());
     let save_corpus = args.iter().any(|a| a == "--save-corpus");
@@ -283,7 +349,11 @@ fn main() {
     if targets.is_empty() {
         eprintln!(
             "no target {only:?}; targets: {}",
-            TARGETS.iter().map(|t| t.name).collect::<Vec<_>>().join(", ")
+            TARGETS
+                .iter()
+                .map(|t| t.name)
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         std::process::exit(2);
     }
