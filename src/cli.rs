@@ -1059,7 +1059,6 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
     if let Some(mut out) = output {
         out.flush()?;
     }
-    drop(to_rerun);
     finish_rerun(rerun)?;
     if args.format == external::ExternalFormat::Yolo {
         let dir = args

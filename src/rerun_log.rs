@@ -758,7 +758,7 @@ fn log_image(rec: &rerun::RecordingStream, img: &Frame, mode: ImageMode) -> Resu
             let rgb: Vec<u8> = img
                 .rgba
                 .chunks_exact(4)
-                .flat_map(|p| [p[0], p[1], p[2]])
+                .flat_map(|p| p.iter().take(3).copied())
                 .collect();
             let mut jpeg = Vec::new();
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85)

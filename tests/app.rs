@@ -773,7 +773,7 @@ fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
         deskrange::rerun_log::ImageMode::Jpeg,
     );
     h.state_mut().start_live(
-        deskrange::live::LiveInput::Replay(demo.to_owned(), 30.0),
+        &deskrange::live::LiveInput::Replay(demo.to_owned(), 30.0),
         true,
     );
     let mut solved = false;
@@ -818,7 +818,7 @@ fn a_live_source_that_is_not_there_is_reported_and_retried() {
     let mut h = harness(AppArgs::default(), State::default());
     // Nothing listens on port 9 (discard) of the loopback.
     h.state_mut().start_live(
-        deskrange::live::LiveInput::Mjpeg("http://127.0.0.1:9/stream".to_owned()),
+        &deskrange::live::LiveInput::Mjpeg("http://127.0.0.1:9/stream".to_owned()),
         false,
     );
     let mut retrying = false;

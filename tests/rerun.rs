@@ -6,6 +6,7 @@
     clippy::expect_used,
     clippy::indexing_slicing,
     clippy::float_cmp,
+    clippy::needless_range_loop,
     missing_docs
 )]
 
@@ -42,12 +43,15 @@ fn chunks(path: &Path) -> Vec<Chunk> {
         .collect()
 }
 
-/// `entity → [(frame or None for static, values of one row)]` for one component.
+/// The rows of one component: `entity → [(frame, or None when static; the row's values)]`.
+type Rows<C> = HashMap<String, Vec<(Option<i64>, Vec<C>)>>;
+
+/// The rows of one component in every chunk.
 fn rows<C: rerun::Component + Clone>(
     chunks: &[Chunk],
     component: rerun::ComponentIdentifier,
-) -> HashMap<String, Vec<(Option<i64>, Vec<C>)>> {
-    let mut out: HashMap<String, Vec<(Option<i64>, Vec<C>)>> = HashMap::new();
+) -> Rows<C> {
+    let mut out: Rows<C> = HashMap::new();
     for c in chunks {
         let entity = c.entity_path().to_string();
         let entity = entity.trim_start_matches('/').to_owned();

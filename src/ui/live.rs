@@ -328,7 +328,7 @@ pub enum LiveKind {
 
 impl App {
     /// Open a live source (replacing the file source on screen).
-    pub fn start_live(&mut self, input: LiveInput, with_detector: bool) {
+    pub fn start_live(&mut self, input: &LiveInput, with_detector: bool) {
         self.stop_live();
         let detector =
             with_detector.then(|| (self.state.detect.clone(), self.work.background.clone()));
@@ -557,7 +557,7 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
                     &app.state.live_input,
                     app.state.replay_fps,
                 ) {
-                    Ok(input) => app.start_live(input, app.state.live_detect),
+                    Ok(input) => app.start_live(&input, app.state.live_detect),
                     Err(e) => app.message(Level::Error, format!("live: {e}")),
                 }
             }

@@ -573,7 +573,7 @@ impl App {
             }
             if let Some(input) = &args.live {
                 let detect = app.state.live_detect;
-                app.start_live(input.clone(), detect);
+                app.start_live(input, detect);
             }
         }
         if let Some(t) = &args.rerun {
