@@ -73,6 +73,10 @@ pub struct LiveArgs {
     /// Camera frame size `WxH` (V4L2 only; default: the camera's).
     #[arg(long, value_parser = parse_camera_size)]
     pub camera_size: Option<[u32; 2]>,
+    /// Camera pixel format (V4L2 only): mjpeg, yuyv422, nv12, yuv420p, h264, rgb24, gray
+    /// (default: the camera's).
+    #[arg(long, value_parser = parse_camera_format)]
+    pub camera_format: Option<String>,
     /// The calibration profile.
     #[arg(long)]
     pub profile: PathBuf,
@@ -271,16 +275,13 @@ pub struct DetectArgs {
 }
 
 fn parse_camera_size(s: &str) -> Result<[u32; 2], String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("camera size \"{s}\" must be WIDTHxHEIGHT, e.g. 1280x720"))?;
-    let parse = |v: &str| match v.trim().parse::<u32>() {
-        Ok(n) if (16..=16384).contains(&n) => Ok(n),
-        _ => Err(format!(
-            "camera size \"{s}\": {v} must be a whole number of pixels in 16..=16384"
-        )),
-    };
-    Ok([parse(w)?, parse(h)?])
+    crate::live::ffmpeg::parse_camera_size(s)
+}
+
+fn parse_camera_format(s: &str) -> Result<String, String> {
+    crate::live::ffmpeg::CameraMode::new(None, Some(s))
+        .map(|m| m.format.unwrap_or_default())
+        .map_err(|e| e.to_string())
 }
 
 fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
@@ -350,6 +351,10 @@ pub struct GuiArgs {
     /// Camera frame size `WxH` for `--stream /dev/videoN`.
     #[arg(long, value_parser = parse_camera_size)]
     pub camera_size: Option<[u32; 2]>,
+    /// Camera pixel format (V4L2 only): mjpeg, yuyv422, nv12, yuv420p, h264, rgb24, gray
+    /// (default: the camera's).
+    #[arg(long, value_parser = parse_camera_format)]
+    pub camera_format: Option<String>,
     /// Replay images, a folder, a glob or a video as a live source, looping.
     #[arg(long)]
     pub replay: Option<String>,
@@ -505,6 +510,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 args.mjpeg.as_deref(),
                 args.stream.as_deref(),
                 args.camera_size,
+                args.camera_format.as_deref(),
                 args.replay.as_deref(),
                 args.replay_fps,
             ),
@@ -588,6 +594,7 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
         args.mjpeg.as_deref(),
         args.stream.as_deref(),
         args.camera_size,
+        args.camera_format.as_deref(),
         args.replay.as_deref(),
         args.replay_fps,
     )
@@ -1113,13 +1120,20 @@ fn live_input(
     mjpeg: Option<&str>,
     stream: Option<&str>,
     camera_size: Option<[u32; 2]>,
+    camera_format: Option<&str>,
     replay: Option<&str>,
     replay_fps: f64,
 ) -> Option<crate::live::LiveInput> {
     use crate::live::LiveInput;
     match (mjpeg, stream, replay) {
         (Some(u), _, _) => Some(LiveInput::Mjpeg(u.to_owned())),
-        (None, Some(s), _) => Some(LiveInput::Stream(s.to_owned(), camera_size)),
+        (None, Some(s), _) => Some(LiveInput::Stream(
+            s.to_owned(),
+            crate::live::ffmpeg::CameraMode {
+                size: camera_size,
+                format: camera_format.map(str::to_owned),
+            },
+        )),
         (None, None, Some(r)) => Some(LiveInput::Replay(r.to_owned(), replay_fps)),
         (None, None, None) => None,
     }

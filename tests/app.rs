@@ -844,3 +844,52 @@ fn a_live_source_that_is_not_there_is_reported_and_retried() {
     h.step();
     assert!(h.state().work.live.is_none());
 }
+
+#[test]
+fn a_camera_is_opened_from_the_form_with_its_size_and_format() {
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 1400.0),
+    );
+    {
+        let s = &mut h.state_mut().state;
+        s.live_kind = deskrange::ui::live::LiveKind::Stream;
+        s.live_input = "/dev/video97".to_owned();
+        s.camera_size = "640".to_owned();
+        s.camera_format = "mjpeg".to_owned();
+    }
+    h.get_by_label("Live source").click();
+    h.run_steps(4);
+    h.get_by_label("Connect").click();
+    h.run_steps(2);
+    // A malformed size is refused naming it; nothing is opened.
+    let last = h.state().messages().last().unwrap().text.clone();
+    assert!(last.contains("camera size \"640\""), "{last}");
+    assert!(h.state().work.live.is_none());
+    h.state_mut().state.camera_size = "640x480".to_owned();
+    h.get_by_label("Connect").click();
+    h.run_steps(2);
+    let run = h.state().work.live.as_ref().unwrap();
+    assert_eq!(
+        run.input,
+        deskrange::live::LiveInput::Stream(
+            "/dev/video97".to_owned(),
+            deskrange::live::ffmpeg::CameraMode::new(Some([640, 480]), Some("mjpeg")).unwrap()
+        )
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while !matches!(
+        h.state().work.live.as_ref().unwrap().live.status(),
+        deskrange::live::LiveStatus::Retrying { .. }
+    ) {
+        assert!(std::time::Instant::now() < deadline, "no error reported");
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.run_steps(2);
+    assert!(
+        h.query_by_label_contains("no camera at /dev/video97")
+            .is_some()
+    );
+}

@@ -332,7 +332,8 @@ fn an_ffmpeg_stream_delivers_frames_and_reconnects_when_it_ends() {
         .expect("ffmpeg on PATH");
     assert!(out.status.success());
     let url = serve_file(std::fs::read(&clip).unwrap());
-    let live = deskrange::live::ffmpeg::open(&url, None).unwrap();
+    let live = deskrange::live::ffmpeg::open(&url, &deskrange::live::ffmpeg::CameraMode::default())
+        .unwrap();
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut got = 0;
     while Instant::now() < deadline
@@ -353,7 +354,8 @@ fn an_ffmpeg_stream_delivers_frames_and_reconnects_when_it_ends() {
 
 #[test]
 fn a_camera_that_is_not_there_says_so() {
-    let live = deskrange::live::ffmpeg::open("/dev/video97", Some([640, 480])).unwrap();
+    let mode = deskrange::live::ffmpeg::CameraMode::new(Some([640, 480]), Some("mjpeg")).unwrap();
+    let live = deskrange::live::ffmpeg::open("/dev/video97", &mode).unwrap();
     let deadline = Instant::now() + Duration::from_secs(5);
     loop {
         if let LiveStatus::Retrying { error, .. } = live.status() {
@@ -369,6 +371,27 @@ fn a_camera_that_is_not_there_says_so() {
         .output()
         .unwrap();
     assert!(out.status.success());
+    // A pixel format the camera cannot be asked for is refused naming the choices.
+    let e = deskrange::live::ffmpeg::CameraMode::new(None, Some("bgr0")).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("\"bgr0\": expected one of mjpeg, yuyv422"),
+        "{e}"
+    );
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args([
+            "live",
+            "--stream",
+            "/dev/video97",
+            "--camera-format",
+            "bgr0",
+            "--profile",
+            "p",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected one of mjpeg"));
 }
 
 #[test]

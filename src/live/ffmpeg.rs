@@ -30,12 +30,68 @@ pub fn list_cameras() -> Vec<String> {
     out
 }
 
-fn input_args(cmd: &mut Command, input: &str, size: Option<[u32; 2]>) {
-    if is_device(input) {
+/// The V4L2 pixel formats a camera can be asked for (FFmpeg's `-input_format` names).
+pub const CAMERA_FORMATS: &[&str] = &[
+    "mjpeg", "yuyv422", "nv12", "yuv420p", "h264", "rgb24", "gray",
+];
+
+/// How a V4L2 camera is opened: its frame size and pixel format (the camera's own when `None`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CameraMode {
+    /// Frame size, pixels.
+    pub size: Option<[u32; 2]>,
+    /// Pixel format, one of [`CAMERA_FORMATS`].
+    pub format: Option<String>,
+}
+
+impl CameraMode {
+    /// A mode with a checked format.
+    ///
+    /// # Errors
+    /// A format not in [`CAMERA_FORMATS`], named with the list.
+    pub fn new(size: Option<[u32; 2]>, format: Option<&str>) -> Result<Self> {
+        let format = match format.map(str::trim).filter(|f| !f.is_empty()) {
+            Some(f) if CAMERA_FORMATS.contains(&f) => Some(f.to_owned()),
+            Some(f) => bail!(
+                "camera pixel format {f:?}: expected one of {}",
+                CAMERA_FORMATS.join(", ")
+            ),
+            None => None,
+        };
+        Ok(Self { size, format })
+    }
+
+    fn v4l2_args(&self, cmd: &mut Command) {
         cmd.args(["-f", "v4l2"]);
-        if let Some([w, h]) = size {
+        if let Some(f) = &self.format {
+            cmd.args(["-input_format", f]);
+        }
+        if let Some([w, h]) = self.size {
             cmd.args(["-video_size", &format!("{w}x{h}")]);
         }
+    }
+}
+
+/// `WIDTHxHEIGHT`, each in 16..=16384.
+///
+/// # Errors
+/// A message naming the text.
+pub fn parse_camera_size(s: &str) -> std::result::Result<[u32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("camera size \"{s}\" must be WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let parse = |v: &str| match v.trim().parse::<u32>() {
+        Ok(n) if (16..=16384).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "camera size \"{s}\": {v} must be a whole number of pixels in 16..=16384"
+        )),
+    };
+    Ok([parse(w)?, parse(h)?])
+}
+
+fn input_args(cmd: &mut Command, input: &str, mode: &CameraMode) {
+    if is_device(input) {
+        mode.v4l2_args(cmd);
     } else if input.starts_with("rtsp://") {
         cmd.args(["-rtsp_transport", "tcp"]);
     }
@@ -43,7 +99,7 @@ fn input_args(cmd: &mut Command, input: &str, size: Option<[u32; 2]>) {
 }
 
 /// The stream's frame size.
-fn probe(input: &str, size: Option<[u32; 2]>) -> Result<[u32; 2]> {
+fn probe(input: &str, mode: &CameraMode) -> Result<[u32; 2]> {
     if is_device(input) && !Path::new(input).exists() {
         bail!("no camera at {input}");
     }
@@ -59,10 +115,7 @@ fn probe(input: &str, size: Option<[u32; 2]>) -> Result<[u32; 2]> {
         "csv=p=0",
     ]);
     if is_device(input) {
-        cmd.args(["-f", "v4l2"]);
-        if let Some([w, h]) = size {
-            cmd.args(["-video_size", &format!("{w}x{h}")]);
-        }
+        mode.v4l2_args(&mut cmd);
     }
     let out = cmd
         .arg(input)
@@ -83,11 +136,11 @@ fn probe(input: &str, size: Option<[u32; 2]>) -> Result<[u32; 2]> {
     }
 }
 
-fn session(input: &str, size: Option<[u32; 2]>, sink: &Sink) -> Result<()> {
-    let [w, h] = probe(input, size)?;
+fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<()> {
+    let [w, h] = probe(input, mode)?;
     let mut cmd = Command::new("ffmpeg");
     cmd.args(["-v", "error", "-nostdin"]);
-    input_args(&mut cmd, input, size);
+    input_args(&mut cmd, input, mode);
     cmd.args(["-map", "0:v:0", "-f", "rawvideo", "-pix_fmt", "rgba", "-"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -124,15 +177,16 @@ fn session(input: &str, size: Option<[u32; 2]>, sink: &Sink) -> Result<()> {
     }
 }
 
-/// Start reading a camera (`/dev/videoN`, optionally at `size`) or a stream URL.
+/// Start reading a camera (`/dev/videoN`, in `mode`) or a stream URL (`mode` unused).
 ///
 /// # Errors
 /// The thread could not start (a missing camera or a dead URL is reported by the source's
 /// status and retried).
-pub fn open(input: &str, size: Option<[u32; 2]>) -> Result<Live> {
+pub fn open(input: &str, mode: &CameraMode) -> Result<Live> {
     let name = input.to_owned();
+    let mode = mode.clone();
     let what = if is_device(input) { "camera" } else { "stream" };
     Live::spawn(format!("{what} {input}"), move |sink| {
-        session(&name, size, sink)
+        session(&name, &mode, sink)
     })
 }

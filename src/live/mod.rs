@@ -295,9 +295,9 @@ pub fn replay(input: &str, fps: f64) -> anyhow::Result<Live> {
 pub enum LiveInput {
     /// MJPEG over HTTP (`multipart/x-mixed-replace`).
     Mjpeg(String),
-    /// A V4L2 camera (`/dev/video0`) or anything FFmpeg reads (`rtsp://…`), with an optional
-    /// camera frame size.
-    Stream(String, Option<[u32; 2]>),
+    /// A V4L2 camera (`/dev/video0`, in a frame size and pixel format) or anything FFmpeg reads
+    /// (`rtsp://…`).
+    Stream(String, ffmpeg::CameraMode),
     /// Images, a folder, a glob or a video replayed at a rate, looping.
     Replay(String, f64),
 }
@@ -311,7 +311,7 @@ impl LiveInput {
     pub fn open(&self) -> anyhow::Result<Live> {
         match self {
             Self::Mjpeg(url) => mjpeg::open(url),
-            Self::Stream(input, size) => ffmpeg::open(input, *size),
+            Self::Stream(input, mode) => ffmpeg::open(input, mode),
             Self::Replay(input, fps) => replay(input, *fps),
         }
     }

@@ -302,15 +302,23 @@ fn empty_record(frame: &LiveFrame) -> FrameRecord {
 }
 
 /// The live input the form describes.
-fn form_input(kind: LiveKind, text: &str, replay_fps: f64) -> Result<LiveInput, String> {
-    let text = text.trim();
+fn form_input(state: &super::State) -> Result<LiveInput, String> {
+    let text = state.live_input.trim();
     if text.is_empty() {
         return Err("give a URL, a device or a path".to_owned());
     }
-    Ok(match kind {
+    Ok(match state.live_kind {
         LiveKind::Mjpeg => LiveInput::Mjpeg(text.to_owned()),
-        LiveKind::Stream => LiveInput::Stream(text.to_owned(), None),
-        LiveKind::Replay => LiveInput::Replay(text.to_owned(), replay_fps),
+        LiveKind::Stream => {
+            let size = match state.camera_size.trim() {
+                "" => None,
+                s => Some(crate::live::ffmpeg::parse_camera_size(s)?),
+            };
+            let mode = crate::live::ffmpeg::CameraMode::new(size, Some(&state.camera_format))
+                .map_err(|e| e.to_string())?;
+            LiveInput::Stream(text.to_owned(), mode)
+        }
+        LiveKind::Replay => LiveInput::Replay(text.to_owned(), state.replay_fps),
     })
 }
 
@@ -534,6 +542,36 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
                     }
                 });
             }
+            if app.state.live_kind == LiveKind::Stream {
+                ui.horizontal(|ui| {
+                    ui.label("Size");
+                    ui.add(
+                        egui::TextEdit::singleline(&mut app.state.camera_size)
+                            .hint_text("camera's")
+                            .desired_width(80.0),
+                    );
+                    egui::ComboBox::from_id_salt("camera_format")
+                        .selected_text(if app.state.camera_format.is_empty() {
+                            "camera's format"
+                        } else {
+                            app.state.camera_format.as_str()
+                        })
+                        .show_ui(ui, |ui| {
+                            ui.selectable_value(
+                                &mut app.state.camera_format,
+                                String::new(),
+                                "camera's format",
+                            );
+                            for f in crate::live::ffmpeg::CAMERA_FORMATS {
+                                ui.selectable_value(
+                                    &mut app.state.camera_format,
+                                    (*f).to_owned(),
+                                    *f,
+                                );
+                            }
+                        });
+                });
+            }
             if app.state.live_kind == LiveKind::Replay {
                 ui.add(
                     egui::DragValue::new(&mut app.state.replay_fps)
@@ -552,11 +590,7 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
                     app.stop_live();
                 }
             } else if ui.button("Connect").clicked() {
-                match form_input(
-                    app.state.live_kind,
-                    &app.state.live_input,
-                    app.state.replay_fps,
-                ) {
+                match form_input(&app.state) {
                     Ok(input) => app.start_live(&input, app.state.live_detect),
                     Err(e) => app.message(Level::Error, format!("live: {e}")),
                 }

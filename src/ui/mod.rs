@@ -179,6 +179,10 @@ pub struct State {
     pub live_input: String,
     /// Replay rate, frames per second.
     pub replay_fps: f64,
+    /// Camera frame size `WxH` (empty: the camera's).
+    pub camera_size: String,
+    /// Camera pixel format (empty: the camera's).
+    pub camera_format: String,
     /// Whether live frames go through the detector.
     pub live_detect: bool,
     /// Rerun destination (`spawn`, `connect=URL`, `save=PATH`).
@@ -200,6 +204,8 @@ impl Default for State {
             live_kind: live::LiveKind::default(),
             live_input: String::new(),
             replay_fps: 30.0,
+            camera_size: String::new(),
+            camera_format: String::new(),
             live_detect: false,
             rerun_target: "spawn".to_owned(),
             rerun_images: crate::rerun_log::ImageMode::default(),
