@@ -675,11 +675,7 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
         };
         detect_s += out.detect_time.as_secs_f64();
         let rec = out.record(Some(f.time_s));
-        let results: Vec<ResultRecord> = rec
-            .detections
-            .iter()
-            .map(|d| ResultRecord::new(&rec, d, &solver.solve(&d.to_detection())))
-            .collect();
+        let results = formats::solve_record(&mut solver, &rec);
         for o in &outputs {
             o.send(&results, &stats)?;
         }
@@ -945,14 +941,10 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
         let Some(l) = &rerun else {
             return Ok(());
         };
-        let results = match rerun_solver.as_mut() {
-            Some(s) => rec
-                .detections
-                .iter()
-                .map(|d| ResultRecord::new(rec, d, &s.solve(&d.to_detection())))
-                .collect(),
-            None => Vec::new(),
-        };
+        let results = rerun_solver
+            .as_mut()
+            .map(|s| formats::solve_record(s, rec))
+            .unwrap_or_default();
         l.log(crate::rerun_log::FrameLog {
             frame: rec.frame,
             time_s: rec.time_s,

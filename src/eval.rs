@@ -283,7 +283,8 @@ pub fn fit_table_plane(points: &[V3], rng: &mut Rng) -> Option<(Plane, Vec<usize
     Some((plane, inliers))
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
+/// The `q` quantile of sorted values (nearest rank; NaN when empty).
+pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }

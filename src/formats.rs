@@ -172,6 +172,24 @@ impl ResultRecord {
     }
 }
 
+/// Solve one frame's detections in order, one result row each.
+pub fn solve_record(solver: &mut Solver, frame: &FrameRecord) -> Vec<ResultRecord> {
+    frame
+        .detections
+        .iter()
+        .map(|d| ResultRecord::new(frame, d, &solver.solve(&d.to_detection())))
+        .collect()
+}
+
+/// A distance as the app and the Rerun log print it: `0.712 m ± 4 mm` (σ shown as at least
+/// 1 mm).
+pub fn distance_text(depth_m: f64, sigma_depth_m: f64) -> String {
+    format!(
+        "{depth_m:.3} m ± {:.0} mm",
+        (1000.0 * sigma_depth_m).max(1.0)
+    )
+}
+
 /// Parse one detections line. `line_number` is 1-based and goes into the error.
 ///
 /// # Errors

@@ -168,11 +168,7 @@ impl Scene {
 
 /// The ray through an undistorted pixel, world frame (not normalised).
 fn ray_in_world(world_from_camera: &RigidTransform, k: &Intrinsics, px: [f64; 2]) -> [f64; 3] {
-    let d = [
-        (px[0] - k.cx_px) / k.fx_px,
-        (px[1] - k.cy_px) / k.fy_px,
-        1.0,
-    ];
+    let d = k.back_project(px, 1.0);
     let r = &world_from_camera.rotation;
     [vec3::dot(r[0], d), vec3::dot(r[1], d), vec3::dot(r[2], d)]
 }
@@ -216,9 +212,10 @@ fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 
             } else {
                 1.0
             };
-            if (c[0] + off[0] * s).is_finite() && (c[1] + off[1] * s).is_finite() {
-                xs.push(c[0] + off[0] * s);
-                ys.push(c[1] + off[1] * s);
+            let (x, y) = (c[0] + off[0] * s, c[1] + off[1] * s);
+            if x.is_finite() && y.is_finite() {
+                xs.push(x);
+                ys.push(y);
             }
         }
     }
@@ -583,9 +580,11 @@ pub fn box_label(d: &DetectionRecord, r: &ResultRecord) -> String {
     let mut s = unsolved_label(d);
     match (r.status, r.depth_m) {
         (Status::Ok, Some(depth)) => {
-            s.push_str(&format!(" {depth:.3} m"));
-            if let Some(sigma) = r.sigma_depth_m {
-                s.push_str(&format!(" ± {:.0} mm", sigma * 1e3));
+            match r.sigma_depth_m {
+                Some(sigma) => {
+                    s.push_str(&format!(" {}", crate::formats::distance_text(depth, sigma)));
+                }
+                None => s.push_str(&format!(" {depth:.3} m")),
             }
             match r.support {
                 Some(SupportRecord::Desk) => s.push_str(" (desk)"),

@@ -31,6 +31,19 @@ fn demo(name: &str) -> String {
         .to_string()
 }
 
+/// Run `deskrange ARGS --rerun save=RRD`, which must succeed; its standard error.
+fn run_logging(rrd: &Path, args: &[&str]) -> String {
+    let out = bin()
+        .args(args)
+        .arg("--rerun")
+        .arg(format!("save={}", rrd.display()))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{args:?}: {stderr}");
+    stderr
+}
+
 /// Every data chunk of an `.rrd` file.
 fn chunks(path: &Path) -> Vec<Chunk> {
     let file = std::fs::File::open(path).unwrap();
@@ -81,21 +94,19 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("solve.rrd");
     let out_jsonl = dir.path().join("results.jsonl");
-    let out = bin()
-        .args(["solve", "--profile", &demo("profile.toml"), "--detections"])
-        .arg(demo("detections.jsonl"))
-        .arg("--output")
-        .arg(&out_jsonl)
-        .arg("--rerun")
-        .arg(format!("save={}", rrd.display()))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out_text = out_jsonl.display().to_string();
+    let stderr = run_logging(
+        &rrd,
+        &[
+            "solve",
+            "--profile",
+            &demo("profile.toml"),
+            "--detections",
+            &demo("detections.jsonl"),
+            "--output",
+            &out_text,
+        ],
     );
-    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("12 frames logged, 0 dropped"), "{stderr}");
     let chunks = chunks(&rrd);
     let rows_read = results(&out_jsonl);
@@ -221,31 +232,23 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
 fn detect_logs_jpeg_frames_with_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("detect.rrd");
-    let out = bin()
-        .args([
+    let out_jsonl = dir.path().join("d.jsonl").display().to_string();
+    run_logging(
+        &rrd,
+        &[
             "detect",
             "--images",
             &demo(""),
             "--backend",
             "workspace",
             "--no-hands",
-        ])
-        .args([
             "--background",
             &demo("background/empty.png"),
             "--profile",
             &demo("profile.toml"),
-        ])
-        .arg("--output")
-        .arg(dir.path().join("d.jsonl"))
-        .arg("--rerun")
-        .arg(format!("save={}", rrd.display()))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+            "--output",
+            &out_jsonl,
+        ],
     );
     let chunks = chunks(&rrd);
     let blobs =
@@ -380,8 +383,9 @@ fn destinations_parse_and_bad_ones_are_named() {
 fn live_replay_logs_to_rerun_without_blocking() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("live.rrd");
-    let out = bin()
-        .args([
+    let stderr = run_logging(
+        &rrd,
+        &[
             "live",
             "--replay",
             &demo(""),
@@ -389,20 +393,13 @@ fn live_replay_logs_to_rerun_without_blocking() {
             "30",
             "--frames",
             "20",
-        ])
-        .args([
             "--profile",
             &demo("profile.toml"),
             "--background",
             &demo("background/empty.png"),
             "--no-hands",
-        ])
-        .arg("--rerun")
-        .arg(format!("save={}", rrd.display()))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+        ],
+    );
     assert!(stderr.contains("20 frames processed"), "{stderr}");
     let c = chunks(&rrd);
     let labels = rows::<rerun::components::Text>(&c, rerun::Boxes2D::descriptor_labels().component);

@@ -15,7 +15,7 @@ use egui::Ui;
 
 use super::{App, Level};
 use crate::detect::{DetectSettings, Pipeline, PixelsRef};
-use crate::formats::{FrameOutcomes, FrameRecord, ResultRecord};
+use crate::formats::{FrameOutcomes, FrameRecord};
 use crate::live::{Live, LiveFrame, LiveInput, LiveStatus};
 use crate::rerun_log::{FrameLog, ImageMode, RerunLogger, RerunTarget, Scene};
 use crate::solver::{Profile, Solver};
@@ -68,8 +68,7 @@ impl LatencyMeter {
         let mut v: Vec<f64> = self.samples_ms.iter().copied().collect();
         v.sort_by(f64::total_cmp);
         let mean = v.iter().sum::<f64>() / v.len() as f64;
-        let i = ((v.len() as f64 * 0.95).ceil() as usize).clamp(1, v.len()) - 1;
-        Some((mean, v.get(i).copied().unwrap_or(mean)))
+        Some((mean, crate::eval::percentile(&v, 0.95)))
     }
 }
 
@@ -456,13 +455,13 @@ impl App {
         }
         let (number, time_s, detections, results) = match self.current_detections() {
             Some((record, outcomes)) => {
-                let results: Vec<ResultRecord> = match outcomes {
-                    Some(o) if o.len() == record.detections.len() => record
-                        .detections
-                        .iter()
-                        .zip(o)
-                        .map(|(d, r)| ResultRecord::new(record, d, r))
-                        .collect(),
+                let results = match outcomes {
+                    Some(o) if o.len() == record.detections.len() => {
+                        crate::formats::result_records(
+                            std::slice::from_ref(record),
+                            std::slice::from_ref(o),
+                        )
+                    }
                     _ => Vec::new(),
                 };
                 (

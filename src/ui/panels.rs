@@ -481,11 +481,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
 
 fn outcome_text(o: &Result<Solution, DetectionError>) -> String {
     match o {
-        Ok(s) => format!(
-            "{:.3} m ± {:.0} mm",
-            s.depth.depth_m,
-            (1000.0 * s.depth.sigma_depth_m).max(1.0)
-        ),
+        Ok(s) => crate::formats::distance_text(s.depth.depth_m, s.depth.sigma_depth_m),
         Err(e) => e.to_string(),
     }
 }
