@@ -1,7 +1,8 @@
 //! `deskrange eval rgbd DIR`: on-desk distance accuracy against a real depth sensor.
 //!
-//! For each frame (`<frame>/{color.png, depth.png, camera.json}`): the table plane is fitted to the
-//! sensor's points (RANSAC, then a least-squares refit on the inliers); a virtual marker (W = 0.10 m)
+//! For each frame (`<frame>/{color.png, depth.png, camera.json}`): the table is found in the
+//! sensor's points ([`find_table`]: the flat surface with the largest connected region, its border
+//! of mixed pixels left out, refitted by least squares); a virtual marker (W = 0.10 m)
 //! and a virtual A4 sheet are placed on that plane in view; the operator's inputs are perturbed the
 //! way a tape measure and an inclinometer would (H ± 5 mm, θ ± 1°, marker clicks ± 0.5 px, sheet
 //! corners σ 0.3 px); and every table pixel's depth is predicted by each method and compared with
@@ -207,23 +208,31 @@ fn refit(points: &[V3]) -> Option<Plane> {
     })
 }
 
-/// RANSAC for the dominant plane (1 cm threshold), then two least-squares refits on its inliers.
-pub fn fit_table_plane(points: &[V3], rng: &mut Rng) -> Option<(Plane, Vec<usize>)> {
-    if points.len() < 100 {
+/// RANSAC for the dominant plane among the points `use_point` admits (1 cm threshold), then
+/// least-squares refits narrowing the band; returns the plane and the final band, metres.
+fn dominant_plane(
+    points: &[V3],
+    use_point: &dyn Fn(usize) -> bool,
+    rng: &mut Rng,
+) -> Option<(Plane, f64)> {
+    let candidates: Vec<usize> = (0..points.len()).filter(|&i| use_point(i)).collect();
+    if candidates.len() < 100 {
         return None;
     }
     let threshold = 0.01;
-    let sample: Vec<usize> = (0..points.len())
-        .step_by((points.len() / 4000).max(1))
+    let sample: Vec<usize> = candidates
+        .iter()
+        .copied()
+        .step_by((candidates.len() / 4000).max(1))
         .collect();
     let mut best: Option<(Plane, usize)> = None;
     for _ in 0..400 {
-        let pick = |rng: &mut Rng| (rng.next_u64() % points.len() as u64) as usize;
-        let (a, b, c) = (
-            points.get(pick(rng))?,
-            points.get(pick(rng))?,
-            points.get(pick(rng))?,
-        );
+        let pick = |rng: &mut Rng| {
+            candidates
+                .get((rng.next_u64() % candidates.len() as u64) as usize)
+                .and_then(|&i| points.get(i))
+        };
+        let (a, b, c) = (pick(rng)?, pick(rng)?, pick(rng)?);
         let n = cross(sub(*b, *a), sub(*c, *a));
         if dot(n, n) < 1e-12 {
             continue;
@@ -251,16 +260,10 @@ pub fn fit_table_plane(points: &[V3], rng: &mut Rng) -> Option<(Plane, Vec<usize
     let (mut plane, _) = best?;
     let mut band = threshold;
     for _ in 0..4 {
-        let inliers: Vec<usize> = (0..points.len())
-            .filter(|&i| {
-                points
-                    .get(i)
-                    .is_some_and(|p| (dot(plane.normal, *p) + plane.height_m).abs() < band)
-            })
-            .collect();
-        let pts: Vec<V3> = inliers
+        let pts: Vec<V3> = candidates
             .iter()
             .filter_map(|&i| points.get(i).copied())
+            .filter(|p| (dot(plane.normal, *p) + plane.height_m).abs() < band)
             .collect();
         plane = refit(&pts)?;
         // Narrow the band to three times the inliers' RMS (never wider than 1 cm): what is left
@@ -273,14 +276,134 @@ pub fn fit_table_plane(points: &[V3], rng: &mut Rng) -> Option<(Plane, Vec<usize
             .sqrt();
         band = (3.0 * rms).clamp(0.002, threshold);
     }
-    let inliers = (0..points.len())
-        .filter(|&i| {
-            points
-                .get(i)
-                .is_some_and(|p| (dot(plane.normal, *p) + plane.height_m).abs() < band)
+    Some((plane, band))
+}
+
+/// The table in a depth frame: `points` are the sensor's readings on a grid of `grid_w` columns
+/// (row-major `cells`, each the index of its point or `None` where the sensor had none).
+///
+/// The three most dominant planes are found one after another (RANSAC with a 1 cm band, then
+/// refits narrowing the band to 3× the inliers' RMS, each plane's 1 cm band removed before the
+/// next); each plane's surface is its [`table_region`]; the table is the plane with the largest
+/// surface, refitted to it. The largest connected surface rather than the most inliers: a carpet
+/// seen around a low table has more points in the table's band than the cluttered table top, but
+/// in pieces.
+pub fn find_table(
+    points: &[V3],
+    cells: &[Option<usize>],
+    grid_w: usize,
+    rng: &mut Rng,
+) -> Option<(Plane, Vec<usize>)> {
+    let mut taken = vec![false; points.len()];
+    let mut best: Option<(Plane, Vec<usize>)> = None;
+    for _ in 0..3 {
+        let free = |i: usize| !taken.get(i).copied().unwrap_or(true);
+        let Some((plane, band)) = dominant_plane(points, &free, rng) else {
+            break;
+        };
+        let distance = |p: &V3| (dot(plane.normal, *p) + plane.height_m).abs();
+        let inliers: Vec<usize> = (0..points.len())
+            .filter(|&i| points.get(i).is_some_and(|p| distance(p) < band))
+            .collect();
+        let region = table_region(cells, grid_w, &inliers);
+        if region.len() >= 100 && best.as_ref().is_none_or(|(_, r)| region.len() > r.len()) {
+            let surface: Vec<V3> = region
+                .iter()
+                .filter_map(|&i| points.get(i).copied())
+                .collect();
+            if let Some(fitted) = refit(&surface) {
+                best = Some((fitted, region));
+            }
+        }
+        for (i, t) in taken.iter_mut().enumerate() {
+            if points.get(i).is_some_and(|p| distance(p) < 0.01) {
+                *t = true;
+            }
+        }
+    }
+    best
+}
+
+/// The table itself among a plane's inliers, on a grid of `grid_w` columns (row-major `cells`, each
+/// the index of its point or `None` where the sensor had no reading): the largest 4-connected
+/// region of inlier cells, less every cell with a neighbour (8-neighbourhood) outside that region.
+///
+/// The plane's band also takes in other surfaces at the table's height (a chair's seat behind the
+/// table, a shelf) and the mixed pixels along depth edges (an object's rim, the table's own edge),
+/// whose readings lie between two surfaces; neither is the table, and both would be charged to the
+/// methods as error.
+pub fn table_region(cells: &[Option<usize>], grid_w: usize, inliers: &[usize]) -> Vec<usize> {
+    if grid_w == 0 || cells.is_empty() {
+        return Vec::new();
+    }
+    let grid_h = cells.len() / grid_w;
+    let max_point = cells.iter().flatten().max().map_or(0, |m| m + 1);
+    let mut is_inlier = vec![false; max_point];
+    for &i in inliers {
+        if let Some(f) = is_inlier.get_mut(i) {
+            *f = true;
+        }
+    }
+    let on = |c: usize| {
+        cells
+            .get(c)
+            .copied()
+            .flatten()
+            .is_some_and(|i| is_inlier.get(i).copied().unwrap_or(false))
+    };
+    // Label the 4-connected regions, keep the largest.
+    let mut label = vec![0u32; grid_w * grid_h];
+    let (mut best, mut best_size, mut next) = (0u32, 0usize, 0u32);
+    let mut stack = Vec::new();
+    for start in 0..grid_w * grid_h {
+        if !on(start) || label.get(start).copied().unwrap_or(1) != 0 {
+            continue;
+        }
+        next += 1;
+        let mut size = 0;
+        stack.push(start);
+        if let Some(l) = label.get_mut(start) {
+            *l = next;
+        }
+        while let Some(c) = stack.pop() {
+            size += 1;
+            let (x, y) = (c % grid_w, c / grid_w);
+            let neighbours = [
+                (x > 0).then(|| c - 1),
+                (x + 1 < grid_w).then_some(c + 1),
+                (y > 0).then(|| c - grid_w),
+                (y + 1 < grid_h).then_some(c + grid_w),
+            ];
+            for n in neighbours.into_iter().flatten() {
+                if on(n) && label.get(n).copied() == Some(0) {
+                    if let Some(l) = label.get_mut(n) {
+                        *l = next;
+                    }
+                    stack.push(n);
+                }
+            }
+        }
+        if size > best_size {
+            (best, best_size) = (next, size);
+        }
+    }
+    if best == 0 {
+        return Vec::new();
+    }
+    let inside = |x: isize, y: isize| {
+        x >= 0
+            && y >= 0
+            && (x as usize) < grid_w
+            && (y as usize) < grid_h
+            && label.get(y as usize * grid_w + x as usize).copied() == Some(best)
+    };
+    (0..grid_w * grid_h)
+        .filter(|&c| {
+            let (x, y) = ((c % grid_w) as isize, (c / grid_w) as isize);
+            (-1..=1).all(|dy| (-1..=1).all(|dx| inside(x + dx, y + dy)))
         })
-        .collect();
-    Some((plane, inliers))
+        .filter_map(|c| cells.get(c).copied().flatten())
+        .collect()
 }
 
 /// The `q` quantile of sorted values (nearest rank; NaN when empty).
@@ -396,9 +519,15 @@ pub fn eval_frame(
     let ray = |u: f64, v: f64| [(u - k.cx_px) / k.fx_px, (v - k.cy_px) / k.fy_px, 1.0];
     let mut pixels: Vec<([f64; 2], f64)> = Vec::new();
     let mut points = Vec::new();
+    // Every second pixel each way; `cells` maps that grid to the points.
+    let grid_w = camera.width_px.div_ceil(2) as usize;
+    let mut cells = vec![None; grid_w * camera.height_px.div_ceil(2) as usize];
     for (u, v, p) in depth.enumerate_pixels() {
         if u % 2 != 0 || v % 2 != 0 || p.0[0] == 0 {
             continue;
+        }
+        if let Some(c) = cells.get_mut((v / 2) as usize * grid_w + (u / 2) as usize) {
+            *c = Some(points.len());
         }
         let d = f64::from(p.0[0]) * camera.depth_unit_m;
         let (uf, vf) = (f64::from(u), f64::from(v));
@@ -406,7 +535,7 @@ pub fn eval_frame(
         points.push(scale(ray(uf, vf), d));
     }
     let mut rng = Rng::new(seed);
-    let (plane, inliers) = fit_table_plane(&points, &mut rng)
+    let (plane, inliers) = find_table(&points, &cells, grid_w, &mut rng)
         .with_context(|| format!("{}: no table plane in the depth", dir.display()))?;
     let rms = (inliers
         .iter()
@@ -634,10 +763,14 @@ pub fn markdown(report: &Report) -> String {
             f.frame, f.camera_height_m, f.tilt_deg, f.roll_deg, f.table_pixels, f.plane_rms_mm
         ));
         for m in &f.methods {
-            out.push_str(&format!(
-                " {:.2} / {:.2} |",
-                m.median_percent, m.p95_percent
-            ));
+            if m.samples == 0 {
+                out.push_str(" n/a |");
+            } else {
+                out.push_str(&format!(
+                    " {:.2} / {:.2} |",
+                    m.median_percent, m.p95_percent
+                ));
+            }
         }
         out.push('\n');
     }
@@ -649,6 +782,16 @@ pub fn markdown(report: &Report) -> String {
         ));
     }
     out.push('\n');
+    if report
+        .frames
+        .iter()
+        .any(|f| f.methods.iter().any(|m| m.samples == 0))
+    {
+        out.push_str(
+            "\nn/a: the method could not run on that frame in any draw (the θ estimate, which \
+             takes the roll as 0 as the paper does, refuses a marker skewed by a large roll).\n",
+        );
+    }
     out
 }
 
@@ -999,4 +1142,66 @@ pub fn synth_markdown(r: &SynthReport) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::table_region;
+
+    /// `rows` as a grid: `#` an inlier, `.` a reading off the plane, ` ` no reading.
+    fn grid(rows: &[&str]) -> (Vec<Option<usize>>, usize, Vec<usize>) {
+        let w = rows.first().map_or(0, |r| r.len());
+        let (mut cells, mut inliers) = (Vec::new(), Vec::new());
+        for ch in rows.iter().flat_map(|r| r.chars()) {
+            match ch {
+                ' ' => cells.push(None),
+                c => {
+                    if c == '#' {
+                        inliers.push(cells.len());
+                    }
+                    cells.push(Some(cells.len()));
+                }
+            }
+        }
+        (cells, w, inliers)
+    }
+
+    #[test]
+    fn the_largest_region_less_its_border_is_kept() {
+        let (cells, w, inliers) = grid(&[
+            "##.......",
+            "##.######",
+            "...######",
+            "...######",
+            "...######",
+            "...###  #",
+        ]);
+        let mut kept = table_region(&cells, w, &inliers);
+        kept.sort_unstable();
+        // The 2×2 patch at the top left is another surface; of the big one, only the cells whose
+        // eight neighbours are all in it remain (not the image border, not beside the hole).
+        let expected: Vec<usize> = [
+            (2, 4),
+            (2, 5),
+            (2, 6),
+            (2, 7),
+            (3, 4),
+            (3, 5),
+            (3, 6),
+            (3, 7),
+            (4, 4),
+        ]
+        .iter()
+        .map(|(row, col)| row * 9 + col)
+        .collect();
+        assert_eq!(kept, expected);
+    }
+
+    #[test]
+    fn nothing_in_nothing_out() {
+        assert!(table_region(&[], 0, &[]).is_empty());
+        let (cells, w, _) = grid(&["...", "..."]);
+        assert!(table_region(&cells, w, &[]).is_empty());
+    }
 }

@@ -99,6 +99,71 @@ fn a_known_plane_is_recovered_and_the_methods_rank_as_they_should() {
     );
 }
 
+/// A low table seen with the floor on both sides: the floor has more points than the table (two
+/// strips), but in two pieces; a patch at the table's height beyond the floor (a chair's seat), and
+/// a ring of mixed pixels around the table's edge, halfway between the table and the floor.
+#[test]
+fn the_table_is_the_largest_flat_surface_not_the_plane_with_most_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = TestCamera::new(
+        (640, 480),
+        (600.0, 600.0, 319.5, 239.5),
+        [0.0; 5],
+        0.6,
+        40.0,
+        0.0,
+    )
+    .rolled(4.0);
+    let frame = dir.path().join("synthetic/floor");
+    std::fs::create_dir_all(&frame).unwrap();
+    // The floor lies 0.45 m below the table: along any ray its depth is (H + 0.45) / H times the
+    // table's.
+    let floor = (0.6 + 0.45) / 0.6;
+    let mut depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(640, 480);
+    for (u, v, p) in depth.enumerate_pixels_mut() {
+        let Some(w) = c.table_point_at_ideal([f64::from(u), f64::from(v)]) else {
+            continue;
+        };
+        let table_mm = c.depth(w) * 1000.0;
+        let mm = match u {
+            // The table, and its edge: two columns of mixed readings each side.
+            200..=439 => table_mm,
+            198..=199 | 440..=441 => 0.5 * (table_mm + floor * table_mm),
+            // The gap where the table's edge hides everything (no reading).
+            190..=197 | 442..=449 => 0.0,
+            // A seat at the table's height, in the floor's left strip.
+            20..=90 if v < 100 => table_mm,
+            _ => floor * table_mm,
+        };
+        p.0[0] = mm.round() as u16;
+    }
+    depth.save(frame.join("depth.png")).unwrap();
+    std::fs::write(
+        frame.join("camera.json"),
+        r#"{"width_px": 640, "height_px": 480, "fx_px": 600.0, "fy_px": 600.0, "cx_px": 319.5, "cy_px": 239.5, "depth_unit_m": 0.001, "intrinsics": "synthetic"}"#,
+    )
+    .unwrap();
+    let (report, _) = deskrange::eval::eval_frame(&frame, "synthetic/floor", 2, 5).unwrap();
+    // The table's height, not the floor's (1.05 m).
+    assert!(
+        (report.camera_height_m - 0.6).abs() < 2e-3,
+        "H {}",
+        report.camera_height_m
+    );
+    assert!((report.roll_deg - 4.0).abs() < 0.2, "φ {}", report.roll_deg);
+    // Neither the seat nor the mixed pixels are charged to the plane model.
+    let plane = report
+        .methods
+        .iter()
+        .find(|m| m.method.starts_with("plane"))
+        .unwrap();
+    assert!(
+        plane.median_percent < 0.1 && plane.p95_percent < 0.2,
+        "{plane:?}"
+    );
+    assert!(report.plane_rms_mm < 0.5, "{}", report.plane_rms_mm);
+}
+
 #[test]
 fn the_cli_writes_markdown_and_json_for_the_real_frames() {
     let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rgbd");
@@ -130,9 +195,12 @@ fn the_cli_writes_markdown_and_json_for_the_real_frames() {
             .unwrap();
     let frames = json["frames"].as_array().unwrap();
     assert_eq!(frames.len(), 9);
-    // The goals on the real frames: the plane model with the true roll, median ≤ 0.5 % on every
-    // frame; sheet calibration median ≤ 0.75 %, p95 ≤ 2 %.
+    // The goals on the real frames: the plane model with the true roll, median ≤ 0.5 % and p95 ≤
+    // 1.5 % on every frame; sheet calibration median ≤ 0.75 %, p95 ≤ 2 %. Every camera here is
+    // within 0.7 m of its table (000005 and 000006 look down at a low table on a carpet, 0.95 m and
+    // 1.15 m above the floor: the floor is not the table).
     for f in frames {
+        assert!(f["camera_height_m"].as_f64().unwrap() < 0.75, "{f}");
         let by = |name: &str| {
             f["methods"]
                 .as_array()
@@ -146,6 +214,7 @@ fn the_cli_writes_markdown_and_json_for_the_real_frames() {
             by("plane")["median_percent"].as_f64().unwrap() <= 0.5,
             "{f}"
         );
+        assert!(by("plane")["p95_percent"].as_f64().unwrap() <= 1.5, "{f}");
         assert!(
             by("sheet")["median_percent"].as_f64().unwrap() <= 0.75,
             "{f}"
