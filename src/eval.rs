@@ -744,6 +744,15 @@ pub fn eval_frame(
     ))
 }
 
+/// A method's `median / p95` table cell, `n/a` when it never ran.
+fn cell(m: &MethodStats) -> String {
+    if m.samples == 0 {
+        " n/a |".to_owned()
+    } else {
+        format!(" {:.2} / {:.2} |", m.median_percent, m.p95_percent)
+    }
+}
+
 /// The Markdown table of a report.
 pub fn markdown(report: &Report) -> String {
     let mut out = String::new();
@@ -763,14 +772,7 @@ pub fn markdown(report: &Report) -> String {
             f.frame, f.camera_height_m, f.tilt_deg, f.roll_deg, f.table_pixels, f.plane_rms_mm
         ));
         for m in &f.methods {
-            if m.samples == 0 {
-                out.push_str(" n/a |");
-            } else {
-                out.push_str(&format!(
-                    " {:.2} / {:.2} |",
-                    m.median_percent, m.p95_percent
-                ));
-            }
+            out.push_str(&cell(m));
         }
         out.push('\n');
     }
@@ -1122,14 +1124,7 @@ pub fn synth_markdown(r: &SynthReport) -> String {
         for row in &sweep.rows {
             out.push_str(&format!("| {} |", row.value));
             for m in &row.methods {
-                if m.samples == 0 {
-                    out.push_str(" n/a |");
-                } else {
-                    out.push_str(&format!(
-                        " {:.2} / {:.2} |",
-                        m.median_percent, m.p95_percent
-                    ));
-                }
+                out.push_str(&cell(m));
             }
             out.push('\n');
         }

@@ -41,10 +41,9 @@ fn write_frame(dir: &std::path::Path, c: &TestCamera) {
     .unwrap();
 }
 
-#[test]
-fn a_known_plane_is_recovered_and_the_methods_rank_as_they_should() {
-    let dir = tempfile::tempdir().unwrap();
-    let c = TestCamera::new(
+/// A 640×480 camera 0.6 m above the table, tilted 40°, rolled `roll_deg`.
+fn camera_rolled(roll_deg: f64) -> TestCamera {
+    TestCamera::new(
         (640, 480),
         (600.0, 600.0, 319.5, 239.5),
         [0.0; 5],
@@ -52,7 +51,13 @@ fn a_known_plane_is_recovered_and_the_methods_rank_as_they_should() {
         40.0,
         0.0,
     )
-    .rolled(10.0);
+    .rolled(roll_deg)
+}
+
+#[test]
+fn a_known_plane_is_recovered_and_the_methods_rank_as_they_should() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = camera_rolled(10.0);
     write_frame(&dir.path().join("synthetic/000000"), &c);
     let (report, _) = deskrange::eval::eval_frame(
         &dir.path().join("synthetic/000000"),
@@ -105,15 +110,7 @@ fn a_known_plane_is_recovered_and_the_methods_rank_as_they_should() {
 #[test]
 fn the_table_is_the_largest_flat_surface_not_the_plane_with_most_points() {
     let dir = tempfile::tempdir().unwrap();
-    let c = TestCamera::new(
-        (640, 480),
-        (600.0, 600.0, 319.5, 239.5),
-        [0.0; 5],
-        0.6,
-        40.0,
-        0.0,
-    )
-    .rolled(4.0);
+    let c = camera_rolled(4.0);
     let frame = dir.path().join("synthetic/floor");
     std::fs::create_dir_all(&frame).unwrap();
     // The floor lies 0.45 m below the table: along any ray its depth is (H + 0.45) / H times the
