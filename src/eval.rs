@@ -22,7 +22,7 @@ use crate::solver::sheet::{
 use crate::solver::{Calibration, DistanceModel, PROFILE_SCHEMA, Profile};
 use crate::synth::rng::Rng;
 
-use crate::solver::vec3::{V3, add, cross, dot, scale, sub, unit};
+use crate::solver::vec3::{V3, add, cross, dot, ray_plane_scale, scale, sub, unit};
 
 /// `camera.json` of a frame.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -64,7 +64,7 @@ pub struct FrameReport {
     pub roll_deg: f64,
     /// Table pixels compared.
     pub table_pixels: usize,
-    /// RMS distance of the inliers from the fitted plane, millimetres.
+    /// RMS distance of the table's points ([`find_table`]) from the fitted plane, millimetres.
     pub plane_rms_mm: f64,
     /// Per method: median and p95 of |relative depth error|, per cent, and pixels the method
     /// could not solve.
@@ -556,8 +556,7 @@ pub fn eval_frame(
     let foot = scale(n, -h);
     let hit = |px: [f64; 2]| -> Option<V3> {
         let r = ray(px[0], px[1]);
-        let d = dot(n, r);
-        (d < 0.0).then(|| scale(r, -h / d))
+        ray_plane_scale(r, n, h).map(|t| scale(r, t))
     };
     let project = |p: V3| {
         [
@@ -647,9 +646,7 @@ pub fn eval_frame(
     };
     // The plane model with the true plane: no draws needed.
     for (px, truth) in &table {
-        let r = ray(px[0], px[1]);
-        let d = dot(n, r);
-        record(2, (d < 0.0).then(|| -h / d), *px, *truth);
+        record(2, ray_plane_scale(ray(px[0], px[1]), n, h), *px, *truth);
     }
     let eq7 = |cal: &Calibration, px: [f64; 2]| -> Option<f64> {
         let m = cal
@@ -701,10 +698,7 @@ pub fn eval_frame(
             let r = ray(px[0], px[1]);
             record(
                 3,
-                sheet_plane.and_then(|(sn, sh)| {
-                    let d = dot(sn, r);
-                    (d < 0.0).then(|| -sh / d)
-                }),
+                sheet_plane.and_then(|(sn, sh)| ray_plane_scale(r, sn, sh)),
                 *px,
                 *truth,
             );

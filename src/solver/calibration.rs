@@ -467,9 +467,9 @@ fn workspace_from_sheet(
             let h = plane.camera_height_m;
             let hit = |p: [f64; 2]| -> Option<[f64; 3]> {
                 let u = k.undistort_pixel(p).ok()?.pixel_px;
-                let r = [(u[0] - k.cx_px) / k.fx_px, (u[1] - k.cy_px) / k.fy_px, 1.0];
-                let d = n[0] * r[0] + n[1] * r[1] + n[2] * r[2];
-                (d < 0.0).then(|| r.map(|v| -h * v / d))
+                let r = k.back_project(u, 1.0);
+                crate::solver::vec3::ray_plane_scale(r, n, h)
+                    .map(|t| crate::solver::vec3::scale(r, t))
             };
             let (Some(a), Some(b)) = (hit(sheet.corners_px[0]), hit(sheet.corners_px[1])) else {
                 return Err(ProfileError::invalid(

@@ -17,7 +17,7 @@
 use crate::solver::camera::Intrinsics;
 use crate::solver::error::DetectionError;
 
-use crate::solver::vec3::{V3, add, cross, dot, norm, scale, sub};
+use crate::solver::vec3::{V3, add, cross, dot, norm, ray_plane_scale, scale, sub};
 
 /// The health check's limit: above this the marker and the plane disagree enough to warn, per cent
 /// of the marker's distance (1° of tilt error is about 4 % at the demo's geometry).
@@ -456,9 +456,8 @@ pub fn marker_residuals(
 ) -> Option<MarkerResiduals> {
     let n = normal_from_tilt_roll(tilt_rad, roll_rad);
     let hit = |p: [f64; 2]| -> Option<V3> {
-        let r = [(p[0] - k.cx_px) / k.fx_px, (p[1] - k.cy_px) / k.fy_px, 1.0];
-        let d = dot(n, r);
-        (d < 0.0).then(|| scale(r, -m.camera_height_m / d))
+        let r = k.back_project(p, 1.0);
+        ray_plane_scale(r, n, m.camera_height_m).map(|t| scale(r, t))
     };
     let (a, b) = (hit(m.ends_px[0])?, hit(m.ends_px[1])?);
     let f = heading(n);

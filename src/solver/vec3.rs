@@ -37,6 +37,14 @@ pub fn norm(a: V3) -> f64 {
     dot(a, a).sqrt()
 }
 
+/// Where the ray `t·ray` from the camera's centre meets the plane `normal·X + height_m = 0`: the
+/// scale `t` (the depth, for a pixel ray with z = 1); `None` when the ray runs parallel to the
+/// plane or away from it (at or above the horizon).
+pub fn ray_plane_scale(ray: V3, normal: V3, height_m: f64) -> Option<f64> {
+    let d = dot(normal, ray);
+    (d < 0.0).then(|| -height_m / d)
+}
+
 /// a / |a| (a itself when it is zero).
 pub fn unit(a: V3) -> V3 {
     scale(a, 1.0 / norm(a).max(1e-300))
