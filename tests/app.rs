@@ -11,6 +11,8 @@
 
 use std::time::Duration;
 
+mod clips;
+
 use deskrange::solver::Profile;
 use deskrange::ui::{App, AppArgs, Command, Level, State};
 use egui_kittest::Harness;
@@ -644,17 +646,8 @@ fn tape_measured_distances_give_errors_and_a_plot() {
 
 #[test]
 fn a_video_file_opens_like_a_folder_of_frames() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    let video = dir.path().join("demo.mkv");
-    let out = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-y", "-framerate", "30", "-i"])
-        .arg(root.join("assets/demo/frame_%04d.png"))
-        .args(["-c:v", "ffv1"])
-        .arg(&video)
-        .output()
-        .expect("ffmpeg on PATH");
-    assert!(out.status.success());
+    let video = clips::demo_video(dir.path());
     let mut h = harness(AppArgs::default(), State::default());
     h.step();
     h.state_mut()
@@ -716,25 +709,7 @@ fn bad_files_are_reported_and_leave_the_work_untouched() {
     assert!(last_error(&h).contains("line 13"), "{}", last_error(&h));
     assert_eq!(h.state().work.detections, detections_before);
     // A truncated video: opened, its unreadable frames skipped and counted, the rest shown.
-    let full = dir.path().join("full.avi");
-    let out = std::process::Command::new("ffmpeg")
-        .args([
-            "-v",
-            "error",
-            "-y",
-            "-f",
-            "lavfi",
-            "-i",
-            "testsrc2=size=320x240:rate=10",
-            "-t",
-            "2",
-            "-c:v",
-            "mjpeg",
-        ])
-        .arg(&full)
-        .output()
-        .expect("ffmpeg on PATH");
-    assert!(out.status.success());
+    let full = clips::testsrc(dir.path(), "full.avi", "320x240", 2, &["-c:v", "mjpeg"]);
     let bytes = std::fs::read(&full).unwrap();
     let cut = dir.path().join("cut.avi");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();

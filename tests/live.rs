@@ -15,6 +15,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+mod clips;
+
 use deskrange::live::{LiveStatus, mjpeg, robot};
 
 fn jpeg_of(img: &image::RgbImage) -> Vec<u8> {
@@ -312,25 +314,7 @@ fn serve_file(body: Vec<u8>) -> String {
 #[test]
 fn an_ffmpeg_stream_delivers_frames_and_reconnects_when_it_ends() {
     let dir = tempfile::tempdir().unwrap();
-    let clip = dir.path().join("clip.mkv");
-    let out = std::process::Command::new("ffmpeg")
-        .args([
-            "-v",
-            "error",
-            "-y",
-            "-f",
-            "lavfi",
-            "-i",
-            "testsrc2=size=160x120:rate=10",
-            "-t",
-            "1",
-            "-c:v",
-            "ffv1",
-        ])
-        .arg(&clip)
-        .output()
-        .expect("ffmpeg on PATH");
-    assert!(out.status.success());
+    let clip = clips::testsrc(dir.path(), "clip.mkv", "160x120", 1, &["-c:v", "ffv1"]);
     let url = serve_file(std::fs::read(&clip).unwrap());
     let live = deskrange::live::ffmpeg::open(&url, &deskrange::live::ffmpeg::CameraMode::default())
         .unwrap();

@@ -10,36 +10,13 @@
 use std::path::Path;
 use std::process::Command;
 
+mod clips;
+
 use deskrange::source::FrameSource;
 use deskrange::source::video::{VideoFile, open_frames};
 
-fn ffmpeg(args: &[&str]) {
-    let out = Command::new("ffmpeg")
-        .args(["-v", "error", "-y"])
-        .args(args)
-        .output()
-        .expect("ffmpeg on PATH (apt-get install ffmpeg)");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 fn testsrc(dir: &Path, name: &str, codec: &[&str]) -> std::path::PathBuf {
-    let path = dir.join(name);
-    let mut args = vec![
-        "-f",
-        "lavfi",
-        "-i",
-        "testsrc2=size=320x240:rate=10",
-        "-t",
-        "2",
-    ];
-    args.extend_from_slice(codec);
-    args.push(path.to_str().unwrap());
-    ffmpeg(&args);
-    path
+    clips::testsrc(dir, name, "320x240", 2, codec)
 }
 
 #[test]
@@ -112,17 +89,7 @@ fn truncated_and_fake_videos_fail_with_the_file_named() {
 fn cli_detect_reads_a_video() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    let video = dir.path().join("demo.mkv");
-    let pattern = root.join("assets/demo/frame_%04d.png");
-    ffmpeg(&[
-        "-framerate",
-        "30",
-        "-i",
-        pattern.to_str().unwrap(),
-        "-c:v",
-        "ffv1",
-        video.to_str().unwrap(),
-    ]);
+    let video = clips::demo_video(dir.path());
     let out = Command::new(env!("CARGO_BIN_EXE_deskrange"))
         .args(["detect", "--images"])
         .arg(&video)
