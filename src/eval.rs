@@ -516,7 +516,7 @@ pub fn eval_frame(
         cy_px: camera.cy_px,
         distortion: Distortion::default(),
     };
-    let ray = |u: f64, v: f64| [(u - k.cx_px) / k.fx_px, (v - k.cy_px) / k.fy_px, 1.0];
+    let ray = |u: f64, v: f64| k.back_project([u, v], 1.0);
     let mut pixels: Vec<([f64; 2], f64)> = Vec::new();
     let mut points = Vec::new();
     // Every second pixel each way; `cells` maps that grid to the points.
