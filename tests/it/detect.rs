@@ -25,16 +25,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// ONNX Runtime must be found unless the environment says it is absent on purpose.
-fn ort_engines() -> Vec<EngineChoice> {
-    match find_ort_library() {
-        Ok(_) => vec![EngineChoice::Ort, EngineChoice::Tract],
-        Err(e) if std::env::var_os("DESKRANGE_NO_ORT").is_some() => {
-            eprintln!("ONNX Runtime not tested: {e}");
-            vec![EngineChoice::Tract]
-        }
-        Err(e) => panic!("{e} (set DESKRANGE_NO_ORT=1 to test tract alone)"),
+/// ONNX Runtime's library, which the `#[ignore = "needs the onnxruntime library …"]` tests need:
+/// they fail with the reason when run (`--include-ignored`) without it.
+fn require_ort() -> EngineChoice {
+    if let Err(e) = find_ort_library() {
+        panic!(
+            "{e} (pip install onnxruntime==1.32.0 into ~/.cache/deskrange/py/<venv>, or set ORT_DYLIB_PATH)"
+        );
     }
+    EngineChoice::Ort
 }
 
 fn grey(w: u32, h: u32) -> image::RgbImage {
@@ -54,11 +53,22 @@ fn expected_model_boxes() -> Vec<(&'static str, f64, [f64; 4])> {
 }
 
 #[test]
-fn yolo_constant_models_decode_exactly_on_every_engine_and_layout() {
+fn yolo_constant_models_decode_exactly_on_tract() {
+    yolo_constant_models_decode_exactly(EngineChoice::Tract);
+}
+
+#[test]
+#[ignore = "needs the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
+fn yolo_constant_models_decode_exactly_on_onnx_runtime() {
+    yolo_constant_models_decode_exactly(require_ort());
+}
+
+/// Both layouts of the constant models through one engine.
+fn yolo_constant_models_decode_exactly(engine: EngineChoice) {
     let image = grey(640, 480);
     // 640×480 into 320×320: scale 0.5, 40 px of padding above and below.
     let to_image = |v: f64, pad: f64| (v - pad) / 0.5 - 0.5;
-    for engine in ort_engines() {
+    {
         for (file, layout) in [
             ("yolov8-const.onnx", Layout::V8),
             ("yolov5-const.onnx", Layout::V5),
@@ -143,8 +153,18 @@ fn a_file_that_is_not_onnx_is_refused_by_name() {
 /// Hand photos from the `fingerpose` npm package (MIT, tests/data/hands/LICENSE-fingerpose-MIT):
 /// one hand each, roughly in the middle of a 480×640 frame.
 #[test]
-fn the_palm_detector_finds_the_hand_in_real_photos() {
-    for engine in ort_engines() {
+fn the_palm_detector_finds_the_hand_in_real_photos_on_tract() {
+    palm_detector_finds_the_hand_in_real_photos(EngineChoice::Tract);
+}
+
+#[test]
+#[ignore = "needs the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
+fn the_palm_detector_finds_the_hand_in_real_photos_on_onnx_runtime() {
+    palm_detector_finds_the_hand_in_real_photos(require_ort());
+}
+
+fn palm_detector_finds_the_hand_in_real_photos(engine: EngineChoice) {
+    {
         let mut d = PalmDetector::load(None, engine, Default::default()).unwrap();
         for name in ["nocurl.jpg", "halfcurl.jpg", "fullcurl.jpg"] {
             let image = image::open(root().join("tests/data/hands").join(name))

@@ -16,9 +16,7 @@
     missing_docs
 )]
 
-mod fuzz_targets;
-
-use fuzz_targets::{TARGETS, Target, VIOLATION};
+use crate::fuzz_targets::{TARGETS, Target, VIOLATION};
 use proptest::prelude::*;
 
 fn cases() -> u32 {
@@ -133,5 +131,17 @@ fn saved_inputs_replay() {
             assert_eq!((t.run)(s), Ok(()), "{}: its seed is refused", t.name);
         }
     }
+    // The corpus committed under tests/fuzz-corpus (one folder per target) is all replayed: a
+    // missing or moved folder fails here instead of passing on nothing.
+    let committed: usize = TARGETS
+        .iter()
+        .map(|t| {
+            let dir = root.join("fuzz-corpus").join(t.name);
+            let n = std::fs::read_dir(&dir).map_or(0, Iterator::count);
+            assert!(n > 0, "{}: no saved inputs", dir.display());
+            n
+        })
+        .sum();
+    assert!(replayed >= committed, "replayed {replayed} of {committed}");
     eprintln!("replayed {replayed} saved inputs");
 }

@@ -238,11 +238,18 @@ pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
 
-pub fn shared_dir() -> std::path::PathBuf {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared");
+/// The worked examples of the solve contract (copied from the project's shared folder).
+pub fn vectors_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/vectors")
+}
+
+/// The real RGB-D frames (research licences: read in place from the project's shared folder
+/// beside the checkout, never copied). Tests that use them are `#[ignore = "needs …"]`.
+pub fn rgbd_dir() -> std::path::PathBuf {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rgbd");
     assert!(
         dir.is_dir(),
-        "{} is missing: the worked vectors and data live in the project's shared/ folder beside the checkout",
+        "the real RGB-D frames are expected at {} (the project's shared/ folder beside the checkout)",
         dir.display()
     );
     dir

@@ -9,7 +9,7 @@
     clippy::needless_range_loop
 )]
 
-mod common;
+use crate::common;
 
 use common::{TestCamera, rel};
 use deskrange::formats::{self, FrameRecord};

@@ -213,12 +213,18 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
         "{:?}",
         first.1
     );
-    // The marker and the table grid are there (static).
-    assert!(points.is_empty() || !chunks.is_empty());
+    // The marker and the table grid are there, logged once as statics.
     let strips = rows::<rerun::components::LineStrip3D>(
         &chunks,
         rerun::LineStrips3D::descriptor_strips().component,
     );
+    for path in ["world/table", "world/marker"] {
+        let logged = strips
+            .get(path)
+            .unwrap_or_else(|| panic!("{path} is not in the recording"));
+        assert_eq!(logged.len(), 1, "{path}: {} rows", logged.len());
+        assert!(logged[0].0.is_none(), "{path} is not static");
+    }
     assert!(strips["world/table"][0].1.len() > 10);
     let marker = &strips["world/marker"][0].1[0].0;
     // The marker lies on the table, 0.1 m wide.

@@ -8,7 +8,7 @@
     missing_docs
 )]
 
-mod common;
+use crate::common;
 
 use common::TestCamera;
 use deskrange::solver::camera::{Distortion, Intrinsics};
@@ -312,13 +312,14 @@ fn a_profile_with_a_sheet_needs_no_workspace_and_no_marker() {
         cal.marker_distance_m()
     );
     // The demo's detections solved with it: the truth, to 1e-9.
-    let truth: Vec<deskrange::synth::TruthRecord> = include_str!("../assets/demo/truth.jsonl")
+    let truth: Vec<deskrange::synth::TruthRecord> = include_str!("../../assets/demo/truth.jsonl")
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    let frames =
-        deskrange::formats::read_frames(include_str!("../assets/demo/detections.jsonl").as_bytes())
-            .unwrap();
+    let frames = deskrange::formats::read_frames(
+        include_str!("../../assets/demo/detections.jsonl").as_bytes(),
+    )
+    .unwrap();
     let outcomes = deskrange::formats::solve_frames(&cal, &frames);
     for (o, t) in outcomes.iter().flatten().zip(&truth) {
         let s = o.as_ref().unwrap();

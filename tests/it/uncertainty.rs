@@ -10,7 +10,7 @@
     clippy::needless_range_loop
 )]
 
-mod common;
+use crate::common;
 
 use common::TestCamera;
 use deskrange::solver::{Detection, Profile, Solver, Support};

@@ -10,7 +10,7 @@
     clippy::needless_range_loop
 )]
 
-mod common;
+use crate::common;
 
 use common::{TestCamera, det, rel};
 use deskrange::solver::{Detection, Profile, Solver, Support};
@@ -363,7 +363,7 @@ fn with_distortion_exact_contact_points_are_exact_and_boxes_within_tolerance() {
 
 #[test]
 fn worked_vectors_match_truth() {
-    let dir = common::shared_dir().join("data/vectors");
+    let dir = common::vectors_dir();
     for (case, tolerance) in [("case1", 1e-9), ("case2", 1e-9), ("case3", 3e-3)] {
         let case_dir = dir.join(case);
         let text = std::fs::read_to_string(case_dir.join("profile.toml")).unwrap();

@@ -8,7 +8,7 @@
     clippy::needless_range_loop
 )]
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -41,7 +41,7 @@ fn fails(args: &[&str]) -> String {
 }
 
 fn vectors(case: &str) -> PathBuf {
-    common::shared_dir().join("data/vectors").join(case)
+    common::vectors_dir().join(case)
 }
 
 fn s(p: &Path) -> &str {

@@ -15,15 +15,16 @@ use deskrange::session::{self, Session};
 use deskrange::solver::Profile;
 
 fn versions() -> ([Profile; 2], [Session; 2]) {
-    let (a, _) = Profile::load_str(include_str!("../assets/demo/profile.toml")).unwrap();
+    let (a, _) = Profile::load_str(include_str!("../../assets/demo/profile.toml")).unwrap();
     let mut b = a.clone();
     b.name = Some("version-b".to_owned());
     if let Some(ws) = b.workspace.as_mut() {
         ws.camera_height_m = 0.61;
     }
-    let frames =
-        deskrange::formats::read_frames(include_str!("../assets/demo/detections.jsonl").as_bytes())
-            .unwrap();
+    let frames = deskrange::formats::read_frames(
+        include_str!("../../assets/demo/detections.jsonl").as_bytes(),
+    )
+    .unwrap();
     let session = |p: &Profile, n: usize| Session {
         name: "run".to_owned(),
         profile: p.clone(),
@@ -38,19 +39,31 @@ fn versions() -> ([Profile; 2], [Session; 2]) {
     ([a, b], [sa, sb])
 }
 
-/// Run by the parent test in a child process: save forever.
+/// Saves the two versions in turn: forever in the child process the crash test starts (and kills)
+/// with `DESKRANGE_CRASH_DIR` set; run on its own, 20 saves into a temporary folder whose last
+/// version must read back whole.
 #[test]
-#[ignore = "a helper: the crash test runs it in a child process and kills it"]
 fn child_save_loop() {
-    let Some(dir) = std::env::var_os("DESKRANGE_CRASH_DIR") else {
-        return;
-    };
-    let dir = Path::new(&dir);
     let (profiles, sessions) = versions();
-    for i in 0usize.. {
+    let save = |dir: &Path, i: usize| {
         let k = i % 2;
         session::save_profile(&dir.join("profile.toml"), &profiles[k]).unwrap();
         session::save_session(&dir.join("sessions"), &sessions[k]).unwrap();
+    };
+    let Some(dir) = std::env::var_os("DESKRANGE_CRASH_DIR") else {
+        let dir = tempfile::tempdir().unwrap();
+        for i in 0..20 {
+            save(dir.path(), i);
+        }
+        let text = std::fs::read_to_string(dir.path().join("profile.toml")).unwrap();
+        assert_eq!(Profile::load_str(&text).unwrap().0, profiles[1]);
+        let s = session::load_session(&dir.path().join("sessions/run")).unwrap();
+        assert_eq!(s.detections, sessions[1].detections);
+        return;
+    };
+    let dir = Path::new(&dir);
+    for i in 0usize.. {
+        save(dir, i);
         if i == 1 {
             std::fs::write(dir.join("ready"), b"").unwrap();
         }
@@ -73,9 +86,8 @@ fn sigkill_during_saves_leaves_the_old_or_the_new_version() {
         let _ = std::fs::remove_file(dir.path().join("ready"));
         let mut child = std::process::Command::new(std::env::current_exe().unwrap())
             .args([
-                "--ignored",
                 "--exact",
-                "child_save_loop",
+                "crash_safe::child_save_loop",
                 "--test-threads",
                 "1",
             ])

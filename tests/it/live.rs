@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-mod clips;
+use crate::clips;
 
 use deskrange::live::{LiveStatus, mjpeg, robot};
 
@@ -312,6 +312,7 @@ fn serve_file(body: Vec<u8>) -> String {
 }
 
 #[test]
+#[ignore = "needs ffmpeg on PATH (apt-get install ffmpeg)"]
 fn an_ffmpeg_stream_delivers_frames_and_reconnects_when_it_ends() {
     let dir = tempfile::tempdir().unwrap();
     let clip = clips::testsrc(dir.path(), "clip.mkv", "160x120", 1, &["-c:v", "ffv1"]);

@@ -10,7 +10,7 @@
 use std::path::Path;
 use std::process::Command;
 
-mod clips;
+use crate::clips;
 
 use deskrange::source::FrameSource;
 use deskrange::source::video::{VideoFile, open_frames};
@@ -20,6 +20,7 @@ fn testsrc(dir: &Path, name: &str, codec: &[&str]) -> std::path::PathBuf {
 }
 
 #[test]
+#[ignore = "needs ffmpeg on PATH (apt-get install ffmpeg)"]
 fn every_frame_is_read_and_seeking_is_frame_exact() {
     let dir = tempfile::tempdir().unwrap();
     for (name, codec) in [
@@ -55,6 +56,7 @@ fn every_frame_is_read_and_seeking_is_frame_exact() {
 }
 
 #[test]
+#[ignore = "needs ffmpeg on PATH (apt-get install ffmpeg)"]
 fn truncated_and_fake_videos_fail_with_the_file_named() {
     let dir = tempfile::tempdir().unwrap();
     let path = testsrc(dir.path(), "full.avi", &["-c:v", "mjpeg"]);
@@ -86,6 +88,7 @@ fn truncated_and_fake_videos_fail_with_the_file_named() {
 }
 
 #[test]
+#[ignore = "needs ffmpeg on PATH (apt-get install ffmpeg)"]
 fn cli_detect_reads_a_video() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();

@@ -9,7 +9,7 @@
     clippy::float_cmp
 )]
 
-mod common;
+use crate::common;
 
 use common::{TestCamera, det, rel};
 use deskrange::solver::{DistanceModel, Profile, Solver, Support};

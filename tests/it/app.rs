@@ -11,7 +11,7 @@
 
 use std::time::Duration;
 
-mod clips;
+use crate::clips;
 
 use deskrange::solver::Profile;
 use deskrange::ui::{App, AppArgs, Command, Level, State};
@@ -77,7 +77,7 @@ fn type_into(h: &mut Harness<'_, App>, label: &str, text: &str) {
 
 /// The demo's true marker ends (the generated profile the start profile lacks).
 fn true_marker() -> ([f64; 2], [f64; 2]) {
-    let (p, _) = Profile::load_str(include_str!("../assets/demo/profile.toml")).unwrap();
+    let (p, _) = Profile::load_str(include_str!("../../assets/demo/profile.toml")).unwrap();
     let m = p.marker.unwrap();
     (m.left_px.unwrap(), m.right_px.unwrap())
 }
@@ -347,7 +347,7 @@ fn re_marking_keeps_the_camera_and_compares_old_and_new() {
 
 #[test]
 fn the_diff_lists_exactly_the_changed_fields() {
-    let (a, _) = Profile::load_str(include_str!("../assets/demo/profile.toml")).unwrap();
+    let (a, _) = Profile::load_str(include_str!("../../assets/demo/profile.toml")).unwrap();
     let mut b = a.clone();
     b.workspace.as_mut().unwrap().camera_height_m = 0.62;
     let diff = deskrange::ui::profile_diff(&a, &b);
@@ -406,19 +406,21 @@ fn every_ui_character_has_a_glyph() {
 }
 
 /// Step until the detector thread has finished and its frames are merged.
-fn wait_for_detector(h: &mut Harness<'_, App>) {
+/// Step until the detector's job is finished; how many UI frames were drawn while it ran and
+/// the progress values (frames done) those frames showed.
+fn wait_for_detector(h: &mut Harness<'_, App>) -> Vec<usize> {
+    let mut progress_seen = Vec::new();
     for _ in 0..3000 {
         h.step();
-        let done = h
-            .state()
-            .work
-            .detect_job
-            .as_ref()
-            .is_some_and(|j| j.finished && j.pending.is_empty());
-        if done {
+        let Some(job) = h.state().work.detect_job.as_ref() else {
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        };
+        if job.finished && job.pending.is_empty() {
             h.step();
-            return;
+            return progress_seen;
         }
+        progress_seen.push(job.done);
         std::thread::sleep(Duration::from_millis(10));
     }
     panic!("the detector never finished");
@@ -437,7 +439,14 @@ fn the_workspace_detector_runs_off_the_ui_thread_on_the_demo() {
         h.state().work.detect_job.is_some(),
         "the button starts the job"
     );
-    wait_for_detector(&mut h);
+    let progress_seen = wait_for_detector(&mut h);
+    // The UI kept drawing while the detector worked: frames were drawn between the first and the
+    // last detected frame, showing the job part-way (a detector on the UI thread would block the
+    // one frame that started it until all 12 were done).
+    assert!(
+        progress_seen.len() >= 2 && progress_seen.iter().any(|&d| 0 < d && d < 12),
+        "UI frames while the detector ran, with the frames done then: {progress_seen:?}"
+    );
     let app = h.state();
     let job = app.work.detect_job.as_ref().unwrap();
     assert_eq!((job.done, job.skipped), (12, 0));
@@ -605,7 +614,7 @@ fn tape_measured_distances_give_errors_and_a_plot() {
     h.get_by_label_contains("Errors against the tape measure (0 detections)");
     // Frame 0, detection 0: the truth's range (the demo's truth file) typed as a tape measure,
     // 2 % too short for detection 1, and nonsense for detection 2.
-    let truth: Vec<deskrange::synth::TruthRecord> = include_str!("../assets/demo/truth.jsonl")
+    let truth: Vec<deskrange::synth::TruthRecord> = include_str!("../../assets/demo/truth.jsonl")
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
@@ -645,6 +654,7 @@ fn tape_measured_distances_give_errors_and_a_plot() {
 }
 
 #[test]
+#[ignore = "needs ffmpeg on PATH (apt-get install ffmpeg)"]
 fn a_video_file_opens_like_a_folder_of_frames() {
     let dir = tempfile::tempdir().unwrap();
     let video = clips::demo_video(dir.path());
@@ -670,27 +680,28 @@ fn a_video_file_opens_like_a_folder_of_frames() {
     );
 }
 
+fn last_error(h: &Harness<'_, App>) -> String {
+    h.state()
+        .messages()
+        .iter()
+        .rev()
+        .find(|m| m.level == Level::Error)
+        .map(|m| m.text.clone())
+        .unwrap_or_default()
+}
+
 #[test]
-fn bad_files_are_reported_and_leave_the_work_untouched() {
+fn bad_profiles_and_detections_are_reported_and_leave_the_work_untouched() {
     let dir = tempfile::tempdir().unwrap();
     let mut h = harness(AppArgs::default(), State::default());
     calibrate_demo(&mut h);
     let profile_before = h.state().work.eval.profile.clone();
     let detections_before = h.state().work.detections.clone();
-    let last_error = |h: &Harness<'_, App>| {
-        h.state()
-            .messages()
-            .iter()
-            .rev()
-            .find(|m| m.level == Level::Error)
-            .map(|m| m.text.clone())
-            .unwrap_or_default()
-    };
     // A profile from a newer schema (confirming the discard of the unsaved calibration).
     let newer = dir.path().join("newer.toml");
     std::fs::write(
         &newer,
-        include_str!("../assets/demo/profile.toml")
+        include_str!("../../assets/demo/profile.toml")
             .replace("deskrange/profile@1", "deskrange/profile@2"),
     )
     .unwrap();
@@ -701,13 +712,22 @@ fn bad_files_are_reported_and_leave_the_work_untouched() {
     assert_eq!(h.state().work.eval.profile, profile_before);
     // A detections file with a bad line.
     let bad = dir.path().join("dets.jsonl");
-    let mut text = include_str!("../assets/demo/detections.jsonl").to_owned();
+    let mut text = include_str!("../../assets/demo/detections.jsonl").to_owned();
     text.push_str("{\"frame\": 12, \"detections\": [{\"bbox_xyxy_px\": [1, 2, 3]}]}\n");
     std::fs::write(&bad, text).unwrap();
     h.state_mut().run_command(Command::OpenDetections(bad));
     h.step();
     assert!(last_error(&h).contains("line 13"), "{}", last_error(&h));
     assert_eq!(h.state().work.detections, detections_before);
+}
+
+#[test]
+#[ignore = "needs ffmpeg on PATH (apt-get install ffmpeg)"]
+fn bad_videos_are_reported_and_leave_the_work_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    let profile_before = h.state().work.eval.profile.clone();
     // A truncated video: opened, its unreadable frames skipped and counted, the rest shown.
     let full = clips::testsrc(dir.path(), "full.avi", "320x240", 2, &["-c:v", "mjpeg"]);
     let bytes = std::fs::read(&full).unwrap();
@@ -774,8 +794,16 @@ fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
     );
     let run = h.state().work.live.as_ref().unwrap();
     assert!(run.latency.count > 0);
+    // Each latency is a real duration: above zero and below the time this test has waited.
     let (mean, p95) = run.latency.mean_p95_ms().unwrap();
-    assert!(mean.is_finite() && p95 >= mean * 0.5);
+    let waited_ms = 1e3
+        * (Duration::from_secs(120)
+            - deadline.saturating_duration_since(std::time::Instant::now()))
+        .as_secs_f64();
+    assert!(
+        0.0 < mean && 0.0 < p95 && mean < waited_ms && p95 < waited_ms,
+        "latency mean {mean} ms, p95 {p95} ms, after {waited_ms} ms"
+    );
     // The section shows the stream's state and counters.
     h.get_by_label("Live source").click();
     h.run_steps(4);

@@ -1,0 +1,48 @@
+//! Results to robots as JSON lines over TCP and UDP.
+
+use std::sync::Arc;
+
+use crate::pipeline::{FrameOut, Sink};
+use crate::source::Frame;
+
+/// Results to robots: JSON lines over TCP (a server robots connect to) and UDP datagrams.
+pub struct RobotSink {
+    outputs: Vec<crate::live::robot::ResultOutput>,
+    stats: crate::live::robot::OutputStats,
+}
+
+impl RobotSink {
+    /// Send to every output.
+    pub fn new(outputs: Vec<crate::live::robot::ResultOutput>) -> Self {
+        Self {
+            outputs,
+            stats: crate::live::robot::OutputStats::default(),
+        }
+    }
+}
+
+impl Sink for RobotSink {
+    fn name(&self) -> String {
+        "robots".to_owned()
+    }
+
+    fn frame(
+        &mut self,
+        out: &FrameOut,
+        _image: Option<&Arc<Frame>>,
+    ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        for o in &self.outputs {
+            o.send(&out.results, &self.stats)?;
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<Option<String>, Box<dyn std::error::Error + Send + Sync>> {
+        use std::sync::atomic::Ordering;
+        Ok(Some(format!(
+            "{} result lines sent, {} slow or closed clients dropped",
+            self.stats.lines.load(Ordering::Relaxed),
+            self.stats.dropped_clients.load(Ordering::Relaxed)
+        )))
+    }
+}

@@ -1,0 +1,30 @@
+//! Every integration test of deskrange in one binary, so the dependency stack (eframe, wgpu,
+//! Rerun, tract) is linked once rather than once per test file.
+//!
+//! A test that needs something outside the repository is `#[ignore = "needs …"]`: `cargo test`
+//! reports it as ignored with the reason, and `cargo test -- --include-ignored` (what `.ci/run`
+//! does) runs it.
+#![allow(missing_docs)]
+
+mod clips;
+mod common;
+#[path = "../fuzz_targets/mod.rs"]
+mod fuzz_targets;
+
+#[cfg(feature = "gui")]
+mod app;
+mod cli;
+mod crash_safe;
+mod detect;
+mod eval;
+mod fuzz;
+#[cfg(feature = "gui")]
+mod live;
+mod plane_model;
+mod profile_errors;
+mod rerun;
+mod sheet;
+mod solver_geometry;
+mod synth;
+mod uncertainty;
+mod video;

@@ -1,0 +1,187 @@
+//! MCAP recordings read back by an independent reader: the `mcap` Python package with
+//! `mcap-ros2-support` (tests/it/read_mcap.py), which decodes every message from the schemas in
+//! the file; every position compared with `deskrange solve`'s results.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::float_cmp
+)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The Python that has `mcap` and `mcap-ros2-support`: `DESKRANGE_MCAP_PYTHON`, else the venv
+/// `.ci/run` makes.
+fn python() -> PathBuf {
+    let p = std::env::var_os("DESKRANGE_MCAP_PYTHON").map_or_else(
+        || {
+            PathBuf::from(std::env::var_os("HOME").unwrap_or_default())
+                .join(".cache/deskrange/py/mcap/bin/python3")
+        },
+        PathBuf::from,
+    );
+    assert!(
+        p.is_file(),
+        "{} is missing: python3 -m venv ~/.cache/deskrange/py/mcap && ~/.cache/deskrange/py/mcap/bin/pip install mcap mcap-ros2-support (or set DESKRANGE_MCAP_PYTHON)",
+        p.display()
+    );
+    p
+}
+
+/// Every message of `file` as the independent reader decodes it, and its summary line.
+fn read_back(file: &Path, linear: bool) -> (Vec<Value>, Value) {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("tests/it/read_mcap.py")).arg(file);
+    if linear {
+        cmd.arg("--no-summary");
+    }
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "the reader failed on {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut lines: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let summary = lines.pop().unwrap()["summary"].clone();
+    (lines, summary)
+}
+
+fn demo(name: &str) -> String {
+    root().join("assets/demo").join(name).display().to_string()
+}
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("demo.mcap");
+    let results = dir.path().join("results.jsonl");
+    // The demo's 12 frames and a 13th in which nothing was seen.
+    let detections = dir.path().join("detections.jsonl");
+    let mut text = std::fs::read_to_string(demo("detections.jsonl")).unwrap();
+    text.push_str("{\"frame\": 12, \"time_s\": 1.3, \"detections\": []}\n");
+    std::fs::write(&detections, text).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["solve", "--profile", &demo("profile.toml")])
+        .arg("--detections")
+        .arg(&detections)
+        .arg("--output")
+        .arg(&results)
+        .arg("--mcap")
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (messages, summary) = read_back(&mcap, false);
+    assert_eq!(summary["profile"], "ros2");
+    assert_eq!(summary["has_summary"], true);
+    assert_eq!(
+        summary["channels"],
+        serde_json::json!(["/deskrange/camera_info", "/deskrange/detections", "/tf_static"])
+    );
+    for m in &messages {
+        assert_eq!(m["encoding"], "ros2msg");
+        assert_eq!(m["message_encoding"], "cdr");
+        assert_eq!(m["log_time"], m["publish_time"]);
+    }
+    // One array per frame, in order, stamped with the frame's time; the empty frame's array is
+    // there and empty (a heartbeat).
+    let mut arrays: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/deskrange/detections")
+        .collect();
+    assert_eq!(arrays.len(), 13);
+    let empty = arrays.pop().unwrap();
+    assert_eq!(empty["detections"], serde_json::json!([]));
+    assert_eq!(empty["log_time"].as_u64(), Some(1_300_000_000));
+    let rows: Vec<Value> = std::fs::read_to_string(&results)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let mut compared = 0;
+    for (frame, array) in arrays.iter().enumerate() {
+        assert_eq!(array["frame_id"], "deskrange_world");
+        let frame_rows: Vec<&Value> = rows
+            .iter()
+            .filter(|r| r["frame"].as_u64() == Some(frame as u64) && r["status"] == "ok")
+            .collect();
+        let time_s = frame_rows[0]["time_s"].as_f64().unwrap();
+        let want_ns = (time_s * 1e9).round() as u64;
+        assert_eq!(array["log_time"].as_u64().unwrap(), want_ns, "frame {frame}");
+        let detections = array["detections"].as_array().unwrap();
+        assert_eq!(detections.len(), frame_rows.len(), "frame {frame}");
+        for (d, r) in detections.iter().zip(&frame_rows) {
+            assert_eq!(d["id"], r["track_id"].as_u64().unwrap().to_string());
+            assert_eq!(d["class_id"], r["label"]);
+            assert_eq!(d["orientation_w"], 1.0);
+            let p = r["point_in_world_m"].as_array().unwrap();
+            for k in 0..3 {
+                assert_eq!(d["position"][k].as_f64(), p[k].as_f64(), "frame {frame}");
+                assert_eq!(d["bbox_center"][k].as_f64(), p[k].as_f64());
+            }
+            // The covariance: the point's 3×3 (symmetric, positive on the diagonal, its
+            // largest variance at least σ_depth²) and −1 (unknown) for the rotation.
+            let c: Vec<f64> = d["covariance"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(c.len(), 36);
+            let sigma = r["sigma_depth_m"].as_f64().unwrap();
+            let trace = c[0] + c[7] + c[14];
+            assert!(trace >= sigma * sigma * (1.0 - 1e-9), "{trace} vs {sigma}");
+            for i in 0..3 {
+                assert!(c[i * 6 + i] > 0.0);
+                for j in 0..3 {
+                    assert!((c[i * 6 + j] - c[j * 6 + i]).abs() < 1e-15);
+                }
+            }
+            for k in 3..6 {
+                assert_eq!(c[k * 6 + k], -1.0);
+            }
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, rows.iter().filter(|r| r["status"] == "ok").count());
+    assert!(compared >= 40, "{compared}");
+    // The camera and its pose, once.
+    let info: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/deskrange/camera_info")
+        .collect();
+    assert_eq!(info.len(), 1);
+    assert_eq!(info[0]["distortion_model"], "plumb_bob");
+    assert_eq!(info[0]["frame_id"], "deskrange_camera_optical");
+    assert_eq!(info[0]["k"][0].as_f64(), Some(900.0));
+    let tf: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/tf_static")
+        .collect();
+    assert_eq!(tf.len(), 1);
+    assert_eq!(tf[0]["parent"], "deskrange_world");
+    assert_eq!(tf[0]["child"], "deskrange_camera_optical");
+    // The demo camera is 0.6 m above the table.
+    assert!((tf[0]["translation"][2].as_f64().unwrap() - 0.6).abs() < 1e-9);
+    let q: Vec<f64> = (0..4)
+        .map(|k| tf[0]["rotation"][k].as_f64().unwrap())
+        .collect();
+    assert!((q.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-12);
+}
