@@ -35,6 +35,7 @@ fn wait_for_frame(h: &mut Harness<'_, App>, index: usize) {
         h.step();
         if h.state()
             .work
+            .playback
             .shown
             .as_ref()
             .is_some_and(|f| f.index == index)
@@ -254,13 +255,14 @@ fn a_corrupt_image_in_a_folder_is_skipped_counted_and_shown() {
     };
     let mut h = harness(args, State::default());
     wait_for_frame(&mut h, 0);
-    assert_eq!(h.state().work.frame_count, 3);
+    assert_eq!(h.state().work.playback.frame_count, 3);
     h.state_mut().run_command(Command::Step(1));
     // The bad frame is skipped: frame 2 comes up instead.
     wait_for_frame(&mut h, 2);
     assert_eq!(
         h.state()
             .work
+            .playback
             .failed_frames
             .iter()
             .copied()
@@ -287,11 +289,11 @@ fn unsaved_changes_are_not_discarded_without_asking() {
     calibrate_demo(&mut h);
     h.state_mut().run_command(Command::LoadDemo);
     h.run_steps(2);
-    assert!(h.state().work.pending.is_some());
+    assert!(h.state().work.dialogs.pending.is_some());
     assert!(h.query_by_label("Unsaved changes").is_some());
     h.get_by_label("Keep editing").click();
     h.run_steps(2);
-    assert!(h.state().work.pending.is_none());
+    assert!(h.state().work.dialogs.pending.is_none());
     assert!(
         h.state().work.eval.calibration.is_ok(),
         "the work is still there"
@@ -327,7 +329,14 @@ fn re_marking_keeps_the_camera_and_compares_old_and_new() {
     type_into(&mut h, "Camera height H", "62 cm");
     h.run_steps(3);
     let diff = deskrange::ui::profile_diff(
-        &h.state().work.remark.as_ref().unwrap().before_eval.profile,
+        &h.state()
+            .work
+            .dialogs
+            .remark
+            .as_ref()
+            .unwrap()
+            .before_eval
+            .profile,
         &h.state().work.eval.profile,
     );
     assert!(
@@ -340,7 +349,7 @@ fn re_marking_keeps_the_camera_and_compares_old_and_new() {
     );
     h.get_by_label("Keep the new profile").click();
     h.run_steps(2);
-    assert!(h.state().work.remark.is_none());
+    assert!(h.state().work.dialogs.remark.is_none());
     let cal = h.state().work.eval.calibration.as_ref().unwrap();
     assert!((cal.camera_height_m() - 0.62).abs() < 1e-12);
 }
@@ -366,9 +375,22 @@ fn the_diff_lists_exactly_the_changed_fields() {
 #[test]
 fn every_ui_character_has_a_glyph() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/ui");
+    // src/ui and its subfolders (src/ui/panels).
+    let mut files = Vec::new();
+    let mut dirs = vec![dir];
+    while let Some(d) = dirs.pop() {
+        for entry in std::fs::read_dir(d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else {
+                files.push(path);
+            }
+        }
+    }
     let mut chars = std::collections::BTreeSet::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
+    for path in files {
+        let text = std::fs::read_to_string(path).unwrap();
         for line in text.lines() {
             let code = line.trim_start();
             if code.starts_with("//") {
@@ -412,7 +434,8 @@ fn wait_for_detector(h: &mut Harness<'_, App>) {
         let done = h
             .state()
             .work
-            .detect_job
+            .detector
+            .job
             .as_ref()
             .is_some_and(|j| j.finished && j.pending.is_empty());
         if done {
@@ -434,12 +457,12 @@ fn the_workspace_detector_runs_off_the_ui_thread_on_the_demo() {
     h.get_by_label("Detect all frames").click();
     h.step();
     assert!(
-        h.state().work.detect_job.is_some(),
+        h.state().work.detector.job.is_some(),
         "the button starts the job"
     );
     wait_for_detector(&mut h);
     let app = h.state();
-    let job = app.work.detect_job.as_ref().unwrap();
+    let job = app.work.detector.job.as_ref().unwrap();
     assert_eq!((job.done, job.skipped), (12, 0));
     assert!(
         job.description
@@ -506,7 +529,7 @@ fn a_model_that_is_not_onnx_is_reported_and_the_detections_stay() {
 fn an_exclusion_zone_is_painted_by_dragging_on_the_image() {
     let mut h = harness(AppArgs::default(), State::default());
     wait_for_frame(&mut h, 0);
-    h.state_mut().work.painting_zone = true;
+    h.state_mut().work.pointer.painting_zone = true;
     let a = h.state().screen_pos_of_image_px([100.0, 100.0]);
     let b = h.state().screen_pos_of_image_px([300.0, 250.0]);
     h.event(egui::Event::PointerMoved(a));
@@ -538,7 +561,7 @@ fn an_exclusion_zone_is_painted_by_dragging_on_the_image() {
         (r[0][0] - 100.0).abs() < 3.0 && (r[2][1] - 250.0).abs() < 3.0,
         "{r:?}"
     );
-    assert!(!h.state().work.painting_zone);
+    assert!(!h.state().work.pointer.painting_zone);
 }
 
 #[test]
@@ -653,19 +676,19 @@ fn a_video_file_opens_like_a_folder_of_frames() {
     h.state_mut()
         .run_command(Command::OpenImages(video.display().to_string()));
     wait_for_frame(&mut h, 0);
-    assert_eq!(h.state().work.frame_count, 12);
+    assert_eq!(h.state().work.playback.frame_count, 12);
     assert!(
-        h.state().work.source_label.starts_with("video "),
+        h.state().work.playback.source_label.starts_with("video "),
         "{}",
-        h.state().work.source_label
+        h.state().work.playback.source_label
     );
-    h.state_mut().work.current = 7;
+    h.state_mut().work.playback.current = 7;
     wait_for_frame(&mut h, 7);
     let want = image::load_from_memory(deskrange::ui::demo::FRAMES[7])
         .unwrap()
         .to_rgba8();
     assert!(
-        h.state().work.shown.as_ref().unwrap().rgba == want.into_raw(),
+        h.state().work.playback.shown.as_ref().unwrap().rgba == want.into_raw(),
         "frame 7 is exactly the PNG"
     );
 }
@@ -716,7 +739,7 @@ fn bad_files_are_reported_and_leave_the_work_untouched() {
     h.state_mut()
         .run_command(Command::OpenImages(cut.display().to_string()));
     wait_for_frame(&mut h, 0);
-    assert!(h.state().work.frame_count > 0);
+    assert!(h.state().work.playback.frame_count > 0);
     assert_eq!(
         h.state().work.eval.profile,
         profile_before,
@@ -725,12 +748,12 @@ fn bad_files_are_reported_and_leave_the_work_untouched() {
     // A video that is no video at all: refused by name, the current frames stay.
     let fake = dir.path().join("fake.mp4");
     std::fs::write(&fake, "not a video").unwrap();
-    let frames_before = h.state().work.frame_count;
+    let frames_before = h.state().work.playback.frame_count;
     h.state_mut()
         .run_command(Command::OpenImages(fake.display().to_string()));
     h.step();
     assert!(last_error(&h).contains("fake.mp4"), "{}", last_error(&h));
-    assert_eq!(h.state().work.frame_count, frames_before);
+    assert_eq!(h.state().work.playback.frame_count, frames_before);
 }
 
 #[test]

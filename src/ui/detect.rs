@@ -1,4 +1,5 @@
-//! Running a detector over the frames off the UI thread, and its section of the side panel.
+//! Running a detector over the frames off the UI thread, and merging what it finds into the
+//! app's detections (its side-panel section is `panels/detector.rs`).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -6,9 +7,8 @@ use std::sync::mpsc::{self, Receiver};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use egui::Ui;
-
-use crate::detect::{BackendKind, DetectSettings, EngineChoice, Pipeline, PixelsRef, Zone};
+use super::{App, Level};
+use crate::detect::{DetectSettings, Pipeline, PixelsRef, Zone};
 use crate::formats::FrameRecord;
 use crate::source::{Frame, FrameSource};
 
@@ -191,240 +191,6 @@ impl DetectJob {
     }
 }
 
-fn path_field(ui: &mut Ui, label: &str, value: &mut Option<std::path::PathBuf>, hint: &str) {
-    let mut text = value
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default();
-    ui.horizontal(|ui| {
-        ui.label(label);
-        if ui
-            .add(egui::TextEdit::singleline(&mut text).hint_text(hint))
-            .changed()
-        {
-            *value = (!text.trim().is_empty()).then(|| std::path::PathBuf::from(text.trim()));
-        }
-    });
-}
-
-/// The detector section of the side panel.
-pub fn detector_section_ui(ui: &mut Ui, app: &mut super::App) {
-    ui.separator();
-    ui.heading("Detector");
-    let s = &mut app.state.detect;
-    egui::ComboBox::from_label("backend")
-        .selected_text(match s.backend {
-            BackendKind::Yolo => "YOLO ONNX model",
-            BackendKind::Palm => "hands (palm detector)",
-            BackendKind::Workspace => "workspace (no weights)",
-            BackendKind::External => "external boxes",
-        })
-        .show_ui(ui, |ui| {
-            ui.selectable_value(
-                &mut s.backend,
-                BackendKind::Workspace,
-                "workspace (no weights)",
-            );
-            ui.selectable_value(&mut s.backend, BackendKind::Palm, "hands (palm detector)");
-            ui.selectable_value(&mut s.backend, BackendKind::Yolo, "YOLO ONNX model");
-            ui.selectable_value(&mut s.backend, BackendKind::External, "external boxes");
-        });
-    match s.backend {
-        BackendKind::Yolo => {
-            path_field(ui, "model", &mut s.yolo.model, "yolov8n.onnx");
-            path_field(ui, "names", &mut s.yolo.names, "from the model's metadata");
-            let mut score = s.yolo.score_min.unwrap_or(0.25);
-            if ui
-                .add(egui::Slider::new(&mut score, 0.05..=0.95).text("min score"))
-                .changed()
-            {
-                s.yolo.score_min = Some(score);
-            }
-        }
-        BackendKind::Palm => {
-            path_field(
-                ui,
-                "model",
-                &mut s.palm.model,
-                "shipped palm_detection_full.onnx",
-            );
-        }
-        BackendKind::Workspace => {
-            path_field(
-                ui,
-                "background",
-                &mut s.workspace.background,
-                "or capture below",
-            );
-            ui.horizontal(|ui| {
-                let can = app.work.shown.is_some();
-                if ui
-                    .add_enabled(
-                        can,
-                        egui::Button::new("Use this frame as the empty workspace"),
-                    )
-                    .clicked()
-                {
-                    app.work.background = app.work.shown.clone();
-                    app.state.detect.workspace.background = None;
-                }
-            });
-            let s = &mut app.state.detect;
-            if let Some(bg) = &app.work.background
-                && s.workspace.background.is_none()
-            {
-                let from = if bg.index == usize::MAX {
-                    "the demo's empty table".to_owned()
-                } else {
-                    format!("frame {}", bg.index)
-                };
-                ui.label(format!(
-                    "empty workspace: {from} ({} × {})",
-                    bg.width_px, bg.height_px
-                ));
-            }
-            ui.checkbox(&mut s.workspace.hands, "cut out hands (palm detector)");
-            let mut diff = s.workspace.options.diff_min;
-            if ui
-                .add(egui::Slider::new(&mut diff, 5..=120).text("difference threshold"))
-                .changed()
-            {
-                s.workspace.options.diff_min = diff;
-            }
-        }
-        BackendKind::External => {
-            path_field(
-                ui,
-                "boxes",
-                &mut s.external.path,
-                "dets.jsonl, det.txt, yolo labels/",
-            );
-            let mut listen = s.external.listen.clone().unwrap_or_default();
-            ui.horizontal(|ui| {
-                ui.label("or listen on");
-                if ui
-                    .add(egui::TextEdit::singleline(&mut listen).hint_text("127.0.0.1:7878"))
-                    .changed()
-                {
-                    s.external.listen =
-                        (!listen.trim().is_empty()).then(|| listen.trim().to_owned());
-                }
-            });
-        }
-    }
-    let s = &mut app.state.detect;
-    if s.backend != BackendKind::External && s.backend != BackendKind::Workspace
-        || (s.backend == BackendKind::Workspace && s.workspace.hands)
-    {
-        egui::ComboBox::from_label("engine")
-            .selected_text(format!("{:?}", s.engine))
-            .show_ui(ui, |ui| {
-                ui.selectable_value(&mut s.engine, EngineChoice::Auto, "Auto");
-                ui.selectable_value(&mut s.engine, EngineChoice::Ort, "Ort");
-                ui.selectable_value(&mut s.engine, EngineChoice::Tract, "Tract");
-            });
-    }
-    egui::CollapsingHeader::new("False-hit filter").show(ui, |ui| {
-        let s = &mut app.state.detect;
-        ui.add(
-            egui::DragValue::new(&mut s.filter.min_area_px)
-                .prefix("min area px² ")
-                .range(0.0..=1e7),
-        );
-        ui.add(
-            egui::DragValue::new(&mut s.filter.max_area_px)
-                .prefix("max area px² (0: none) ")
-                .range(0.0..=1e8),
-        );
-        let mut edge = s.filter.table_edge_rows_px.is_some();
-        if ui
-            .checkbox(
-                &mut edge,
-                "hands resting on the table edge are not handovers",
-            )
-            .changed()
-        {
-            s.filter.table_edge_rows_px = edge.then_some([700.0, 800.0]);
-        }
-        if let Some(rows) = &mut s.filter.table_edge_rows_px {
-            ui.horizontal(|ui| {
-                ui.add(egui::DragValue::new(&mut rows[0]).prefix("rows "));
-                ui.add(egui::DragValue::new(&mut rows[1]).prefix("to "));
-            });
-        }
-        ui.label("Exclusion zones (robot arm, body): drag on the image while painting.");
-        ui.horizontal(|ui| {
-            let painting = app.work.painting_zone;
-            if ui.selectable_label(painting, "Paint a zone").clicked() {
-                app.work.painting_zone = !painting;
-            }
-            if ui.button("Clear zones").clicked() {
-                app.state.detect.filter.zones.clear();
-            }
-        });
-        let s = &mut app.state.detect;
-        let mut remove = None;
-        for (i, z) in s.filter.zones.iter().enumerate() {
-            ui.horizontal(|ui| {
-                let [x0, y0] = z.polygon_px.first().copied().unwrap_or_default();
-                let [x1, y1] = z.polygon_px.get(2).copied().unwrap_or_default();
-                ui.label(format!("{}: ({x0:.0}, {y0:.0})–({x1:.0}, {y1:.0})", z.name));
-                if ui.small_button("remove").clicked() {
-                    remove = Some(i);
-                }
-            });
-        }
-        if let Some(i) = remove {
-            s.filter.zones.remove(i);
-        }
-    });
-    if let Err(e) = app.state.detect.filter.validate() {
-        ui.colored_label(ui.visuals().error_fg_color, format!("filter.{e}"));
-    }
-    ui.horizontal(|ui| {
-        let running = app.work.detect_job.as_ref().is_some_and(|j| !j.finished);
-        if running {
-            if ui.button("Stop").clicked()
-                && let Some(j) = &app.work.detect_job
-            {
-                j.cancel();
-            }
-        } else if ui
-            .add_enabled(
-                app.work.source_template.is_some(),
-                egui::Button::new("Detect all frames"),
-            )
-            .on_hover_text("Runs on its own thread; the results replace the loaded detections")
-            .clicked()
-        {
-            app.start_detection();
-        }
-    });
-    if let Some(job) = &app.work.detect_job {
-        if !job.finished && job.total > 0 {
-            ui.add(
-                egui::ProgressBar::new(job.done as f32 / job.total as f32)
-                    .text(format!("{} / {} frames", job.done, job.total)),
-            );
-        }
-        if let Some(d) = &job.description {
-            ui.label(d);
-        }
-        let mut line = format!("{} frames", job.done);
-        if let Some(ms) = job.latency_ms() {
-            line.push_str(&format!(", {ms:.1} ms per frame in the detector"));
-        }
-        if let Some(fps) = job.fps() {
-            line.push_str(&format!(", {fps:.1} fps"));
-        }
-        line.push_str(&format!(", {} boxes dropped by the filter", job.dropped));
-        if job.skipped > 0 {
-            line.push_str(&format!(", {} frames skipped", job.skipped));
-        }
-        ui.label(line);
-    }
-}
-
 /// A painted zone: the rectangle between two image points.
 pub fn zone_from_drag(a: [f64; 2], b: [f64; 2], n: usize) -> Option<Zone> {
     let r = [
@@ -434,4 +200,92 @@ pub fn zone_from_drag(a: [f64; 2], b: [f64; 2], n: usize) -> Option<Zone> {
         a[1].max(b[1]),
     ];
     (r[2] - r[0] >= 2.0 && r[3] - r[1] >= 2.0).then(|| Zone::rect(&format!("zone {n}"), r))
+}
+
+impl App {
+    /// Start the detector over every frame of the source, replacing the loaded detections.
+    pub fn start_detection(&mut self) {
+        let Some(source) = self
+            .work
+            .playback
+            .source_template
+            .as_ref()
+            .and_then(|s| s.try_clone())
+        else {
+            self.message(Level::Error, "the detector needs frames: open images first");
+            return;
+        };
+        if let Some(job) = &self.work.detector.job {
+            job.cancel();
+        }
+        let ctx = self.ctx.clone();
+        self.work.detector.job = Some(DetectJob::spawn(
+            source,
+            self.state.detect.clone(),
+            self.work.detector.background.clone(),
+            move || ctx.request_repaint(),
+        ));
+        self.work.detector.merged_at = None;
+        // The loaded detections stay until the first detected frame arrives, so a detector that
+        // fails to start leaves them untouched.
+        self.work.detector.fresh = true;
+    }
+
+    pub(super) fn poll_detection(&mut self) {
+        let Some(job) = &mut self.work.detector.job else {
+            return;
+        };
+        let messages = job.poll();
+        let due = job.finished
+            || self
+                .work
+                .detector
+                .merged_at
+                .is_none_or(|t| t.elapsed() >= std::time::Duration::from_millis(250));
+        let merge = due && !job.pending.is_empty();
+        let pending = if merge {
+            std::mem::take(&mut job.pending)
+        } else {
+            Vec::new()
+        };
+        let finished_now = job.finished && job.pending.is_empty();
+        for (error, text) in messages {
+            self.message(if error { Level::Error } else { Level::Warning }, text);
+        }
+        if merge {
+            let mut frames = if self.work.detector.fresh {
+                Vec::new()
+            } else {
+                std::mem::take(&mut self.work.detections)
+            };
+            self.work.detector.fresh = false;
+            frames.extend(pending);
+            frames.sort_by_key(|f| f.frame);
+            self.work.detector.merged_at = Some(Instant::now());
+            self.set_detections(frames, None);
+        }
+        if finished_now
+            && let Some(job) = self.work.detector.job.as_ref()
+            && job.total > 0
+            && self.work.detector.merged_at.is_some()
+            && job.done + job.skipped == job.total
+            && self
+                .work
+                .messages
+                .last()
+                .is_none_or(|m| !m.text.starts_with("detector finished"))
+        {
+            let text = format!(
+                "detector finished: {} frames, {} boxes",
+                job.done,
+                self.work
+                    .detections
+                    .iter()
+                    .map(|f| f.detections.len())
+                    .sum::<usize>()
+            );
+            self.message(Level::Info, text);
+            self.work.detector.merged_at = None;
+        }
+    }
 }

@@ -337,16 +337,20 @@ impl App {
     /// Open a live source (replacing the file source on screen).
     pub fn start_live(&mut self, input: &LiveInput, with_detector: bool) {
         self.stop_live();
-        let detector =
-            with_detector.then(|| (self.state.detect.clone(), self.work.background.clone()));
+        let detector = with_detector.then(|| {
+            (
+                self.state.detect.clone(),
+                self.work.detector.background.clone(),
+            )
+        });
         let ctx = self.ctx.clone();
         match LiveRun::start(input.clone(), detector, move || ctx.request_repaint()) {
             Ok(run) => {
-                self.work.playing = false;
-                self.work.source = None;
-                self.work.frame_count = 0;
-                self.work.shown = None;
-                self.work.source_label = format!("live: {input}");
+                self.work.playback.playing = false;
+                self.work.playback.source = None;
+                self.work.playback.frame_count = 0;
+                self.work.playback.shown = None;
+                self.work.playback.source_label = format!("live: {input}");
                 self.work.view.fit_pending = true;
                 self.work.live = Some(run);
                 self.message(Level::Info, format!("live: reading {input}"));
@@ -359,8 +363,8 @@ impl App {
     pub fn stop_live(&mut self) {
         if let Some(mut run) = self.work.live.take() {
             run.stop();
-            self.work.shown = None;
-            self.work.texture_key = None;
+            self.work.playback.shown = None;
+            self.work.playback.texture_key = None;
             self.message(Level::Info, format!("live: {} closed", run.input));
         }
     }
@@ -374,8 +378,8 @@ impl App {
         };
         if run.poll(&profile, cal.as_ref()) {
             if let Some((r, _)) = &run.current {
-                self.work.shown = Some(Arc::clone(&r.frame.frame));
-                self.work.shown_seq = Some(r.frame.seq);
+                self.work.playback.shown = Some(Arc::clone(&r.frame.frame));
+                self.work.playback.shown_seq = Some(r.frame.seq);
             }
         }
         // Keep polling while the source runs (the worker also asks for a repaint per frame).
@@ -442,12 +446,12 @@ impl App {
             self.work.rerun_scene_for = Some(self.work.eval.profile.clone());
             self.work.rerun_logged = None;
         }
-        let Some(frame) = self.work.shown.clone() else {
+        let Some(frame) = self.work.playback.shown.clone() else {
             return;
         };
         let key = (
             frame.index,
-            self.work.shown_seq,
+            self.work.playback.shown_seq,
             self.work.rerun_scene_for.is_some(),
         );
         if self.work.rerun_logged == Some(key) {
@@ -472,7 +476,7 @@ impl App {
                 )
             }
             None => (
-                self.work.shown_seq.unwrap_or(frame.index as u64),
+                self.work.playback.shown_seq.unwrap_or(frame.index as u64),
                 None,
                 Vec::new(),
                 Vec::new(),
@@ -651,7 +655,7 @@ fn live_stats_ui(ui: &mut Ui, run: &LiveRun) {
             ui.label("connecting…");
         }
         LiveStatus::Streaming => {
-            ui.colored_label(super::panels::DESK, "streaming");
+            ui.colored_label(super::theme::DESK, "streaming");
         }
         LiveStatus::Retrying {
             error,
@@ -659,7 +663,7 @@ fn live_stats_ui(ui: &mut Ui, run: &LiveRun) {
             wait,
         } => {
             ui.colored_label(
-                super::panels::AIR,
+                super::theme::AIR,
                 format!(
                     "lost: {error}; retry {attempt} in {:.1} s",
                     wait.as_secs_f64()
@@ -690,6 +694,6 @@ fn live_stats_ui(ui: &mut Ui, run: &LiveRun) {
         ui.monospace(format!("detector {ms:.1} ms per frame"));
     }
     if let Some(e) = run.error() {
-        ui.colored_label(super::panels::RED, e);
+        ui.colored_label(super::theme::RED, e);
     }
 }

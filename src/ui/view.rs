@@ -6,6 +6,8 @@
 
 use egui::{Color32, Pos2, Rect, Stroke, StrokeKind, TextureId, Vec2, pos2, vec2};
 
+use super::theme;
+
 /// Zoom limits, screen points per image pixel.
 pub const ZOOM_RANGE: (f32, f32) = (0.05, 64.0);
 
@@ -88,7 +90,7 @@ impl ImageView {
 
     /// Draw the pixel grid over the visible part of the image (only when zoomed in ≥ 8×).
     pub fn grid_ui(&self, painter: &egui::Painter) {
-        if self.zoom < 8.0 {
+        if self.zoom < theme::GRID_FROM_ZOOM {
             return;
         }
         let visible = self.image_rect().intersect(self.rect);
@@ -97,7 +99,7 @@ impl ImageView {
         }
         let a = self.image_from_screen(visible.min);
         let b = self.image_from_screen(visible.max);
-        let stroke = Stroke::new(1.0, Color32::from_black_alpha(60));
+        let stroke = Stroke::new(theme::THIN_STROKE_WIDTH, theme::GRID);
         let mut i = (a[0] + 0.5).floor();
         while i <= b[0] + 0.5 {
             let x = self.screen_from_image([i - 0.5, 0.0]).x;
@@ -125,15 +127,15 @@ impl ImageView {
         if w == 0 || h == 0 {
             return;
         }
-        let half_px = 10.5_f32;
-        let scale = 8.0_f32;
-        let size = 2.0 * half_px * scale;
-        let mut min = cursor + vec2(24.0, 24.0);
+        let half_px = theme::LOUPE_HALF_PX;
+        let size = 2.0 * half_px * theme::LOUPE_SCALE;
+        let gap = theme::LOUPE_OFFSET;
+        let mut min = cursor + vec2(gap, gap);
         if min.x + size > self.rect.max.x {
-            min.x = cursor.x - 24.0 - size;
+            min.x = cursor.x - gap - size;
         }
         if min.y + size > self.rect.max.y {
-            min.y = cursor.y - 24.0 - size;
+            min.y = cursor.y - gap - size;
         }
         let screen = Rect::from_min_size(min, vec2(size, size));
         let (cx, cy) = (at[0] as f32 + 0.5, at[1] as f32 + 0.5);
@@ -141,16 +143,20 @@ impl ImageView {
             pos2((cx - half_px) / w as f32, (cy - half_px) / h as f32),
             pos2((cx + half_px) / w as f32, (cy + half_px) / h as f32),
         );
-        painter.rect_filled(screen.expand(2.0), 2.0, Color32::BLACK);
+        painter.rect_filled(
+            screen.expand(theme::LOUPE_FRAME),
+            theme::LOUPE_FRAME,
+            theme::LOUPE_BACKGROUND,
+        );
         painter.image(texture, screen, uv, Color32::WHITE);
         let c = screen.center();
-        let cross = Stroke::new(1.0, Color32::from_rgb(255, 60, 200));
+        let cross = Stroke::new(theme::THIN_STROKE_WIDTH, theme::MARKER);
         painter.line_segment([pos2(screen.min.x, c.y), pos2(screen.max.x, c.y)], cross);
         painter.line_segment([pos2(c.x, screen.min.y), pos2(c.x, screen.max.y)], cross);
         painter.rect_stroke(
             screen,
-            2.0,
-            Stroke::new(1.0, Color32::WHITE),
+            theme::LOUPE_FRAME,
+            Stroke::new(theme::THIN_STROKE_WIDTH, theme::LOUPE_BORDER),
             StrokeKind::Outside,
         );
     }
