@@ -13,7 +13,7 @@
 //! - `session`: profiles on disk, atomic writes.
 //! - `intrinsics_io`: ROS camera_info / OpenCV YAML / JSON intrinsics.
 //! - `synth`: the synthetic workspace generator.
-//! - `cli`: the command line.
+//! - `cli`: the command line, one module per subcommand (its clap arguments beside its handler).
 //! - `rerun_log`: everything sent to a Rerun viewer or `.rrd` file (the one module calling the SDK).
 //! - `source`: frame sources behind one trait, decoded on a worker thread.
 //! - `ui`: the desktop app.

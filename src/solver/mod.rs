@@ -12,12 +12,17 @@
 //!   first-order uncertainty of each distance.
 //! - [`sheet`]: the table plane from K and a sheet's four corners (homography + Levenberg–Marquardt),
 //!   the tilt/roll estimate from the marker, and the marker-against-plane health check.
+//! - [`paper`]: the named paper sizes for sheet calibration and the parser of a typed size.
+//! - [`health`]: the health check of a calibration (the marker against the typed θ, φ, and the
+//!   estimate from the marker).
 //! - [`track`]: the per-track desk/air state and the stateful [`track::Solver`] that turns one
 //!   detection box into one result.
 
 pub mod calibration;
 pub mod camera;
 pub mod error;
+pub mod health;
+pub mod paper;
 pub mod profile;
 pub mod sheet;
 pub mod track;

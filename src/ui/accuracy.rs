@@ -4,20 +4,12 @@
 use egui::{Color32, Ui};
 
 use crate::solver::DistanceModel;
-use crate::solver::sheet::{
-    MarkerGeometry, SheetPlane, estimate_tilt_roll, marker_residuals, plane_from_sheet,
-};
+use crate::solver::health::health_check;
+use crate::solver::paper::{A4, PAPER_SIZES, parse_paper_size};
+use crate::solver::sheet::{HEALTH_WARN_PERCENT, SheetPlane, plane_from_sheet};
 
 /// Corner names in clicking order.
 pub const CORNERS: [&str; 4] = ["near-left", "near-right", "far-right", "far-left"];
-
-/// Sheet sizes offered (name, near edge m, side m).
-pub const SHEET_SIZES: [(&str, f64, f64); 4] = [
-    ("A4, long edge near", 0.297, 0.210),
-    ("A4, short edge near", 0.210, 0.297),
-    ("Letter, long edge near", 0.2794, 0.2159),
-    ("Letter, short edge near", 0.2159, 0.2794),
-];
 
 /// The sheet being calibrated.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -35,7 +27,7 @@ pub struct SheetState {
 impl SheetState {
     /// The size in use (A4 by default).
     pub fn size(&self) -> (f64, f64) {
-        self.size_m.unwrap_or((SHEET_SIZES[0].1, SHEET_SIZES[0].2))
+        self.size_m.unwrap_or(A4.size_m())
     }
 
     /// A click on the image while picking.
@@ -75,19 +67,11 @@ pub fn accuracy_section_ui(ui: &mut Ui, app: &mut super::App) {
 fn check_ui(ui: &mut Ui, app: &mut super::App) {
     let mut use_estimate: Option<(f64, Option<f64>)> = None;
     match &app.work.eval.calibration {
-        Ok(cal) => match (cal.intrinsics(), cal.marker().ends_px) {
-            (Some(k), Some(ends)) => {
-                let m = MarkerGeometry {
-                    ends_px: ends,
-                    width_m: cal.marker_width_m(),
-                    forward_m: cal.marker_distance_m() - cal.camera_offset_m(),
-                    camera_height_m: cal.camera_height_m(),
-                };
-                let now = marker_residuals(k, &m, cal.tilt_rad(), cal.roll_rad());
-                if let Some(r) = now {
-                    let percent = 100.0 * r.distance_m.abs() / m.forward_m.abs();
-                    let limit = crate::solver::sheet::HEALTH_WARN_PERCENT;
-                    let colour = if percent > limit {
+        Ok(cal) => match health_check(cal, !app.work.estimate_roll) {
+            Ok(check) => {
+                if let (Some(r), Some(percent)) = (check.residuals, check.distance_percent()) {
+                    let limit = HEALTH_WARN_PERCENT;
+                    let colour = if check.warns() {
                         ui.visuals().error_fg_color
                     } else {
                         Color32::from_rgb(80, 170, 90)
@@ -98,7 +82,7 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
                             "marker vs plane: {percent:.2} % of its distance (limit {limit} %), width {:+.1} mm, skew {:+.1} mm{}",
                             1e3 * r.width_m,
                             1e3 * r.skew_m,
-                            if percent > limit {
+                            if check.warns() {
                                 " - above the limit: re-measure θ or use the estimate"
                             } else {
                                 ""
@@ -107,30 +91,26 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
                     );
                 }
                 let free_roll = app.work.estimate_roll;
-                match estimate_tilt_roll(
-                    k,
-                    &m,
-                    cal.tilt_rad(),
-                    (!free_roll).then_some(cal.roll_rad()),
-                ) {
+                match &check.estimate {
                     Ok((t, r, _)) => {
                         ui.label(format!(
                             "estimated θ = {:.2}° (typed {:.2}°){}{}",
                             t.to_degrees(),
-                            cal.tilt_rad().to_degrees(),
+                            check.tilt_rad.to_degrees(),
                             if free_roll {
                                 format!(
                                     ", φ = {:.2}° (typed {:.2}°)",
                                     r.to_degrees(),
-                                    cal.roll_rad().to_degrees()
+                                    check.roll_rad.to_degrees()
                                 )
                             } else {
                                 String::new()
                             },
-                            now.map_or_else(String::new, |n| format!(
-                                "; using it moves distances at the marker by {:+.2} %",
-                                -100.0 * n.distance_m / m.forward_m
-                            ))
+                            check
+                                .estimate_shift_percent()
+                                .map_or_else(String::new, |p| format!(
+                                    "; using it moves distances at the marker by {p:+.2} %"
+                                ))
                         ));
                         ui.horizontal(|ui| {
                             if ui.button("Use the estimate").clicked() {
@@ -145,7 +125,7 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
                     }
                 }
             }
-            _ => {
+            Err(_) => {
                 ui.label("needs [camera] intrinsics and the marker's two clicked ends");
             }
         },
@@ -166,18 +146,15 @@ fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
     let (w, d) = sheet.size();
     egui::ComboBox::from_label("sheet")
         .selected_text(
-            SHEET_SIZES
+            PAPER_SIZES
                 .iter()
-                .find(|(_, a, b)| (*a, *b) == (w, d))
-                .map_or_else(
-                    || format!("custom {w} × {d} m"),
-                    |(n, _, _)| (*n).to_owned(),
-                ),
+                .find(|p| p.size_m() == (w, d))
+                .map_or_else(|| format!("custom {w} × {d} m"), |p| p.label.to_owned()),
         )
         .show_ui(ui, |ui| {
-            for (name, a, b) in SHEET_SIZES {
-                if ui.selectable_label((a, b) == (w, d), name).clicked() {
-                    sheet.size_m = Some((a, b));
+            for p in PAPER_SIZES {
+                if ui.selectable_label(p.size_m() == (w, d), p.label).clicked() {
+                    sheet.size_m = Some(p.size_m());
                 }
             }
         });
@@ -191,14 +168,8 @@ fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
             )
             .changed()
         {
-            let parts: Vec<f64> = sheet
-                .custom
-                .split(['x', '×', ' '])
-                .filter_map(|p| p.trim().parse::<f64>().ok())
-                .filter(|v| *v > 0.0 && v.is_finite())
-                .collect();
-            if let [a, b] = parts[..] {
-                sheet.size_m = Some((a, b));
+            if let Ok(size) = parse_paper_size(&sheet.custom) {
+                sheet.size_m = Some(size);
             }
         }
     });

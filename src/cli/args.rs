@@ -1,0 +1,61 @@
+//! Parsers of flag values (clap `value_parser`s) shared by the subcommands.
+
+/// `--camera-size WxH`.
+pub(super) fn parse_camera_size(s: &str) -> Result<[u32; 2], String> {
+    crate::live::ffmpeg::parse_camera_size(s)
+}
+
+/// `--camera-format NAME`.
+pub(super) fn parse_camera_format(s: &str) -> Result<String, String> {
+    crate::live::ffmpeg::CameraMode::new(None, Some(s))
+        .map(|m| m.format.unwrap_or_default())
+        .map_err(|e| e.to_string())
+}
+
+/// `N` comma-separated finite numbers.
+fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{v:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    let values: [f64; N] = values
+        .try_into()
+        .map_err(|_| format!("expected {N} comma-separated numbers"))?;
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err("every number must be finite".to_owned());
+    }
+    Ok(values)
+}
+
+/// A rectangle `x0,y0,x1,y1` with `x0 < x1` and `y0 < y1`.
+pub(super) fn parse_rect(text: &str) -> Result<[f64; 4], String> {
+    let r = parse_numbers::<4>(text)?;
+    if !(r[0] < r[2] && r[1] < r[3]) {
+        return Err("expected x0,y0,x1,y1 with x0 < x1 and y0 < y1".to_owned());
+    }
+    Ok(r)
+}
+
+/// Two numbers `a,b`.
+pub(super) fn parse_pair(text: &str) -> Result<[f64; 2], String> {
+    parse_numbers::<2>(text)
+}
+
+/// `--window-size WIDTHxHEIGHT` in points.
+#[cfg(feature = "gui")]
+pub(super) fn parse_window_size(s: &str) -> Result<[f32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("window size \"{s}\" must be WIDTHxHEIGHT, e.g. 1400x860"))?;
+    let parse = |v: &str| match v.trim().parse::<f32>() {
+        Ok(n) if n.is_finite() && (200.0..=10000.0).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "window size \"{s}\": {v} must be a number of points in 200..=10000"
+        )),
+    };
+    Ok([parse(w)?, parse(h)?])
+}

@@ -1,0 +1,86 @@
+//! `deskrange solve`: detections (JSONL) and a profile in, results (JSONL) out.
+
+use std::fs;
+use std::io::{self, BufRead, BufReader};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, Result};
+use clap::Args;
+use indicatif::ProgressBar;
+
+use super::rerun_args::{RerunArgs, finish_rerun};
+use super::{open_output, progress_bar};
+use crate::formats;
+use crate::session;
+use crate::solver::Solver;
+
+/// `deskrange solve`.
+#[derive(Debug, Args)]
+pub struct SolveArgs {
+    /// The calibration profile (TOML).
+    #[arg(long)]
+    pub profile: PathBuf,
+    /// Detections, one frame per line; `-` reads standard input.
+    #[arg(long)]
+    pub detections: PathBuf,
+    /// Results file; standard output when absent.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Rerun logging (no frame is dropped: the solve waits for the logger).
+    #[command(flatten)]
+    pub rerun: RerunArgs,
+}
+
+/// `deskrange solve`.
+pub(super) fn run(args: &SolveArgs) -> Result<()> {
+    let (_, calibration) = session::load_profile(&args.profile)?;
+    let mut solver = Solver::new(calibration);
+    let (input, total): (Box<dyn BufRead>, u64) = if args.detections == Path::new("-") {
+        (Box::new(BufReader::new(io::stdin().lock())), 0)
+    } else {
+        let file = fs::File::open(&args.detections)
+            .with_context(|| format!("opening detections {}", args.detections.display()))?;
+        let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+        (Box::new(BufReader::with_capacity(1 << 16, file)), len)
+    };
+    let output = open_output(args.output.as_deref())?;
+    let bar = if total > 0 {
+        progress_bar(total, "solving")
+    } else {
+        ProgressBar::hidden()
+    };
+    let rerun = args.rerun.start()?;
+    if let Some(l) = &rerun {
+        l.set_scene(crate::rerun_log::Scene::from_calibration(
+            solver.calibration(),
+        ));
+    }
+    let summary = formats::solve_stream_observed(
+        &mut solver,
+        input,
+        output,
+        |bytes| {
+            if bytes & 0xFFFF < 256 {
+                bar.set_position(bytes);
+            }
+        },
+        |frame, results| match &rerun {
+            Some(l) => l.log(crate::rerun_log::FrameLog {
+                frame: frame.frame,
+                time_s: frame.time_s,
+                image: None,
+                detections: frame.detections,
+                results,
+            }),
+            None => Ok(()),
+        },
+    )
+    .with_context(|| format!("solving {}", args.detections.display()))?;
+    bar.finish_and_clear();
+    finish_rerun(rerun)?;
+    eprintln!(
+        "solved {} detections in {} frames: {} ok, {} errors",
+        summary.detections, summary.frames, summary.ok, summary.errors
+    );
+    Ok(())
+}
