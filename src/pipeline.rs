@@ -159,7 +159,7 @@ impl FramePipeline {
     /// # Errors
     /// [`PipelineError::Detector`] for a frame the detector failed on (skip it and go on);
     /// [`PipelineError::Sink`] when an output cannot take the frame.
-    pub fn process(&mut self, input: FrameIn<'_>) -> Result<FrameOut, PipelineError> {
+    pub fn process(&mut self, input: &FrameIn<'_>) -> Result<FrameOut, PipelineError> {
         let found = self
             .detect
             .process(input.frame, &input.pixels)
@@ -168,7 +168,12 @@ impl FramePipeline {
                 source: e.into(),
             })?;
         let record = found.record(input.time_s);
-        self.finish_frame(record, found.detect_time, input.image, input.decoded_at)
+        self.finish_frame(
+            record,
+            found.detect_time,
+            input.image.as_ref(),
+            input.decoded_at,
+        )
     }
 
     /// Solve a frame whose boxes came from elsewhere (a detections file) and hand it on.
@@ -178,7 +183,7 @@ impl FramePipeline {
     pub fn process_record(
         &mut self,
         record: FrameRecord,
-        image: Option<Arc<Frame>>,
+        image: Option<&Arc<Frame>>,
     ) -> Result<FrameOut, PipelineError> {
         self.finish_frame(record, Duration::ZERO, image, None)
     }
@@ -187,7 +192,7 @@ impl FramePipeline {
         &mut self,
         record: FrameRecord,
         detect_time: Duration,
-        image: Option<Arc<Frame>>,
+        image: Option<&Arc<Frame>>,
         decoded_at: Option<Instant>,
     ) -> Result<FrameOut, PipelineError> {
         let results = match self.solver.as_mut() {
@@ -201,7 +206,7 @@ impl FramePipeline {
             latency: None,
         };
         for sink in &mut self.sinks {
-            sink.frame(&out, image.as_ref())
+            sink.frame(&out, image)
                 .map_err(|source| PipelineError::Sink {
                     sink: sink.name(),
                     source,

@@ -433,6 +433,11 @@ impl RerunLogger {
             .map_err(|_| anyhow!("the Rerun logging thread has stopped"))
     }
 
+    /// Its counters, shared (they go on counting while the logger runs).
+    pub fn stats(&self) -> Arc<RerunStats> {
+        Arc::clone(&self.stats)
+    }
+
     /// Frames logged and dropped so far.
     pub fn counts(&self) -> RerunCounts {
         RerunCounts {
@@ -702,21 +707,22 @@ fn log_frame(
                 .with_colors([box_color(r)])
                 .with_radii([rerun::Radius::new_ui_points(1.0)]),
         )?;
-        if let (Some(depth), Some(sigma), Some(s)) = (r.depth_m, r.sigma_depth_m, scene) {
-            if depth > 0.0 && sigma.is_finite() {
-                let c = s.world_from_camera.translation_m;
-                let along = |k: f64| vec3::add(c, vec3::scale(vec3::sub(p, c), k));
-                let (near, far) = (
-                    along(1.0 - 2.0 * sigma / depth),
-                    along(1.0 + 2.0 * sigma / depth),
-                );
-                rec.log(
-                    format!("{base}/uncertainty").as_str(),
-                    &rerun::LineStrips3D::new([[f32x3(near), f32x3(far)]])
-                        .with_colors([rerun::Color::from_unmultiplied_rgba(255, 255, 255, 160)])
-                        .with_radii([rerun::Radius::new_ui_points(2.0)]),
-                )?;
-            }
+        if let (Some(depth), Some(sigma), Some(s)) = (r.depth_m, r.sigma_depth_m, scene)
+            && depth > 0.0
+            && sigma.is_finite()
+        {
+            let c = s.world_from_camera.translation_m;
+            let along = |k: f64| vec3::add(c, vec3::scale(vec3::sub(p, c), k));
+            let (near, far) = (
+                along(1.0 - 2.0 * sigma / depth),
+                along(1.0 + 2.0 * sigma / depth),
+            );
+            rec.log(
+                format!("{base}/uncertainty").as_str(),
+                &rerun::LineStrips3D::new([[f32x3(near), f32x3(far)]])
+                    .with_colors([rerun::Color::from_unmultiplied_rgba(255, 255, 255, 160)])
+                    .with_radii([rerun::Radius::new_ui_points(2.0)]),
+            )?;
         }
         if let Some(depth) = r.depth_m {
             rec.log(

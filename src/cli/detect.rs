@@ -9,7 +9,7 @@ use anyhow::{Context as _, Result, bail};
 use clap::Args;
 
 use super::args::{parse_pair, parse_rect};
-use super::rerun_args::{RerunArgs, finish_rerun};
+use super::rerun_args::RerunArgs;
 use super::{open_output, progress_bar};
 use crate::formats;
 use crate::session;
@@ -76,15 +76,35 @@ pub struct DetectArgs {
     /// Frame rate for `time_s`, Hz (0: leave it out).
     #[arg(long, default_value_t = 0.0)]
     pub frame_rate: f64,
-    /// A profile: with `--rerun`, the boxes are solved and logged with their 3D points.
+    /// A profile: with `--rerun` or `--mcap`, the boxes are solved and logged with their 3D
+    /// points.
     #[arg(long)]
     pub profile: Option<PathBuf>,
     /// Rerun logging.
     #[command(flatten)]
     pub rerun: RerunArgs,
+    /// Record every frame as ROS 2 messages into this MCAP file (positions need `--profile`).
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
+    /// The cell's name: the topics are `/<cell>/…`.
+    #[arg(long, default_value = "deskrange")]
+    pub cell: String,
 }
 
 /// The detector settings: the settings file (or the defaults) with the flags over it.
+/// `--model` goes to the backend that runs a model: YOLO's, or the palm detector's (alone or
+/// inside the workspace detector). One rule for `detect` and `live`.
+pub(super) fn route_model(s: &mut crate::detect::DetectSettings, model: Option<PathBuf>) {
+    use crate::detect::BackendKind;
+    match s.backend {
+        BackendKind::Yolo => s.yolo.model = model.or(s.yolo.model.take()),
+        BackendKind::Palm | BackendKind::Workspace => {
+            s.palm.model = model.or(s.palm.model.take());
+        }
+        BackendKind::External => {}
+    }
+}
+
 fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
     use crate::detect::{BackendKind, DetectSettings, Zone};
     let mut s = match &args.settings {
@@ -97,15 +117,14 @@ fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
     if let Some(e) = args.engine {
         s.engine = e;
     }
+    route_model(&mut s, args.model.clone());
     match s.backend {
         BackendKind::Yolo => {
-            s.yolo.model = args.model.clone().or(s.yolo.model);
             s.yolo.names = args.names.clone().or(s.yolo.names);
             s.yolo.score_min = args.score_min.or(s.yolo.score_min);
             s.yolo.input_size_px = args.input_size.or(s.yolo.input_size_px);
         }
         BackendKind::Palm | BackendKind::Workspace => {
-            s.palm.model = args.model.clone().or(s.palm.model);
             s.palm.score_min = args.score_min.or(s.palm.score_min);
         }
         BackendKind::External => {
@@ -175,31 +194,47 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
     eprintln!("detector: {}", detector.describe());
     let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
     let time_of = |frame: u64| (args.frame_rate > 0.0).then(|| frame as f64 / args.frame_rate);
-    // With --rerun, every frame goes to the log (waiting for it: nothing is dropped); with a
-    // profile too, its boxes are solved for the 3D view.
-    let rerun = args.rerun.start()?;
-    let mut rerun_solver = match &args.profile {
+    // The outputs beside the boxes file, the same sinks `solve` and `live` use: Rerun (waited
+    // for: nothing is dropped) and MCAP. With a profile the boxes are solved for them (the 3D
+    // view, the detections' positions).
+    let mut solver = match &args.profile {
         Some(p) => Some(Solver::new(session::load_profile(p)?.1)),
         None => None,
     };
-    if let (Some(l), Some(s)) = (&rerun, &rerun_solver) {
-        l.set_scene(crate::rerun_log::Scene::from_calibration(s.calibration()));
+    let mut sinks: Vec<Box<dyn crate::pipeline::Sink>> = Vec::new();
+    if let Some(l) = args.rerun.start()? {
+        if let Some(s) = &solver {
+            l.set_scene(crate::rerun_log::Scene::from_calibration(s.calibration()));
+        }
+        sinks.push(Box::new(crate::sinks::RerunSink::new(l, false)));
     }
-    let mut to_rerun = |rec: &formats::FrameRecord, image: Option<crate::source::Frame>| {
-        let Some(l) = &rerun else {
+    if let Some(path) = &args.mcap {
+        let geometry = solver
+            .as_ref()
+            .map(|s| crate::sinks::ros2::CellGeometry::from_calibration(s.calibration()));
+        sinks.push(Box::new(crate::sinks::McapSink::create(
+            path, &args.cell, geometry, false,
+        )?));
+    }
+    let mut to_sinks = |rec: &formats::FrameRecord, image: Option<crate::source::Frame>| {
+        if sinks.is_empty() {
             return Ok(());
+        }
+        let out = crate::pipeline::FrameOut {
+            record: rec.clone(),
+            results: solver
+                .as_mut()
+                .map(|s| formats::solve_record(s, rec))
+                .unwrap_or_default(),
+            detect_time: std::time::Duration::ZERO,
+            latency: None,
         };
-        let results = rerun_solver
-            .as_mut()
-            .map(|s| formats::solve_record(s, rec))
-            .unwrap_or_default();
-        l.log(crate::rerun_log::FrameLog {
-            frame: rec.frame,
-            time_s: rec.time_s,
-            image: image.map(std::sync::Arc::new),
-            detections: rec.detections.clone(),
-            results,
-        })
+        let image = image.map(std::sync::Arc::new);
+        for sink in &mut sinks {
+            sink.frame(&out, image.as_ref())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
+        }
+        anyhow::Ok(())
     };
     // JSONL and MOT stream out frame by frame; YOLO txt needs every label first.
     let mut output = match args.format {
@@ -258,7 +293,7 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
-                to_rerun(&rec, Some(image))?;
+                to_sinks(&rec, Some(image))?;
                 emit(rec)?;
             }
             bar.finish_and_clear();
@@ -279,7 +314,7 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
                 if args.no_track {
                     rec.detections.iter_mut().for_each(|d| d.track_id = None);
                 }
-                to_rerun(&rec, None)?;
+                to_sinks(&rec, None)?;
                 emit(rec)
             };
             if format == external::ExternalFormat::Jsonl {
@@ -306,7 +341,14 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
     if let Some(mut out) = output {
         out.flush()?;
     }
-    finish_rerun(rerun)?;
+    for sink in &mut sinks {
+        let line = sink
+            .finish()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
+        if let Some(line) = line {
+            eprintln!("{line}");
+        }
+    }
     if args.format == external::ExternalFormat::Yolo {
         let dir = args
             .output

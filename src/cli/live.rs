@@ -1,17 +1,17 @@
 //! `deskrange live`: detect and solve a live stream, newest frame first, and send the results to
 //! robots and/or a file.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
 use clap::Args;
 
 use super::args::{parse_camera_format, parse_camera_size};
-use super::rerun_args::{RerunArgs, finish_rerun};
+use super::rerun_args::RerunArgs;
 use super::{open_output, resident_mib};
-use crate::formats;
+use crate::pipeline::FramePipeline;
 use crate::session;
+use crate::sinks::JsonlSink;
 use crate::solver::Solver;
 
 /// `deskrange live`.
@@ -54,7 +54,7 @@ pub struct LiveArgs {
     /// Workspace: do not run the palm detector.
     #[arg(long)]
     pub no_hands: bool,
-    /// YOLO: the model.
+    /// The model: YOLO's (`--backend yolo`), else the palm detector's (as for `detect`).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Serve results as JSON lines to every TCP client connecting here (e.g. 127.0.0.1:7000).
@@ -66,6 +66,13 @@ pub struct LiveArgs {
     /// Also write the results JSONL here (`-`: standard output).
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// Also record the ROS 2 messages (`/<cell>/detections`, `/<cell>/camera_info`,
+    /// `/tf_static`) into this MCAP file; a chunk is finished at least every second.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
+    /// The cell's name: the topics are `/<cell>/…`.
+    #[arg(long, default_value = "deskrange")]
+    pub cell: String,
     /// Stop after this many processed frames (0: run until interrupted).
     #[arg(long, default_value_t = 0)]
     pub frames: u64,
@@ -77,13 +84,16 @@ pub struct LiveArgs {
     pub rerun: RerunArgs,
 }
 
-/// `deskrange live`.
+/// `deskrange live`: one [`FramePipeline`] from the source to every sink, until `--frames`,
+/// `--seconds`, Ctrl-C or SIGTERM; then every sink is finished (results flushed, `.rrd` and MCAP
+/// closed) and the summary printed.
 pub(super) fn run(args: &LiveArgs) -> Result<()> {
     use crate::detect::{DetectSettings, Pipeline, PixelsRef};
     use crate::live::{LiveStatus, robot};
+    use crate::pipeline::{FrameIn, PipelineError};
+    use std::sync::atomic::{AtomicBool, Ordering};
     use std::time::{Duration, Instant};
     let (_, calibration) = session::load_profile(&args.profile)?;
-    let mut solver = Solver::new(calibration);
     let mut settings = match &args.settings {
         Some(p) => DetectSettings::load(p)?,
         None => DetectSettings::default(),
@@ -95,10 +105,15 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     if args.no_hands {
         settings.workspace.hands = false;
     }
-    settings.yolo.model = args.model.clone().or(settings.yolo.model);
+    super::detect::route_model(&mut settings, args.model.clone());
     let detector = settings.build(None)?;
     eprintln!("detector: {}", detector.describe());
-    let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
+    let geometry = crate::sinks::ros2::CellGeometry::from_calibration(&calibration);
+    let scene = crate::rerun_log::Scene::from_calibration(&calibration);
+    let mut pipeline = FramePipeline::new(
+        Pipeline::new(detector, settings.filter.clone(), settings.tracker),
+        Some(Solver::new(calibration)),
+    );
     let mut outputs = Vec::new();
     if let Some(a) = args.serve_tcp {
         let o = robot::ResultOutput::tcp(a)?;
@@ -111,17 +126,33 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         outputs.push(robot::ResultOutput::udp(a)?);
         eprintln!("sending results to udp://{a}");
     }
-    let mut file = match args.output.as_deref() {
-        Some(p) if p == Path::new("-") => Some(open_output(None)?),
-        Some(p) => Some(open_output(Some(p))?),
-        None => None,
-    };
-    let stats = robot::OutputStats::default();
-    let rerun = args.rerun.start_as(true)?;
-    if let Some(l) = &rerun {
-        l.set_scene(crate::rerun_log::Scene::from_calibration(
-            solver.calibration(),
-        ));
+    if !outputs.is_empty() {
+        pipeline.add_sink(Box::new(crate::sinks::RobotSink::new(outputs)));
+    }
+    match args.output.as_deref() {
+        Some(p) if p == Path::new("-") => {
+            pipeline.add_sink(Box::new(JsonlSink::new(open_output(None)?)));
+        }
+        Some(p) => pipeline.add_sink(Box::new(JsonlSink::new(open_output(Some(p))?))),
+        None => {}
+    }
+    if let Some(path) = &args.mcap {
+        let sink = crate::sinks::McapSink::create(path, &args.cell, Some(geometry), true)?;
+        eprintln!("recording MCAP to {}", path.display());
+        pipeline.add_sink(Box::new(sink));
+    }
+    // The logger's counters for the periodic report (the sink owns the logger).
+    let mut rerun_counts: Option<std::sync::Arc<crate::rerun_log::RerunStats>> = None;
+    if let Some(l) = args.rerun.start_as(true)? {
+        l.set_scene(scene);
+        rerun_counts = Some(l.stats());
+        pipeline.add_sink(Box::new(crate::sinks::RerunSink::new(l, true)));
+    }
+    // Ctrl-C and SIGTERM end the loop; the sinks are finished below as on a normal end.
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, std::sync::Arc::clone(&stop))
+            .context("installing the Ctrl-C / SIGTERM handler")?;
     }
     let live = live_input(
         args.mjpeg.as_deref(),
@@ -135,36 +166,32 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     .open()?;
     eprintln!("reading {}", live.describe);
     let started = Instant::now();
-    let (mut processed, mut latency_s, mut detect_s) = (0u64, 0.0f64, 0.0f64);
+    let mut processed = 0u64;
+    let mut skipped = 0u64;
     let mut last_status = LiveStatus::Connecting;
     // The periodic report: frames and latency since the last one.
     let mut report_at =
         (args.report_every > 0.0).then(|| started + Duration::from_secs_f64(args.report_every));
     let (mut report_frames, mut report_latency_s, mut report_since) = (0u64, 0.0f64, started);
-    loop {
+    let mut run_error = None;
+    while !stop.load(Ordering::Relaxed) {
         if let Some(at) = report_at.filter(|at| Instant::now() >= *at) {
             let now = Instant::now();
             let span = now.duration_since(report_since).as_secs_f64();
-            let counts = rerun
-                .as_ref()
-                .map(crate::rerun_log::RerunLogger::counts)
-                .unwrap_or_default();
+            let (logged, dropped) = rerun_counts.as_ref().map_or((0, 0), |s| {
+                (
+                    s.logged.load(Ordering::Relaxed),
+                    s.dropped.load(Ordering::Relaxed),
+                )
+            });
             eprintln!(
-                "report t_s={:.0} fps={:.2} processed={processed} source_frames={} source_dropped={} corrupt={} reconnects={} rerun_logged={} rerun_dropped={} latency_ms={:.2} rss_mib={}",
+                "report t_s={:.0} fps={:.2} processed={processed} source_frames={} source_dropped={} corrupt={} reconnects={} rerun_logged={logged} rerun_dropped={dropped} latency_ms={:.2} rss_mib={}",
                 now.duration_since(started).as_secs_f64(),
                 report_frames as f64 / span.max(1e-9),
-                live.stats.frames.load(std::sync::atomic::Ordering::Relaxed),
-                live.stats
-                    .dropped
-                    .load(std::sync::atomic::Ordering::Relaxed),
-                live.stats
-                    .corrupt
-                    .load(std::sync::atomic::Ordering::Relaxed),
-                live.stats
-                    .reconnects
-                    .load(std::sync::atomic::Ordering::Relaxed),
-                counts.logged,
-                counts.dropped,
+                live.stats.frames.load(Ordering::Relaxed),
+                live.stats.dropped.load(Ordering::Relaxed),
+                live.stats.corrupt.load(Ordering::Relaxed),
+                live.stats.reconnects.load(Ordering::Relaxed),
                 1e3 * report_latency_s / report_frames.max(1) as f64,
                 resident_mib().map_or_else(|| "?".to_owned(), |m| format!("{m:.1}")),
             );
@@ -198,59 +225,55 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         let Some(f) = live.wait(Duration::from_millis(100)) else {
             continue;
         };
-        let pixels = PixelsRef::rgba(f.frame.width_px, f.frame.height_px, &f.frame.rgba);
-        let out = match pipeline.process(f.seq, &pixels) {
-            Ok(o) => o,
-            Err(e) => {
-                eprintln!("frame {}: {e:#}", f.seq);
-                continue;
-            }
+        let input = FrameIn {
+            frame: f.seq,
+            time_s: Some(f.time_s),
+            pixels: PixelsRef::rgba(f.frame.width_px, f.frame.height_px, &f.frame.rgba),
+            image: Some(std::sync::Arc::clone(&f.frame)),
+            decoded_at: Some(f.decoded_at),
         };
-        detect_s += out.detect_time.as_secs_f64();
-        let rec = out.record(Some(f.time_s));
-        let results = formats::solve_record(&mut solver, &rec);
-        for o in &outputs {
-            o.send(&results, &stats)?;
-        }
-        if let Some(w) = file.as_mut() {
-            for r in &results {
-                serde_json::to_writer(&mut *w, r)?;
-                w.write_all(b"\n")?;
+        match pipeline.process(&input) {
+            Ok(out) => {
+                report_latency_s += out.latency.unwrap_or_default().as_secs_f64();
+                report_frames += 1;
+                processed += 1;
             }
-            w.flush()?;
-        }
-        let latency = f.decoded_at.elapsed().as_secs_f64();
-        latency_s += latency;
-        report_latency_s += latency;
-        report_frames += 1;
-        processed += 1;
-        // Live: never wait for the logger; a full queue drops the frame (counted).
-        if let Some(l) = &rerun {
-            l.try_log(crate::rerun_log::FrameLog {
-                frame: rec.frame,
-                time_s: rec.time_s,
-                image: Some(std::sync::Arc::clone(&f.frame)),
-                detections: rec.detections,
-                results,
-            });
+            // A frame the detector failed on is skipped and counted; the run goes on.
+            Err(e @ PipelineError::Detector { .. }) => {
+                eprintln!("{e}");
+                skipped += 1;
+            }
+            Err(e) => {
+                run_error = Some(e);
+                break;
+            }
         }
     }
+    if stop.load(Ordering::Relaxed) {
+        eprintln!("interrupted: finishing the outputs");
+    }
     live.stop();
-    finish_rerun(rerun)?;
+    let finished = pipeline.finish();
     let s = &live.stats;
-    let n = processed.max(1) as f64;
+    let (_, detect_mean, latency_mean) = pipeline.totals();
+    let ms = |d: Option<Duration>| 1e3 * d.unwrap_or_default().as_secs_f64();
     eprintln!(
-        "{processed} frames processed in {:.1} s; source: {} decoded, {} dropped (newest frame only), {} corrupt, {} reconnects; {:.1} ms in the detector and {:.1} ms from decode to results per frame; {} result lines sent",
+        "{processed} frames processed in {:.1} s ({skipped} skipped: detector errors); source: {} decoded, {} dropped (newest frame only), {} corrupt, {} reconnects; {:.1} ms in the detector and {:.1} ms from decode to results per frame",
         started.elapsed().as_secs_f64(),
-        s.frames.load(std::sync::atomic::Ordering::Relaxed),
-        s.dropped.load(std::sync::atomic::Ordering::Relaxed),
-        s.corrupt.load(std::sync::atomic::Ordering::Relaxed),
-        s.reconnects.load(std::sync::atomic::Ordering::Relaxed),
-        1e3 * detect_s / n,
-        1e3 * latency_s / n,
-        stats.lines.load(std::sync::atomic::Ordering::Relaxed)
+        s.frames.load(Ordering::Relaxed),
+        s.dropped.load(Ordering::Relaxed),
+        s.corrupt.load(Ordering::Relaxed),
+        s.reconnects.load(Ordering::Relaxed),
+        ms(detect_mean),
+        ms(latency_mean),
     );
-    Ok(())
+    for line in finished? {
+        eprintln!("{line}");
+    }
+    match run_error {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }
 
 /// The live input named by `--mjpeg`, `--stream` (with `--camera-size`) or `--replay` (with

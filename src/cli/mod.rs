@@ -132,9 +132,9 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 }
 
 /// A buffered writer to `path`, or to standard output when `None`.
-fn open_output(path: Option<&Path>) -> Result<Box<dyn Write>> {
+fn open_output(path: Option<&Path>) -> Result<Box<dyn Write + Send>> {
     Ok(match path {
-        None => Box::new(BufWriter::new(io::stdout().lock())),
+        None => Box::new(BufWriter::new(io::stdout())),
         Some(p) => Box::new(BufWriter::with_capacity(
             1 << 16,
             fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,

@@ -44,16 +44,3 @@ impl RerunArgs {
         Ok(Some(logger))
     }
 }
-
-/// Close a logger and say what it did.
-pub(super) fn finish_rerun(logger: Option<RerunLogger>) -> Result<()> {
-    if let Some(l) = logger {
-        let target = l.target().clone();
-        let counts = l.finish()?;
-        eprintln!(
-            "Rerun ({target}): {} frames logged, {} dropped (queue full)",
-            counts.logged, counts.dropped
-        );
-    }
-    Ok(())
-}

@@ -8,9 +8,10 @@ use anyhow::{Context as _, Result};
 use clap::Args;
 use indicatif::ProgressBar;
 
-use super::rerun_args::{RerunArgs, finish_rerun};
+use super::rerun_args::RerunArgs;
 use super::{open_output, progress_bar};
 use crate::formats;
+use crate::pipeline::{FrameOut, Sink};
 use crate::session;
 use crate::solver::Solver;
 
@@ -29,6 +30,13 @@ pub struct SolveArgs {
     /// Rerun logging (no frame is dropped: the solve waits for the logger).
     #[command(flatten)]
     pub rerun: RerunArgs,
+    /// Also record every frame as ROS 2 messages (`/<cell>/detections`, one per frame, empty
+    /// ones included; `/<cell>/camera_info`; `/tf_static`) into this MCAP file.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
+    /// The cell's name: the topics are `/<cell>/…`.
+    #[arg(long, default_value = "deskrange")]
+    pub cell: String,
 }
 
 /// `deskrange solve`.
@@ -49,11 +57,22 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
     } else {
         ProgressBar::hidden()
     };
-    let rerun = args.rerun.start()?;
-    if let Some(l) = &rerun {
+    // The outputs beside the results file: Rerun (waited for: nothing dropped) and MCAP.
+    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    if let Some(l) = args.rerun.start()? {
         l.set_scene(crate::rerun_log::Scene::from_calibration(
             solver.calibration(),
         ));
+        sinks.push(Box::new(crate::sinks::RerunSink::new(l, false)));
+    }
+    if let Some(path) = &args.mcap {
+        let geometry = crate::sinks::ros2::CellGeometry::from_calibration(solver.calibration());
+        sinks.push(Box::new(crate::sinks::McapSink::create(
+            path,
+            &args.cell,
+            Some(geometry),
+            false,
+        )?));
     }
     let summary = formats::solve_stream_observed(
         &mut solver,
@@ -64,20 +83,30 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
                 bar.set_position(bytes);
             }
         },
-        |frame, results| match &rerun {
-            Some(l) => l.log(crate::rerun_log::FrameLog {
-                frame: frame.frame,
-                time_s: frame.time_s,
-                image: None,
-                detections: frame.detections,
+        |record, results| {
+            let out = FrameOut {
+                record,
                 results,
-            }),
-            None => Ok(()),
+                detect_time: std::time::Duration::ZERO,
+                latency: None,
+            };
+            for sink in &mut sinks {
+                sink.frame(&out, None)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
+            }
+            Ok(())
         },
     )
     .with_context(|| format!("solving {}", args.detections.display()))?;
     bar.finish_and_clear();
-    finish_rerun(rerun)?;
+    for sink in &mut sinks {
+        let line = sink
+            .finish()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
+        if let Some(line) = line {
+            eprintln!("{line}");
+        }
+    }
     eprintln!(
         "solved {} detections in {} frames: {} ok, {} errors",
         summary.detections, summary.frames, summary.ok, summary.errors

@@ -511,9 +511,9 @@ impl CellGeometry {
         let fx = self.camera.map_or(1000.0, |(k, _, _)| k[0]);
         let sigma_lateral = range / fx * self.pixel_sigma_px;
         let norm2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
-        for i in 0..3 {
-            for j in 0..3 {
-                let uu = u[i] * u[j];
+        for (i, ui) in u.iter().enumerate() {
+            for (j, uj) in u.iter().enumerate() {
+                let uu = ui * uj;
                 let along = sigma * sigma * uu;
                 let identity = if i == j { 1.0 } else { 0.0 };
                 let across = sigma_lateral * sigma_lateral * (identity - uu / norm2.max(1e-300));

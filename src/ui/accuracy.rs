@@ -167,10 +167,9 @@ fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
                     .desired_width(90.0),
             )
             .changed()
+            && let Ok(size) = parse_paper_size(&sheet.custom)
         {
-            if let Ok(size) = parse_paper_size(&sheet.custom) {
-                sheet.size_m = Some(size);
-            }
+            sheet.size_m = Some(size);
         }
     });
     ui.horizontal(|ui| {

@@ -376,11 +376,11 @@ impl App {
         let Some(run) = self.work.live.as_mut() else {
             return;
         };
-        if run.poll(&profile, cal.as_ref()) {
-            if let Some((r, _)) = &run.current {
-                self.work.playback.shown = Some(Arc::clone(&r.frame.frame));
-                self.work.playback.shown_seq = Some(r.frame.seq);
-            }
+        if run.poll(&profile, cal.as_ref())
+            && let Some((r, _)) = &run.current
+        {
+            self.work.playback.shown = Some(Arc::clone(&r.frame.frame));
+            self.work.playback.shown_seq = Some(r.frame.seq);
         }
         // Keep polling while the source runs (the worker also asks for a repaint per frame).
         self.ctx.request_repaint_after(Duration::from_millis(50));

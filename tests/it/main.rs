@@ -20,6 +20,7 @@ mod eval;
 mod fuzz;
 #[cfg(feature = "gui")]
 mod live;
+mod mcap;
 mod plane_model;
 mod profile_errors;
 mod rerun;

@@ -93,7 +93,11 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
     assert_eq!(summary["has_summary"], true);
     assert_eq!(
         summary["channels"],
-        serde_json::json!(["/deskrange/camera_info", "/deskrange/detections", "/tf_static"])
+        serde_json::json!([
+            "/deskrange/camera_info",
+            "/deskrange/detections",
+            "/tf_static"
+        ])
     );
     for m in &messages {
         assert_eq!(m["encoding"], "ros2msg");
@@ -124,7 +128,11 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
             .collect();
         let time_s = frame_rows[0]["time_s"].as_f64().unwrap();
         let want_ns = (time_s * 1e9).round() as u64;
-        assert_eq!(array["log_time"].as_u64().unwrap(), want_ns, "frame {frame}");
+        assert_eq!(
+            array["log_time"].as_u64().unwrap(),
+            want_ns,
+            "frame {frame}"
+        );
         let detections = array["detections"].as_array().unwrap();
         assert_eq!(detections.len(), frame_rows.len(), "frame {frame}");
         for (d, r) in detections.iter().zip(&frame_rows) {
@@ -160,7 +168,10 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
             compared += 1;
         }
     }
-    assert_eq!(compared, rows.iter().filter(|r| r["status"] == "ok").count());
+    assert_eq!(
+        compared,
+        rows.iter().filter(|r| r["status"] == "ok").count()
+    );
     assert!(compared >= 40, "{compared}");
     // The camera and its pose, once.
     let info: Vec<&Value> = messages
