@@ -5,11 +5,15 @@
 //! the file contract) and the seed paper's Sect. 3:
 //!
 //! - [`camera`]: the pinhole camera with OpenCV Brown–Conrady distortion and its iterative inverse.
-//! - [`profile`]: the calibration profile (`deskrange/profile@1`) as read from and written to TOML,
-//!   and its validation.
-//! - [`calibration`]: a validated profile with every derived quantity precomputed: Eq. 13 (L from
-//!   L′), Eq. 7 (on-desk distance), Eq. 11 corrected (in-air distance), Eq. 12 (pixel → 3D) and the
-//!   first-order uncertainty of each distance.
+//! - [`profile`]: the calibration profile (`deskrange/profile@1`) as read from and written to TOML.
+//!   Its types depend on nothing else here.
+//! - [`transform`]: rigid transforms and the file contract's default World frame.
+//! - [`validate`]: the rules of each profile section, each refusal naming its field.
+//! - [`calibration`]: Profile → Calibration (`Profile::validate`): a validated profile with every
+//!   derived quantity precomputed, Eq. 13 (L from L′) among them.
+//! - [`plane`]: the formulas on a calibration: a box measured in the undistorted image, Eq. 7
+//!   (on-desk distance) or the table plane, Eq. 11 corrected (in-air distance), Eq. 12 (pixel → 3D).
+//! - [`uncertainty`]: the first-order σ of each distance.
 //! - [`sheet`]: the table plane from K and a sheet's four corners (homography + Levenberg–Marquardt),
 //!   the tilt/roll estimate from the marker, and the marker-against-plane health check.
 //! - [`track`]: the per-track desk/air state and the stateful [`track::Solver`] that turns one
@@ -18,9 +22,13 @@
 pub mod calibration;
 pub mod camera;
 pub mod error;
+pub mod plane;
 pub mod profile;
 pub mod sheet;
 pub mod track;
+pub mod transform;
+pub mod uncertainty;
+pub mod validate;
 pub mod vec3;
 
 pub use calibration::Calibration;

@@ -1,13 +1,13 @@
 //! The calibration profile, `schema = "deskrange/profile@1"`, exactly as the file contract
 //! (`docs/geometry.md`) defines it. Lengths in metres, angles in degrees, pixels in `_px`.
 //!
-//! [`Profile`] is the file's content; [`Profile::validate`] turns it into a
-//! [`Calibration`](crate::solver::Calibration) or refuses it naming the field and the rule.
-//! Reading and writing files is not done here (see `session`): this module parses and prints text.
+//! [`Profile`] is the file's content. Turning it into a calibration, or refusing it naming the
+//! field and the rule, is [`Profile::validate`], which lives with the calibration (`calibration`)
+//! so that these types depend on nothing but their error type. Reading and writing files is not
+//! done here (see `session`): this module parses and prints text.
 
 use serde::{Deserialize, Serialize};
 
-use crate::solver::calibration::Calibration;
 use crate::solver::error::ProfileError;
 
 /// The one schema this version reads and writes.
@@ -188,29 +188,11 @@ impl Profile {
         toml::from_str(text).map_err(|e| ProfileError::Syntax(e.to_string().trim_end().to_owned()))
     }
 
-    /// Parse and validate in one step.
-    ///
-    /// # Errors
-    /// Any [`ProfileError`].
-    pub fn load_str(text: &str) -> Result<(Self, Calibration), ProfileError> {
-        let profile = Self::from_toml_str(text)?;
-        let calibration = profile.validate()?;
-        Ok((profile, calibration))
-    }
-
     /// Print as TOML (the schema line first).
     ///
     /// # Errors
     /// Only if a value cannot be represented in TOML (never for a validated profile).
     pub fn to_toml_string(&self) -> Result<String, ProfileError> {
         toml::to_string(self).map_err(|e| ProfileError::Syntax(e.to_string()))
-    }
-
-    /// Check every rule and precompute what the solver needs.
-    ///
-    /// # Errors
-    /// The first broken rule, naming the field.
-    pub fn validate(&self) -> Result<Calibration, ProfileError> {
-        Calibration::from_profile(self)
     }
 }

@@ -18,8 +18,10 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
-use crate::solver::calibration::{Calibration, DepthReading, Position};
+use crate::solver::calibration::Calibration;
 use crate::solver::error::DetectionError;
+use crate::solver::plane::Position;
+use crate::solver::uncertainty::DepthReading;
 
 /// Relative disagreement between the Eq. 7 and Eq. 11 readings above which a track is in the air.
 pub const AIR_THRESHOLD_REL: f64 = 0.03;

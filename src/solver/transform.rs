@@ -1,0 +1,96 @@
+//! Rigid transforms `target_from_source`, and the file contract's default World frame for a
+//! camera of tilt θ, roll φ, offset X_camera and height H.
+
+/// A rigid transform `target_from_source`: `p_target = rotation · p_source + translation_m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidTransform {
+    /// 3×3 rotation, row-major.
+    pub rotation: [[f64; 3]; 3],
+    /// Translation, metres.
+    pub translation_m: [f64; 3],
+}
+
+impl RigidTransform {
+    /// Apply to a point.
+    pub fn transform_point(&self, p: [f64; 3]) -> [f64; 3] {
+        let r = &self.rotation;
+        let t = &self.translation_m;
+        [
+            r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + t[0],
+            r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + t[1],
+            r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + t[2],
+        ]
+    }
+
+    /// As a 4×4 row-major matrix.
+    pub fn to_matrix_row_major(&self) -> [f64; 16] {
+        let r = &self.rotation;
+        let t = &self.translation_m;
+        [
+            r[0][0], r[0][1], r[0][2], t[0], //
+            r[1][0], r[1][1], r[1][2], t[1], //
+            r[2][0], r[2][1], r[2][2], t[2], //
+            0.0, 0.0, 0.0, 1.0,
+        ]
+    }
+
+    /// The default World frame of the file contract for tilt θ, offset X_camera and height H:
+    /// columns `x_cam = (0, −1, 0)`, `y_cam = (−sin θ, 0, −cos θ)`, `z_cam = (cos θ, 0, −sin θ)`,
+    /// camera centre `(X_camera, 0, H)`.
+    pub fn default_world_from_camera(
+        tilt_rad: f64,
+        camera_offset_m: f64,
+        camera_height_m: f64,
+    ) -> Self {
+        let (s, c) = tilt_rad.sin_cos();
+        Self {
+            rotation: [[0.0, -s, c], [-1.0, 0.0, 0.0], [0.0, -c, -s]],
+            translation_m: [camera_offset_m, 0.0, camera_height_m],
+        }
+    }
+
+    /// The same camera rolled by φ about its optical axis:
+    /// `world_from_camera(θ, φ) = world_from_camera(θ, 0) · Rz(φ)`.
+    pub fn default_world_from_rolled_camera(
+        tilt_rad: f64,
+        roll_rad: f64,
+        camera_offset_m: f64,
+        camera_height_m: f64,
+    ) -> Self {
+        let mut t = Self::default_world_from_camera(tilt_rad, camera_offset_m, camera_height_m);
+        let (s, c) = roll_rad.sin_cos();
+        let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let r0 = t.rotation;
+        for (row, r0_row) in t.rotation.iter_mut().zip(r0) {
+            for (j, out) in row.iter_mut().enumerate() {
+                *out = r0_row
+                    .iter()
+                    .zip(rz)
+                    .map(|(a, rz_row)| a * rz_row.get(j).copied().unwrap_or(0.0))
+                    .sum();
+            }
+        }
+        t
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_world_from_camera_has_the_contract_axes() {
+        let t = RigidTransform::default_world_from_camera(0.6, 0.2, 0.7);
+        let (s, c) = 0.6_f64.sin_cos();
+        // Columns are x_cam, y_cam, z_cam in world coordinates.
+        let col = |j: usize| [t.rotation[0][j], t.rotation[1][j], t.rotation[2][j]];
+        assert_eq!(col(0), [0.0, -1.0, 0.0]);
+        assert_eq!(col(1), [-s, 0.0, -c]);
+        assert_eq!(col(2), [c, 0.0, -s]);
+        assert_eq!(t.transform_point([0.0; 3]), [0.2, 0.0, 0.7]);
+        let m = t.to_matrix_row_major();
+        assert_eq!(m[3], 0.2);
+        assert_eq!(m[15], 1.0);
+    }
+}

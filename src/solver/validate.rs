@@ -1,0 +1,333 @@
+//! The rules of each profile section, one function per section: each refusal names the field and
+//! the rule it breaks. [`Calibration::from_profile`](crate::solver::Calibration::from_profile)
+//! applies them in the file contract's order.
+
+use crate::solver::camera::{Distortion, Intrinsics, UndistortedPixel};
+use crate::solver::error::ProfileError;
+use crate::solver::profile::{
+    CameraSection, DistanceModel, MarkerSection, SheetSection, UncertaintySection, WorkspaceSection,
+};
+use crate::solver::transform::RigidTransform;
+
+/// Largest deviation from orthonormality accepted in the rotation block of an explicit
+/// `world_from_camera` (rounded matrices, as in the file contract's example, pass and are used as
+/// given).
+pub const ROTATION_TOLERANCE: f64 = 0.01;
+
+/// The marker's bottom edge in the undistorted image, with its click-noise covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerReading {
+    /// Δu_mark: width of the bottom edge, undistorted pixels.
+    pub width_px: f64,
+    /// v_mark: row of the bottom edge (mean of the two ends), undistorted pixels.
+    pub bottom_v_px: f64,
+    /// Variance of Δu_mark, px².
+    pub var_width_px2: f64,
+    /// Variance of v_mark, px².
+    pub var_bottom_v_px2: f64,
+    /// Covariance of v_mark and Δu_mark, px².
+    pub cov_v_width_px2: f64,
+    /// Undistorted ends `[left, right]` when the marker was given by its clicked ends.
+    pub ends_px: Option<[[f64; 2]; 2]>,
+}
+
+pub(super) fn finite(field: &str, value: f64) -> Result<f64, ProfileError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ProfileError::invalid(field, "a finite number", value))
+    }
+}
+
+pub(super) fn positive(field: &str, value: f64) -> Result<f64, ProfileError> {
+    let value = finite(field, value)?;
+    if value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ProfileError::invalid(field, "> 0", value))
+    }
+}
+
+fn non_negative(field: &str, value: f64) -> Result<f64, ProfileError> {
+    let value = finite(field, value)?;
+    if value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(ProfileError::invalid(field, ">= 0", value))
+    }
+}
+
+pub(super) fn validate_camera(camera: &CameraSection) -> Result<Intrinsics, ProfileError> {
+    if camera.width_px == 0 {
+        return Err(ProfileError::invalid("camera.width_px", "> 0", 0));
+    }
+    if camera.height_px == 0 {
+        return Err(ProfileError::invalid("camera.height_px", "> 0", 0));
+    }
+    let distortion = match camera.distortion.as_deref() {
+        None => Distortion::default(),
+        Some(list) => {
+            if !(list.len() == 4 || list.len() == 5) {
+                return Err(ProfileError::invalid(
+                    "camera.distortion",
+                    "4 or 5 coefficients (k1 k2 p1 p2 [k3], OpenCV order)",
+                    format!("{} coefficients", list.len()),
+                ));
+            }
+            let mut c = [0.0; 5];
+            for (slot, (i, value)) in c.iter_mut().zip(list.iter().enumerate()) {
+                *slot = finite(&format!("camera.distortion[{i}]"), *value)?;
+            }
+            Distortion::from_array(c)
+        }
+    };
+    Ok(Intrinsics {
+        width_px: camera.width_px,
+        height_px: camera.height_px,
+        fx_px: positive("camera.fx_px", camera.fx_px)?,
+        fy_px: positive("camera.fy_px", camera.fy_px)?,
+        cx_px: finite("camera.cx_px", camera.cx_px)?,
+        cy_px: finite("camera.cy_px", camera.cy_px)?,
+        distortion,
+    })
+}
+
+fn undistort_click(
+    intrinsics: Option<&Intrinsics>,
+    field: &str,
+    raw: [f64; 2],
+) -> Result<UndistortedPixel, ProfileError> {
+    finite(&format!("{field}[0]"), raw[0])?;
+    finite(&format!("{field}[1]"), raw[1])?;
+    match intrinsics {
+        None => Ok(UndistortedPixel::identity(raw)),
+        Some(k) => k.undistort_pixel(raw).map_err(|_| {
+            ProfileError::invalid(
+                field,
+                "inside the region where the lens distortion can be inverted",
+                format!("[{}, {}]", raw[0], raw[1]),
+            )
+        }),
+    }
+}
+
+pub(super) fn validate_marker(
+    marker: &MarkerSection,
+    intrinsics: Option<&Intrinsics>,
+    click_sigma_px: f64,
+) -> Result<MarkerReading, ProfileError> {
+    let var_click = click_sigma_px * click_sigma_px;
+    let by_ends = marker.left_px.is_some() || marker.right_px.is_some();
+    let direct = marker.width_px.is_some() || marker.bottom_v_px.is_some();
+    match (by_ends, direct) {
+        (true, true) => Err(ProfileError::MarkerForm("not both")),
+        (false, false) => Err(ProfileError::MarkerForm("and it gives neither")),
+        (true, false) => {
+            let (Some(left), Some(right)) = (marker.left_px, marker.right_px) else {
+                return Err(ProfileError::MarkerForm("and it gives only one end"));
+            };
+            let l = undistort_click(intrinsics, "marker.left_px", left)?;
+            let r = undistort_click(intrinsics, "marker.right_px", right)?;
+            let signed_width = r.pixel_px[0] - l.pixel_px[0];
+            let width_px = signed_width.abs();
+            if !(width_px > 0.0) {
+                return Err(ProfileError::invalid(
+                    "marker width in pixels (|right_px.u − left_px.u|, undistorted)",
+                    "> 0",
+                    width_px,
+                ));
+            }
+            let s = signed_width.signum();
+            let (jl, jr) = (l.jacobian, r.jacobian);
+            let row_u = |j: [[f64; 2]; 2]| j[0][0] * j[0][0] + j[0][1] * j[0][1];
+            let row_v = |j: [[f64; 2]; 2]| j[1][0] * j[1][0] + j[1][1] * j[1][1];
+            let uv = |j: [[f64; 2]; 2]| j[1][0] * j[0][0] + j[1][1] * j[0][1];
+            Ok(MarkerReading {
+                width_px,
+                bottom_v_px: 0.5 * (l.pixel_px[1] + r.pixel_px[1]),
+                var_width_px2: var_click * (row_u(jl) + row_u(jr)),
+                var_bottom_v_px2: 0.25 * var_click * (row_v(jl) + row_v(jr)),
+                cov_v_width_px2: 0.5 * s * var_click * (uv(jr) - uv(jl)),
+                ends_px: Some([l.pixel_px, r.pixel_px]),
+            })
+        }
+        (false, true) => {
+            let (Some(width_px), Some(bottom_v_px)) = (marker.width_px, marker.bottom_v_px) else {
+                return Err(ProfileError::MarkerForm(
+                    "and width_px and bottom_v_px must come together",
+                ));
+            };
+            // Treated as if measured from two clicks: Δu from two ends, v as their mean.
+            Ok(MarkerReading {
+                width_px: positive("marker.width_px", width_px)?,
+                bottom_v_px: finite("marker.bottom_v_px", bottom_v_px)?,
+                var_width_px2: 2.0 * var_click,
+                var_bottom_v_px2: 0.5 * var_click,
+                cov_v_width_px2: 0.0,
+                ends_px: None,
+            })
+        }
+    }
+}
+
+pub(super) fn validate_world_from_camera(matrix: &[f64]) -> Result<RigidTransform, ProfileError> {
+    const FIELD: &str = "world_from_camera.matrix";
+    let Ok(m) = <[f64; 16]>::try_from(matrix) else {
+        return Err(ProfileError::invalid(
+            FIELD,
+            "16 numbers (4×4, row-major)",
+            format!("{} numbers", matrix.len()),
+        ));
+    };
+    for (i, v) in m.iter().enumerate() {
+        finite(&format!("{FIELD}[{i}]"), *v)?;
+    }
+    let last_row = [m[12], m[13], m[14], m[15]];
+    let is_last_row = last_row
+        .iter()
+        .zip([0.0, 0.0, 0.0, 1.0])
+        .all(|(a, b): (&f64, f64)| (a - b).abs() <= f64::EPSILON);
+    if !is_last_row {
+        return Err(ProfileError::invalid(
+            FIELD,
+            "a rigid transform whose last row is [0, 0, 0, 1]",
+            format!("{last_row:?}"),
+        ));
+    }
+    let rotation = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]];
+    let column = |j: usize| rotation.map(|row| row.get(j).copied().unwrap_or(0.0));
+    let mut worst: f64 = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            let dot: f64 = column(i).iter().zip(column(j)).map(|(a, b)| a * b).sum();
+            let expected = if i == j { 1.0 } else { 0.0 };
+            worst = worst.max((dot - expected).abs());
+        }
+    }
+    let r = &rotation;
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    if worst > ROTATION_TOLERANCE || det <= 0.0 {
+        return Err(ProfileError::invalid(
+            FIELD,
+            format!(
+                "a rigid transform (rotation block orthonormal to within {ROTATION_TOLERANCE}, determinant +1)"
+            ),
+            format!("max |RᵀR − I| = {worst:.4}, det = {det:.4}"),
+        ));
+    }
+    Ok(RigidTransform {
+        rotation,
+        translation_m: [m[3], m[7], m[11]],
+    })
+}
+
+pub(super) fn validate_uncertainty(
+    u: &UncertaintySection,
+) -> Result<UncertaintySection, ProfileError> {
+    Ok(UncertaintySection {
+        camera_height_m: non_negative("uncertainty.camera_height_m", u.camera_height_m)?,
+        camera_tilt_deg: non_negative("uncertainty.camera_tilt_deg", u.camera_tilt_deg)?,
+        marker_width_m: non_negative("uncertainty.marker_width_m", u.marker_width_m)?,
+        marker_distance_m: non_negative("uncertainty.marker_distance_m", u.marker_distance_m)?,
+        camera_offset_m: non_negative("uncertainty.camera_offset_m", u.camera_offset_m)?,
+        camera_roll_deg: non_negative("uncertainty.camera_roll_deg", u.camera_roll_deg)?,
+        box_edge_px: non_negative("uncertainty.box_edge_px", u.box_edge_px)?,
+        click_px: non_negative("uncertainty.click_px", u.click_px)?,
+    })
+}
+
+/// `[workspace]` and `[marker]` as a `[sheet]` implies them: H, θ, φ from the sheet's pose and the
+/// plane model; W, L′ and the marker from the profile where given, else the sheet's near edge
+/// (width `width_m`, its midpoint's forward distance from the camera's foot, its two corners).
+/// The σ of H, θ, φ come from the corner clicks (`uncertainty.click_px`).
+pub(super) fn workspace_from_sheet(
+    sheet: &SheetSection,
+    intrinsics: Option<&Intrinsics>,
+    workspace: Option<&WorkspaceSection>,
+    marker: Option<&MarkerSection>,
+    uncertainty: &mut UncertaintySection,
+) -> Result<(WorkspaceSection, MarkerSection), ProfileError> {
+    use crate::solver::sheet;
+    let Some(k) = intrinsics else {
+        return Err(ProfileError::invalid(
+            "sheet",
+            "needs [camera] intrinsics (the sheet's pose comes from K)",
+            "no [camera]",
+        ));
+    };
+    for (i, c) in sheet.corners_px.iter().enumerate() {
+        finite(&format!("sheet.corners_px[{i}][0]"), c[0])?;
+        finite(&format!("sheet.corners_px[{i}][1]"), c[1])?;
+    }
+    let plane = sheet::plane_from_sheet(k, sheet.corners_px, sheet.width_m, sheet.depth_m)
+        .map_err(|e| {
+            let field = match e {
+                sheet::PlaneError::Size(f) => f.to_owned(),
+                _ => "sheet.corners_px".to_owned(),
+            };
+            ProfileError::invalid(
+                field,
+                "a rectangle of this size lying on the table, seen by this camera",
+                e,
+            )
+        })?;
+    let tilt_deg = plane.tilt_rad.to_degrees();
+    let roll_deg = plane.roll_rad.to_degrees();
+    let click = uncertainty.click_px;
+    uncertainty.camera_height_m = plane.sigma_per_px[0] * click;
+    uncertainty.camera_tilt_deg = plane.sigma_per_px[1].to_degrees() * click;
+    uncertainty.camera_roll_deg = plane.sigma_per_px[2].to_degrees() * click;
+    let (w, l, offset, m) = match (workspace, marker) {
+        (Some(ws), Some(m)) => (
+            ws.marker_width_m,
+            ws.marker_distance_m,
+            ws.camera_offset_m,
+            *m,
+        ),
+        _ => {
+            // The near edge on the plane: its midpoint's forward distance from the foot.
+            let n = plane.normal_in_camera;
+            let h = plane.camera_height_m;
+            let hit = |p: [f64; 2]| -> Option<[f64; 3]> {
+                let u = k.undistort_pixel(p).ok()?.pixel_px;
+                let r = k.back_project(u, 1.0);
+                crate::solver::vec3::ray_plane_scale(r, n, h)
+                    .map(|t| crate::solver::vec3::scale(r, t))
+            };
+            let (Some(a), Some(b)) = (hit(sheet.corners_px[0]), hit(sheet.corners_px[1])) else {
+                return Err(ProfileError::invalid(
+                    "sheet.corners_px",
+                    "near corners below the horizon",
+                    "above it",
+                ));
+            };
+            use crate::solver::vec3::{add, dot, scale, sub, unit};
+            // The camera's heading on the table (the optical axis projected onto it), and the
+            // edge's midpoint ahead of the camera's foot along it.
+            let f = unit(sub([0.0, 0.0, 1.0], scale(n, n[2])));
+            let mid = scale(add(a, b), 0.5);
+            let forward = dot(f, sub(mid, scale(n, -h)));
+            let marker = MarkerSection {
+                left_px: Some(sheet.corners_px[0]),
+                right_px: Some(sheet.corners_px[1]),
+                width_px: None,
+                bottom_v_px: None,
+            };
+            (sheet.width_m, forward, 0.0, marker)
+        }
+    };
+    Ok((
+        WorkspaceSection {
+            camera_height_m: plane.camera_height_m,
+            camera_tilt_deg: tilt_deg,
+            marker_width_m: w,
+            marker_distance_m: l,
+            camera_offset_m: offset,
+            camera_roll_deg: Some(roll_deg),
+            model: Some(DistanceModel::Plane),
+        },
+        m,
+    ))
+}
