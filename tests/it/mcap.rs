@@ -196,3 +196,119 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
         .collect();
     assert!((q.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-12);
 }
+
+/// `deskrange live` on the demo replayed as a camera (workspace detector), recording MCAP and
+/// results; it runs until signalled.
+fn spawn_live(dir: &Path) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["live", "--replay", &demo(""), "--replay-fps", "15"])
+        .args(["--profile", &demo("profile.toml")])
+        .args(["--backend", "workspace", "--no-hands", "--background"])
+        .arg(root().join("assets/demo/background/empty.png"))
+        .arg("--mcap")
+        .arg(dir.join("live.mcap"))
+        .arg("--output")
+        .arg(dir.join("results.jsonl"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Wait until the results file has at least `n` frames' lines (four objects each).
+fn wait_for_results(dir: &Path, child: &mut std::process::Child, n: usize) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    loop {
+        let lines = std::fs::read_to_string(dir.join("results.jsonl"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if lines >= 4 * n {
+            return;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "deskrange live ended early"
+        );
+        assert!(
+            std::time::Instant::now() < deadline,
+            "only {lines} result lines after 120 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+fn signal(child: &std::process::Child, name: &str) {
+    let ok = Command::new("kill")
+        .args([&format!("-{name}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn ctrl_c_and_sigterm_end_a_live_run_with_its_summary_and_finished_files() {
+    for name in ["INT", "TERM"] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut child = spawn_live(dir.path());
+        wait_for_results(dir.path(), &mut child, 5);
+        signal(&child, name);
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "SIG{name}: {stderr}");
+        assert!(
+            stderr.contains("interrupted: finishing the outputs"),
+            "{stderr}"
+        );
+        let processed: u64 = stderr
+            .lines()
+            .find_map(|l| l.split(" frames processed").next().filter(|_| l.contains(" frames processed")))
+            .and_then(|n| n.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no summary: {stderr}"));
+        assert!(processed >= 5, "{stderr}");
+        assert!(
+            stderr.contains(&format!(": {processed} frames recorded")),
+            "{stderr}"
+        );
+        // The recording is whole: its summary and index, one array per processed frame.
+        let (messages, summary) = read_back(&dir.path().join("live.mcap"), false);
+        assert_eq!(summary["has_summary"], true, "SIG{name}");
+        let arrays = messages
+            .iter()
+            .filter(|m| m["topic"] == "/deskrange/detections")
+            .count();
+        assert_eq!(arrays as u64, processed, "SIG{name}");
+        // The results file ends on a whole line.
+        let text = std::fs::read_to_string(dir.path().join("results.jsonl")).unwrap();
+        assert!(text.ends_with('\n'));
+        for line in text.lines() {
+            serde_json::from_str::<Value>(line).unwrap();
+        }
+    }
+}
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn a_live_recording_killed_with_sigkill_is_readable_up_to_its_last_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = spawn_live(dir.path());
+    // Past the first chunk (finished at least every second).
+    wait_for_results(dir.path(), &mut child, 5);
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    signal(&child, "KILL");
+    child.wait().unwrap();
+    let (messages, summary) = read_back(&dir.path().join("live.mcap"), true);
+    assert_eq!(summary["profile"], "ros2");
+    let arrays: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/deskrange/detections")
+        .collect();
+    assert!(!arrays.is_empty(), "{messages:?}");
+    // Every message that was read is whole: frames in order, four objects each.
+    let mut last = 0;
+    for a in &arrays {
+        let t = a["log_time"].as_u64().unwrap();
+        assert!(t >= last);
+        last = t;
+        assert_eq!(a["detections"].as_array().unwrap().len(), 4, "{a}");
+    }
+}
