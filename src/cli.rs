@@ -275,7 +275,7 @@ pub struct DetectArgs {
 }
 
 fn parse_camera_size(s: &str) -> Result<[u32; 2], String> {
-    crate::live::ffmpeg::parse_camera_size(s)
+    crate::live::ffmpeg::parse_camera_size(s).map_err(|e| e.to_string())
 }
 
 fn parse_camera_format(s: &str) -> Result<String, String> {
@@ -669,7 +669,7 @@ fn live_cmd(args: &LiveArgs) -> Result<()> {
         let out = match pipeline.process(f.seq, &pixels) {
             Ok(o) => o,
             Err(e) => {
-                eprintln!("frame {}: {e:#}", f.seq);
+                eprintln!("frame {}: {}", f.seq, crate::error_chain::ErrorChain(&e));
                 continue;
             }
         };
@@ -988,7 +988,8 @@ fn detect_cmd(args: &DetectArgs) -> Result<()> {
                 let image = match source.read(i) {
                     Ok(f) => f,
                     Err(e) => {
-                        bar.suspend(|| eprintln!("skipping frame {frame}: {e:#}"));
+                        let e = crate::error_chain::ErrorChain(&e);
+                        bar.suspend(|| eprintln!("skipping frame {frame}: {e}"));
                         skipped += 1;
                         continue;
                     }

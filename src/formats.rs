@@ -3,10 +3,64 @@
 
 use std::io::{BufRead, Write};
 
-use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::solver::{Detection, DetectionError, Solution, Solver, Support};
+
+/// Why a detections file could not be read, or results not written.
+#[derive(Debug, thiserror::Error)]
+pub enum FormatError {
+    /// A line that is not a frame record, where the parser could not tell where.
+    #[error("detections line {line} is malformed")]
+    Malformed {
+        /// 1-based line number.
+        line: u64,
+    },
+    /// A line that is not a frame record: where in it and why.
+    #[error(
+        "detections line {line} is malformed{} (column {column}): {reason}",
+        at_path(path)
+    )]
+    MalformedAt {
+        /// 1-based line number.
+        line: u64,
+        /// Where in the record (`detections[0].bbox_xyxy_px`); empty for the record itself.
+        path: String,
+        /// 1-based column in the line.
+        column: usize,
+        /// The parser's reason.
+        reason: String,
+    },
+    /// The input could not be read.
+    #[error("reading detections line {line}")]
+    Read {
+        /// 1-based number of the line being read.
+        line: u64,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The output could not be written.
+    #[error("writing results")]
+    Write(#[source] std::io::Error),
+    /// A record could not be serialised (never for this crate's records).
+    #[error(transparent)]
+    Serialize(#[from] serde_json::Error),
+    /// A file without a single frame line.
+    #[error("the detections file has no frame lines")]
+    NoFrames,
+    /// What the per-frame observer of [`solve_stream_observed`] returned.
+    #[error(transparent)]
+    Observer(Box<dyn std::error::Error + Send + Sync>),
+}
+
+fn at_path(path: &str) -> String {
+    if path.is_empty() || path == "." {
+        String::new()
+    } else {
+        format!(" at {path}")
+    }
+}
 
 /// `support` as written in the files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -194,27 +248,24 @@ pub fn distance_text(depth_m: f64, sigma_depth_m: f64) -> String {
 ///
 /// # Errors
 /// A message naming the line when it is not a frame record.
-pub fn parse_frame_line(line: &str, line_number: u64) -> Result<FrameRecord> {
+pub fn parse_frame_line(line: &str, line_number: u64) -> Result<FrameRecord, FormatError> {
     serde_json::from_str(line).map_err(|_| {
         // Parse again, slowly, to say where in the record it went wrong.
         let mut de = serde_json::Deserializer::from_str(line);
         let (path, e) = match serde_path_to_error::deserialize::<_, FrameRecord>(&mut de) {
             Err(e) => (e.path().to_string(), e.into_inner()),
-            Ok(_) => return anyhow::anyhow!("detections line {line_number} is malformed"),
+            Ok(_) => return FormatError::Malformed { line: line_number },
         };
         let message = e.to_string();
         let reason = message
             .rsplit_once(" at line ")
             .map_or(message.as_str(), |(reason, _)| reason);
-        let place = if path.is_empty() || path == "." {
-            String::new()
-        } else {
-            format!(" at {path}")
-        };
-        anyhow::anyhow!(
-            "detections line {line_number} is malformed{place} (column {}): {reason}",
-            e.column()
-        )
+        FormatError::MalformedAt {
+            line: line_number,
+            path,
+            column: e.column(),
+            reason: reason.to_owned(),
+        }
     })
 }
 
@@ -242,22 +293,27 @@ pub fn solve_stream<R: BufRead, W: Write>(
     input: R,
     output: W,
     on_progress: impl FnMut(u64),
-) -> Result<SolveSummary> {
-    solve_stream_observed(solver, input, output, on_progress, |_, _| Ok(()))
+) -> Result<SolveSummary, FormatError> {
+    solve_stream_observed(solver, input, output, on_progress, |_, _| {
+        Ok::<(), std::convert::Infallible>(())
+    })
 }
 
 /// [`solve_stream`], handing each frame and its result rows to `on_frame` after they are written
 /// (the Rerun log of `deskrange solve --rerun`).
 ///
 /// # Errors
-/// As [`solve_stream`], and what `on_frame` returns.
-pub fn solve_stream_observed<R: BufRead, W: Write>(
+/// As [`solve_stream`], and what `on_frame` returns ([`FormatError::Observer`]).
+pub fn solve_stream_observed<R: BufRead, W: Write, E>(
     solver: &mut Solver,
     mut input: R,
     mut output: W,
     mut on_progress: impl FnMut(u64),
-    mut on_frame: impl FnMut(FrameRecord, Vec<ResultRecord>) -> Result<()>,
-) -> Result<SolveSummary> {
+    mut on_frame: impl FnMut(FrameRecord, Vec<ResultRecord>) -> Result<(), E>,
+) -> Result<SolveSummary, FormatError>
+where
+    E: Into<Box<dyn std::error::Error + Send + Sync>>,
+{
     let mut summary = SolveSummary::default();
     let mut line = String::new();
     let mut line_number = 0_u64;
@@ -267,7 +323,10 @@ pub fn solve_stream_observed<R: BufRead, W: Write>(
         line.clear();
         let n = input
             .read_line(&mut line)
-            .with_context(|| format!("reading detections line {}", line_number + 1))?;
+            .map_err(|source| FormatError::Read {
+                line: line_number + 1,
+                source,
+            })?;
         if n == 0 {
             break;
         }
@@ -291,13 +350,13 @@ pub fn solve_stream_observed<R: BufRead, W: Write>(
             out.clear();
             serde_json::to_writer(&mut out, &row)?;
             out.push(b'\n');
-            output.write_all(&out).context("writing results")?;
+            output.write_all(&out).map_err(FormatError::Write)?;
             rows.push(row);
         }
-        on_frame(frame, rows)?;
+        on_frame(frame, rows).map_err(|e| FormatError::Observer(e.into()))?;
         on_progress(bytes);
     }
-    output.flush().context("writing results")?;
+    output.flush().map_err(FormatError::Write)?;
     Ok(summary)
 }
 
@@ -305,7 +364,7 @@ pub fn solve_stream_observed<R: BufRead, W: Write>(
 ///
 /// # Errors
 /// Only if a record cannot be serialised (never for this crate's records).
-pub fn to_jsonl<T: Serialize>(records: &[T]) -> Result<String> {
+pub fn to_jsonl<T: Serialize>(records: &[T]) -> Result<String, FormatError> {
     let mut text = String::new();
     for r in records {
         text.push_str(&serde_json::to_string(r)?);
@@ -318,18 +377,21 @@ pub fn to_jsonl<T: Serialize>(records: &[T]) -> Result<String> {
 ///
 /// # Errors
 /// The first malformed line, by number.
-pub fn read_frames<R: BufRead>(input: R) -> Result<Vec<FrameRecord>> {
+pub fn read_frames<R: BufRead>(input: R) -> Result<Vec<FrameRecord>, FormatError> {
     let mut frames = Vec::new();
     for (i, line) in input.lines().enumerate() {
         let line_number = i as u64 + 1;
-        let line = line.with_context(|| format!("reading detections line {line_number}"))?;
+        let line = line.map_err(|source| FormatError::Read {
+            line: line_number,
+            source,
+        })?;
         if line.trim().is_empty() {
             continue;
         }
         frames.push(parse_frame_line(&line, line_number)?);
     }
     if frames.is_empty() {
-        bail!("the detections file has no frame lines");
+        return Err(FormatError::NoFrames);
     }
     Ok(frames)
 }

@@ -4,10 +4,134 @@
 
 use std::fmt::Write as _;
 
-use anyhow::{Context as _, Result, anyhow, bail};
 use serde_yaml::Value;
 
+use crate::solver::ProfileError;
 use crate::solver::profile::{CameraSection, Profile};
+
+/// Why intrinsics could not be imported or a profile exported; `what`/`key` name the entry.
+#[derive(Debug, thiserror::Error)]
+pub enum IntrinsicsError {
+    /// A value that is not a finite number.
+    #[error("{what} must be a finite number, got {got}")]
+    NotANumber {
+        /// The entry (`camera_matrix.data[3]`).
+        what: String,
+        /// The value found, as YAML sees it.
+        got: String,
+    },
+    /// A value that is not a list.
+    #[error("{what} must be a list of numbers")]
+    NotAList {
+        /// The entry.
+        what: String,
+    },
+    /// A matrix mapping without `data`.
+    #[error("{what} has no data")]
+    NoData {
+        /// The entry.
+        what: String,
+    },
+    /// `rows × cols` is not the number of values in `data`.
+    #[error("{what} says {rows}×{cols} but holds {len} numbers")]
+    MatrixSize {
+        /// The entry.
+        what: String,
+        /// `rows`.
+        rows: f64,
+        /// `cols`.
+        cols: f64,
+        /// Values in `data`.
+        len: usize,
+    },
+    /// A value that is neither a list nor a `{rows, cols, data}` mapping.
+    #[error("{what} must be a matrix")]
+    NotAMatrix {
+        /// The entry.
+        what: String,
+    },
+    /// An image size that is not a positive whole number.
+    #[error("{key} must be a positive whole number of pixels, got {value}")]
+    ImageSize {
+        /// The key (`image_width`).
+        key: String,
+        /// Its value.
+        value: f64,
+    },
+    /// More than 5 distortion coefficients, and the extra ones are not zero.
+    #[error(
+        "{what} has {count} coefficients with non-zero terms beyond k3: deskrange uses the 5-term plumb_bob model (k1 k2 p1 p2 k3)"
+    )]
+    DistortionTerms {
+        /// The key.
+        what: String,
+        /// How many coefficients.
+        count: usize,
+    },
+    /// 1 to 3 distortion coefficients.
+    #[error("{what} must have 4 or 5 coefficients (k1 k2 p1 p2 [k3]), got {count}")]
+    DistortionCount {
+        /// The key.
+        what: String,
+        /// How many coefficients.
+        count: usize,
+    },
+    /// A camera matrix without 9 values.
+    #[error("{what} must have 9 numbers (3×3), got {len}")]
+    CameraMatrixSize {
+        /// The key.
+        what: String,
+        /// How many values.
+        len: usize,
+    },
+    /// A camera matrix with skew or a last row other than `0 0 1`.
+    #[error("{what} must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew), got {k:?}")]
+    CameraMatrixForm {
+        /// The key.
+        what: String,
+        /// Its values, row-major.
+        k: Vec<f64>,
+    },
+    /// Text starting with `{` that is not JSON.
+    #[error("the JSON is malformed")]
+    JsonSyntax(#[source] serde_json::Error),
+    /// JSON without a deskrange camera object.
+    #[error(
+        "the JSON has no valid deskrange camera object (width_px, height_px, fx_px, fy_px, cx_px, cy_px, distortion)"
+    )]
+    JsonCamera(#[source] serde_json::Error),
+    /// Text that is not YAML.
+    #[error("the YAML is malformed")]
+    YamlSyntax(#[source] serde_yaml::Error),
+    /// YAML that is not a mapping.
+    #[error("the file is not a YAML mapping of camera parameters")]
+    NotAMapping,
+    /// A distortion model other than `plumb_bob` / `rational_polynomial`.
+    #[error("{key} \"{model}\" is not supported: deskrange uses plumb_bob (k1 k2 p1 p2 k3)")]
+    DistortionModel {
+        /// The key (`distortion_model`).
+        key: String,
+        /// The model named.
+        model: String,
+    },
+    /// No camera matrix under any of its names.
+    #[error("no camera_matrix (or K / k) in the file")]
+    NoCameraMatrix,
+    /// No image size in the file and none to fall back on.
+    #[error(
+        "no image_width / image_height in the file, and the profile has no [camera] size to keep"
+    )]
+    NoImageSize,
+    /// A ROS or OpenCV export of a profile without intrinsics.
+    #[error("the profile has no [camera] intrinsics to export")]
+    NoCamera,
+    /// The profile could not be written as TOML.
+    #[error(transparent)]
+    Toml(#[from] ProfileError),
+    /// The profile could not be written as JSON.
+    #[error(transparent)]
+    Json(serde_json::Error),
+}
 
 /// The export formats of `deskrange profile export`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -42,7 +166,7 @@ fn untag(value: Value) -> Value {
     }
 }
 
-fn number(value: &Value, what: &str) -> Result<f64> {
+fn number(value: &Value, what: &str) -> Result<f64, IntrinsicsError> {
     let n = match value {
         Value::Number(n) => n.as_f64(),
         Value::String(s) => s.trim().parse::<f64>().ok(),
@@ -50,13 +174,18 @@ fn number(value: &Value, what: &str) -> Result<f64> {
     };
     match n {
         Some(v) if v.is_finite() => Ok(v),
-        _ => bail!("{what} must be a finite number, got {value:?}"),
+        _ => Err(IntrinsicsError::NotANumber {
+            what: what.to_owned(),
+            got: format!("{value:?}"),
+        }),
     }
 }
 
-fn numbers(value: &Value, what: &str) -> Result<Vec<f64>> {
+fn numbers(value: &Value, what: &str) -> Result<Vec<f64>, IntrinsicsError> {
     let Value::Sequence(items) = value else {
-        bail!("{what} must be a list of numbers");
+        return Err(IntrinsicsError::NotAList {
+            what: what.to_owned(),
+        });
     };
     items
         .iter()
@@ -71,38 +200,45 @@ fn get<'a>(map: &'a Value, keys: &[&str]) -> Option<(&'a Value, String)> {
 }
 
 /// A matrix node: `{rows, cols, data}` (ROS 1, OpenCV) or a bare list (ROS 2 `k`, `d`).
-fn matrix(value: &Value, what: &str) -> Result<Vec<f64>> {
+fn matrix(value: &Value, what: &str) -> Result<Vec<f64>, IntrinsicsError> {
     match value {
         Value::Sequence(_) => numbers(value, what),
         Value::Mapping(_) => {
-            let data = value
-                .get("data")
-                .with_context(|| format!("{what} has no data"))?;
+            let data = value.get("data").ok_or_else(|| IntrinsicsError::NoData {
+                what: what.to_owned(),
+            })?;
             let data = numbers(data, &format!("{what}.data"))?;
             if let (Some(r), Some(c)) = (value.get("rows"), value.get("cols")) {
                 let (r, c) = (number(r, "rows")?, number(c, "cols")?);
                 if (r * c) as usize != data.len() {
-                    bail!("{what} says {r}×{c} but holds {} numbers", data.len());
+                    return Err(IntrinsicsError::MatrixSize {
+                        what: what.to_owned(),
+                        rows: r,
+                        cols: c,
+                        len: data.len(),
+                    });
                 }
             }
             Ok(data)
         }
-        _ => bail!("{what} must be a matrix"),
+        _ => Err(IntrinsicsError::NotAMatrix {
+            what: what.to_owned(),
+        }),
     }
 }
 
-fn size(doc: &Value, keys: &[&str]) -> Result<Option<u32>> {
+fn size(doc: &Value, keys: &[&str]) -> Result<Option<u32>, IntrinsicsError> {
     let Some((v, key)) = get(doc, keys) else {
         return Ok(None);
     };
     let n = number(v, &key)?;
     if n < 1.0 || n.fract() != 0.0 || n > f64::from(u32::MAX) {
-        bail!("{key} must be a positive whole number of pixels, got {n}");
+        return Err(IntrinsicsError::ImageSize { key, value: n });
     }
     Ok(Some(n as u32))
 }
 
-fn distortion_list(coefficients: &[f64], what: &str) -> Result<Vec<f64>> {
+fn distortion_list(coefficients: &[f64], what: &str) -> Result<Vec<f64>, IntrinsicsError> {
     match coefficients.len() {
         0 => Ok(vec![0.0; 5]),
         4 | 5 => Ok(coefficients.to_vec()),
@@ -110,12 +246,16 @@ fn distortion_list(coefficients: &[f64], what: &str) -> Result<Vec<f64>> {
             if coefficients.iter().skip(5).all(|c| *c == 0.0) {
                 Ok(coefficients.iter().take(5).copied().collect())
             } else {
-                bail!(
-                    "{what} has {n} coefficients with non-zero terms beyond k3: deskrange uses the 5-term plumb_bob model (k1 k2 p1 p2 k3)"
-                )
+                Err(IntrinsicsError::DistortionTerms {
+                    what: what.to_owned(),
+                    count: n,
+                })
             }
         }
-        n => bail!("{what} must have 4 or 5 coefficients (k1 k2 p1 p2 [k3]), got {n}"),
+        n => Err(IntrinsicsError::DistortionCount {
+            what: what.to_owned(),
+            count: n,
+        }),
     }
 }
 
@@ -124,11 +264,17 @@ fn camera_from_k(
     distortion: Vec<f64>,
     size: (u32, u32),
     what: &str,
-) -> Result<CameraSection> {
-    let [fx, s, cx, z0, fy, cy, z1, z2, one] = <[f64; 9]>::try_from(k)
-        .map_err(|_| anyhow!("{what} must have 9 numbers (3×3), got {}", k.len()))?;
+) -> Result<CameraSection, IntrinsicsError> {
+    let [fx, s, cx, z0, fy, cy, z1, z2, one] =
+        <[f64; 9]>::try_from(k).map_err(|_| IntrinsicsError::CameraMatrixSize {
+            what: what.to_owned(),
+            len: k.len(),
+        })?;
     if s != 0.0 || z0 != 0.0 || z1 != 0.0 || z2 != 0.0 || (one - 1.0).abs() > 1e-12 {
-        bail!("{what} must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew), got {k:?}");
+        return Err(IntrinsicsError::CameraMatrixForm {
+            what: what.to_owned(),
+            k: k.to_vec(),
+        });
     }
     Ok(CameraSection {
         width_px: size.0,
@@ -149,14 +295,14 @@ fn camera_from_k(
 pub fn import_intrinsics(
     text: &str,
     fallback_size: Option<(u32, u32)>,
-) -> Result<(CameraSection, ImportedFormat)> {
+) -> Result<(CameraSection, ImportedFormat), IntrinsicsError> {
     let trimmed = text.trim_start();
     if trimmed.starts_with('{') {
         let value: serde_json::Value =
-            serde_json::from_str(text).context("the JSON is malformed")?;
+            serde_json::from_str(text).map_err(IntrinsicsError::JsonSyntax)?;
         let camera = value.get("camera").unwrap_or(&value);
-        let camera: CameraSection = serde_json::from_value(camera.clone())
-            .context("the JSON has no valid deskrange camera object (width_px, height_px, fx_px, fy_px, cx_px, cy_px, distortion)")?;
+        let camera: CameraSection =
+            serde_json::from_value(camera.clone()).map_err(IntrinsicsError::JsonCamera)?;
         return Ok((camera, ImportedFormat::Json));
     }
     // OpenCV writes `%YAML:1.0`, which YAML 1.1/1.2 parsers refuse: drop directive lines.
@@ -166,10 +312,10 @@ pub fn import_intrinsics(
         .filter(|l| !l.starts_with('%'))
         .map(|l| format!("{l}\n"))
         .collect();
-    let doc: Value = serde_yaml::from_str(&body).context("the YAML is malformed")?;
+    let doc: Value = serde_yaml::from_str(&body).map_err(IntrinsicsError::YamlSyntax)?;
     let doc = untag(doc);
     if !doc.is_mapping() {
-        bail!("the file is not a YAML mapping of camera parameters");
+        return Err(IntrinsicsError::NotAMapping);
     }
     let format = if is_opencv {
         ImportedFormat::Opencv
@@ -179,11 +325,14 @@ pub fn import_intrinsics(
     if let Some((model, key)) = get(&doc, &["distortion_model"]) {
         let model = model.as_str().unwrap_or_default();
         if !(model == "plumb_bob" || model == "rational_polynomial") {
-            bail!("{key} \"{model}\" is not supported: deskrange uses plumb_bob (k1 k2 p1 p2 k3)");
+            return Err(IntrinsicsError::DistortionModel {
+                key,
+                model: model.to_owned(),
+            });
         }
     }
     let (k_node, k_key) = get(&doc, &["camera_matrix", "cameraMatrix", "K", "k"])
-        .context("no camera_matrix (or K / k) in the file")?;
+        .ok_or(IntrinsicsError::NoCameraMatrix)?;
     let k = matrix(k_node, &k_key)?;
     let d = match get(
         &doc,
@@ -203,9 +352,7 @@ pub fn import_intrinsics(
     let size = match (width, height, fallback_size) {
         (Some(w), Some(h), _) => (w, h),
         (_, _, Some(fallback)) => fallback,
-        _ => bail!(
-            "no image_width / image_height in the file, and the profile has no [camera] size to keep"
-        ),
+        _ => return Err(IntrinsicsError::NoImageSize),
     };
     Ok((camera_from_k(&k, d, size, &k_key)?, format))
 }
@@ -215,11 +362,8 @@ fn list(values: &[f64]) -> String {
     format!("[{}]", items.join(", "))
 }
 
-fn camera_of(profile: &Profile) -> Result<&CameraSection> {
-    profile
-        .camera
-        .as_ref()
-        .context("the profile has no [camera] intrinsics to export")
+fn camera_of(profile: &Profile) -> Result<&CameraSection, IntrinsicsError> {
+    profile.camera.as_ref().ok_or(IntrinsicsError::NoCamera)
 }
 
 fn k_and_d(c: &CameraSection) -> ([f64; 9], Vec<f64>) {
@@ -233,10 +377,12 @@ fn k_and_d(c: &CameraSection) -> ([f64; 9], Vec<f64>) {
 ///
 /// # Errors
 /// ROS and OpenCV need `[camera]`.
-pub fn export_profile(profile: &Profile, format: ExportFormat) -> Result<String> {
+pub fn export_profile(profile: &Profile, format: ExportFormat) -> Result<String, IntrinsicsError> {
     match format {
         ExportFormat::Toml => Ok(profile.to_toml_string()?),
-        ExportFormat::Json => Ok(serde_json::to_string_pretty(profile)? + "\n"),
+        ExportFormat::Json => {
+            Ok(serde_json::to_string_pretty(profile).map_err(IntrinsicsError::Json)? + "\n")
+        }
         ExportFormat::Ros => {
             let c = camera_of(profile)?;
             let (k, d) = k_and_d(c);
@@ -255,7 +401,7 @@ pub fn export_profile(profile: &Profile, format: ExportFormat) -> Result<String>
                  projection_matrix:\n  rows: 3\n  cols: 4\n  data: {}\n",
                 c.width_px,
                 c.height_px,
-                serde_json::to_string(name)?,
+                serde_json::to_string(name).map_err(IntrinsicsError::Json)?,
                 list(&k),
                 list(&d),
                 list(&p)

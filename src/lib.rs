@@ -17,6 +17,7 @@
 //! - `rerun_log`: everything sent to a Rerun viewer or `.rrd` file (the one module calling the SDK).
 //! - `source`: frame sources behind one trait, decoded on a worker thread.
 //! - `ui`: the desktop app.
+//! - `error_chain`: a typed error and its causes on one line, for errors shown as text.
 
 pub mod solver;
 
@@ -24,6 +25,8 @@ pub mod solver;
 pub mod cli;
 #[cfg(feature = "cli")]
 pub mod detect;
+#[cfg(feature = "cli")]
+pub mod error_chain;
 #[cfg(feature = "cli")]
 pub mod eval;
 #[cfg(feature = "cli")]

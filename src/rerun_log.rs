@@ -32,8 +32,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
-use anyhow::{Context as _, Result, anyhow, bail};
-
 use crate::formats::{DetectionRecord, ResultRecord, Status, SupportRecord};
 use crate::solver::calibration::RigidTransform;
 use crate::solver::vec3;
@@ -50,6 +48,84 @@ pub const DEFAULT_QUEUE_FRAMES: usize = 8;
 const GRID_STEP_M: f64 = 0.1;
 /// How far the table grid reaches from the camera foot at most, metres.
 const GRID_REACH_M: f64 = 3.0;
+
+/// Why a Rerun log could not be opened, fed or finished.
+#[derive(Debug, thiserror::Error)]
+pub enum RerunError {
+    /// The viewer could not be started.
+    #[error(
+        "starting the Rerun viewer: {error} (it is the `rerun` program from `pip install rerun-sdk==0.36.3`; is it on PATH?)"
+    )]
+    Spawn {
+        /// The SDK's error.
+        error: rerun::RecordingStreamError,
+    },
+    /// No viewer at the address, or a malformed address.
+    #[error("connecting to the Rerun viewer at {url}: {error}")]
+    Connect {
+        /// The address.
+        url: String,
+        /// The SDK's error.
+        error: rerun::RecordingStreamError,
+    },
+    /// The folder of the `.rrd` file cannot be created.
+    #[error("creating {}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The `.rrd` file cannot be created.
+    #[error("creating the Rerun file {}: {error}", path.display())]
+    CreateFile {
+        /// The file.
+        path: PathBuf,
+        /// The SDK's error.
+        error: rerun::sink::FileSinkError,
+    },
+    /// The recording for the file could not start.
+    #[error("starting the Rerun recording: {error}")]
+    Recording {
+        /// The SDK's error.
+        error: rerun::RecordingStreamError,
+    },
+    /// The logging thread did not start.
+    #[error("starting the Rerun logging thread")]
+    Thread(#[source] std::io::Error),
+    /// A frame logged after the logger was closed.
+    #[error("the Rerun logger is closed")]
+    Closed,
+    /// A frame logged after the logging thread ended (its error comes from `finish`).
+    #[error("the Rerun logging thread has stopped")]
+    Stopped,
+    /// The logging thread panicked.
+    #[error("the Rerun logging thread panicked")]
+    Panicked,
+    /// The SDK refused something logged.
+    #[error(transparent)]
+    Log(#[from] rerun::RecordingStreamError),
+    /// The destination could not be flushed.
+    #[error("flushing the Rerun log: {error}")]
+    Flush {
+        /// The SDK's error.
+        error: rerun::sink::SinkFlushError,
+    },
+    /// A frame whose results do not match its detections one to one.
+    #[error("frame {frame}: {detections} detections but {results} results")]
+    FrameMismatch {
+        /// The frame.
+        frame: u64,
+        /// Its detections.
+        detections: usize,
+        /// Its results.
+        results: usize,
+    },
+    /// A frame that cannot be encoded as JPEG.
+    #[error("encoding a frame as JPEG for Rerun")]
+    Jpeg(#[source] image::ImageError),
+}
 
 /// Where the log goes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -298,7 +374,7 @@ enum Msg {
 /// A Rerun recording fed from a bounded queue by its own thread.
 pub struct RerunLogger {
     tx: Option<SyncSender<Msg>>,
-    thread: Option<JoinHandle<Result<()>>>,
+    thread: Option<JoinHandle<Result<(), RerunError>>>,
     stats: Arc<RerunStats>,
     target: RerunTarget,
 }
@@ -321,7 +397,7 @@ impl RerunLogger {
     /// # Errors
     /// The viewer cannot be started (no `rerun` on `PATH`), the address is malformed, or the file
     /// cannot be created — each named.
-    pub fn start(target: &RerunTarget, images: ImageMode) -> Result<Self> {
+    pub fn start(target: &RerunTarget, images: ImageMode) -> Result<Self, RerunError> {
         Self::start_with(target, images, DEFAULT_QUEUE_FRAMES, true)
     }
 
@@ -331,7 +407,7 @@ impl RerunLogger {
     ///
     /// # Errors
     /// As [`Self::start`].
-    pub fn start_live(target: &RerunTarget, images: ImageMode) -> Result<Self> {
+    pub fn start_live(target: &RerunTarget, images: ImageMode) -> Result<Self, RerunError> {
         Self::start_with(target, images, DEFAULT_QUEUE_FRAMES, false)
     }
 
@@ -344,7 +420,7 @@ impl RerunLogger {
         images: ImageMode,
         queue_frames: usize,
         rrd_footer: bool,
-    ) -> Result<Self> {
+    ) -> Result<Self, RerunError> {
         let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
         let rec = match target {
             RerunTarget::Spawn => {
@@ -353,19 +429,24 @@ impl RerunLogger {
                     extra_args: vec!["--bind".to_owned(), "127.0.0.1".to_owned()],
                     ..Default::default()
                 };
-                builder.spawn_opts(&opts).map_err(|e| {
-                    anyhow!(
-                        "starting the Rerun viewer: {e} (it is the `rerun` program from `pip install rerun-sdk==0.36.3`; is it on PATH?)"
-                    )
-                })?
+                builder
+                    .spawn_opts(&opts)
+                    .map_err(|error| RerunError::Spawn { error })?
             }
-            RerunTarget::Connect(url) => builder
-                .connect_grpc_opts(url.clone())
-                .map_err(|e| anyhow!("connecting to the Rerun viewer at {url}: {e}"))?,
+            RerunTarget::Connect(url) => {
+                builder
+                    .connect_grpc_opts(url.clone())
+                    .map_err(|error| RerunError::Connect {
+                        url: url.clone(),
+                        error,
+                    })?
+            }
             RerunTarget::Save(path) => {
                 if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                    std::fs::create_dir_all(dir)
-                        .with_context(|| format!("creating {}", dir.display()))?;
+                    std::fs::create_dir_all(dir).map_err(|source| RerunError::CreateDir {
+                        path: dir.to_path_buf(),
+                        source,
+                    })?;
                 }
                 let sink = rerun::sink::FileSink::with_options(
                     path,
@@ -373,10 +454,13 @@ impl RerunLogger {
                         write_footer: rrd_footer,
                     },
                 )
-                .map_err(|e| anyhow!("creating the Rerun file {}: {e}", path.display()))?;
+                .map_err(|error| RerunError::CreateFile {
+                    path: path.clone(),
+                    error,
+                })?;
                 let rec = builder
                     .buffered()
-                    .map_err(|e| anyhow!("starting the Rerun recording: {e}"))?;
+                    .map_err(|error| RerunError::Recording { error })?;
                 rec.set_sink(Box::new(sink));
                 rec
             }
@@ -387,7 +471,7 @@ impl RerunLogger {
         let thread = std::thread::Builder::new()
             .name("rerun-log".to_owned())
             .spawn(move || run(&rec, &rx, images, &thread_stats))
-            .context("starting the Rerun logging thread")?;
+            .map_err(RerunError::Thread)?;
         Ok(Self {
             tx: Some(tx),
             thread: Some(thread),
@@ -427,10 +511,10 @@ impl RerunLogger {
     ///
     /// # Errors
     /// The logging thread has stopped.
-    pub fn log(&self, frame: FrameLog) -> Result<()> {
-        let tx = self.tx.as_ref().context("the Rerun logger is closed")?;
+    pub fn log(&self, frame: FrameLog) -> Result<(), RerunError> {
+        let tx = self.tx.as_ref().ok_or(RerunError::Closed)?;
         tx.send(Msg::Frame(Box::new(frame)))
-            .map_err(|_| anyhow!("the Rerun logging thread has stopped"))
+            .map_err(|_| RerunError::Stopped)
     }
 
     /// Frames logged and dropped so far.
@@ -445,17 +529,15 @@ impl RerunLogger {
     ///
     /// # Errors
     /// What stopped the logging thread.
-    pub fn finish(mut self) -> Result<RerunCounts> {
+    pub fn finish(mut self) -> Result<RerunCounts, RerunError> {
         self.close()?;
         Ok(self.counts())
     }
 
-    fn close(&mut self) -> Result<()> {
+    fn close(&mut self) -> Result<(), RerunError> {
         drop(self.tx.take());
         match self.thread.take() {
-            Some(t) => t
-                .join()
-                .map_err(|_| anyhow!("the Rerun logging thread panicked"))?,
+            Some(t) => t.join().map_err(|_| RerunError::Panicked)?,
             None => Ok(()),
         }
     }
@@ -464,7 +546,7 @@ impl RerunLogger {
 impl Drop for RerunLogger {
     fn drop(&mut self) {
         if let Err(e) = self.close() {
-            eprintln!("rerun: {e:#}");
+            eprintln!("rerun: {}", crate::error_chain::ErrorChain(&e));
         }
     }
 }
@@ -481,7 +563,7 @@ fn run(
     rx: &Receiver<Msg>,
     images: ImageMode,
     stats: &RerunStats,
-) -> Result<()> {
+) -> Result<(), RerunError> {
     rec.log_static("world", &rerun::ViewCoordinates::FLU())?;
     let mut tracks = TrackState::default();
     let mut scene: Option<Scene> = None;
@@ -498,7 +580,7 @@ fn run(
         }
     }
     rec.flush_blocking()
-        .map_err(|e| anyhow!("flushing the Rerun log: {e}"))?;
+        .map_err(|error| RerunError::Flush { error })?;
     Ok(())
 }
 
@@ -506,7 +588,7 @@ fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 
-fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<()> {
+fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunError> {
     let t = &scene.world_from_camera;
     // Rerun's Mat3x3 takes columns.
     let r = t.rotation;
@@ -614,14 +696,13 @@ fn log_frame(
     f: &FrameLog,
     images: ImageMode,
     tracks: &mut TrackState,
-) -> Result<()> {
+) -> Result<(), RerunError> {
     if !f.results.is_empty() && f.detections.len() != f.results.len() {
-        bail!(
-            "frame {}: {} detections but {} results",
-            f.frame,
-            f.detections.len(),
-            f.results.len()
-        );
+        return Err(RerunError::FrameMismatch {
+            frame: f.frame,
+            detections: f.detections.len(),
+            results: f.results.len(),
+        });
     }
     rec.set_time_sequence("frame", i64::try_from(f.frame).unwrap_or(i64::MAX));
     if let Some(t) = f.time_s.filter(|t| t.is_finite() && *t >= 0.0) {
@@ -742,7 +823,7 @@ fn log_frame(
     Ok(())
 }
 
-fn log_image(rec: &rerun::RecordingStream, img: &Frame, mode: ImageMode) -> Result<()> {
+fn log_image(rec: &rerun::RecordingStream, img: &Frame, mode: ImageMode) -> Result<(), RerunError> {
     let wh = [img.width_px, img.height_px];
     match mode {
         ImageMode::Off => Ok(()),
@@ -762,7 +843,7 @@ fn log_image(rec: &rerun::RecordingStream, img: &Frame, mode: ImageMode) -> Resu
             let mut jpeg = Vec::new();
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85)
                 .encode(&rgb, wh[0], wh[1], image::ExtendedColorType::Rgb8)
-                .context("encoding a frame as JPEG for Rerun")?;
+                .map_err(RerunError::Jpeg)?;
             rec.log(
                 "world/camera/image",
                 &rerun::EncodedImage::from_file_contents(jpeg)

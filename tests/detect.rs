@@ -273,7 +273,11 @@ fn shadows_are_not_objects_and_hands_are_cut_out_of_what_they_hold() {
         fn describe(&self) -> String {
             "fixed".to_owned()
         }
-        fn detect(&mut self, _: u64, _: &PixelsRef<'_>) -> anyhow::Result<Vec<BoxDetection>> {
+        fn detect(
+            &mut self,
+            _: u64,
+            _: &PixelsRef<'_>,
+        ) -> Result<Vec<BoxDetection>, deskrange::detect::DetectError> {
             Ok(vec![BoxDetection {
                 label: "hand".to_owned(),
                 score: 0.9,

@@ -1,6 +1,31 @@
 //! Pixels in, boxes out: the image view detectors read, box geometry, non-maximum suppression and
 //! letterboxing.
 
+/// An image whose bytes do not fit its size.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PixelsError {
+    /// Neither RGB nor RGBA.
+    #[error("images must have 3 or 4 channels, not {channels}")]
+    Channels {
+        /// The channel count given.
+        channels: usize,
+    },
+    /// A byte count other than `width × height × channels`.
+    #[error("a {width_px}×{height_px}×{channels} image needs {needed} bytes, got {got}")]
+    Size {
+        /// Width, pixels.
+        width_px: u32,
+        /// Height, pixels.
+        height_px: u32,
+        /// Channels.
+        channels: usize,
+        /// `width × height × channels`.
+        needed: usize,
+        /// Bytes given.
+        got: usize,
+    },
+}
+
 /// An 8-bit RGB or RGBA image, row-major, borrowed.
 #[derive(Debug, Clone, Copy)]
 pub struct PixelsRef<'a> {
@@ -49,19 +74,21 @@ impl<'a> PixelsRef<'a> {
     ///
     /// # Errors
     /// A mismatch, naming both numbers.
-    pub fn check(&self) -> anyhow::Result<()> {
+    pub fn check(&self) -> Result<(), PixelsError> {
         if !(self.channels == 3 || self.channels == 4) {
-            anyhow::bail!("images must have 3 or 4 channels, not {}", self.channels);
+            return Err(PixelsError::Channels {
+                channels: self.channels,
+            });
         }
-        let want = self.len() * self.channels;
-        if self.bytes.len() != want {
-            anyhow::bail!(
-                "a {}×{}×{} image needs {want} bytes, got {}",
-                self.width_px,
-                self.height_px,
-                self.channels,
-                self.bytes.len()
-            );
+        let needed = self.len() * self.channels;
+        if self.bytes.len() != needed {
+            return Err(PixelsError::Size {
+                width_px: self.width_px,
+                height_px: self.height_px,
+                channels: self.channels,
+                needed,
+                got: self.bytes.len(),
+            });
         }
         Ok(())
     }

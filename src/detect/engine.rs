@@ -5,8 +5,160 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
-use anyhow::{Context as _, Result, anyhow, bail};
 use tract_onnx::prelude::Framework as _;
+
+/// Why ONNX Runtime cannot be used in this process (then `auto` runs tract instead).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum OrtUnavailable {
+    /// `ORT_DYLIB_PATH` names something that is not a file.
+    #[error("ORT_DYLIB_PATH={} is not a file", path.display())]
+    NotAFile {
+        /// The value of `ORT_DYLIB_PATH`.
+        path: PathBuf,
+    },
+    /// No `libonnxruntime.so` in any of the places searched ([`find_ort_library`]).
+    #[error(
+        "no ONNX Runtime library found (pip install onnxruntime, or set ORT_DYLIB_PATH to libonnxruntime.so)"
+    )]
+    NotFound,
+    /// The library was found but does not load.
+    #[error("loading ONNX Runtime from {}: {reason}", library.display())]
+    Load {
+        /// The library file.
+        library: PathBuf,
+        /// ONNX Runtime's message.
+        reason: String,
+    },
+    /// The library loaded but its environment does not start.
+    #[error("starting ONNX Runtime from {}: {reason}", library.display())]
+    Start {
+        /// The library file.
+        library: PathBuf,
+        /// ONNX Runtime's message.
+        reason: String,
+    },
+}
+
+/// Why a model could not be loaded or run. The engines' own errors are kept as their messages
+/// (`reason`): ONNX Runtime's builder errors carry the builder, tract's are type-erased.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file cannot be read.
+    #[error("reading {}", path.display())]
+    Read {
+        /// The model file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not an ONNX protobuf.
+    #[error("{} is not an ONNX model: {reason}", path.display())]
+    NotOnnx {
+        /// The model file.
+        path: PathBuf,
+        /// The decoder's message.
+        reason: String,
+    },
+    /// An ONNX file without a graph.
+    #[error("{} is not an ONNX model: it has no graph", path.display())]
+    NoGraph {
+        /// The model file.
+        path: PathBuf,
+    },
+    /// A graph whose inputs are all initializers.
+    #[error("{}: the model has no input", path.display())]
+    NoInput {
+        /// The model file.
+        path: PathBuf,
+    },
+    /// An input that is not a tensor.
+    #[error("{}: input {input:?} is not a tensor", path.display())]
+    InputNotTensor {
+        /// The model file.
+        path: PathBuf,
+        /// The input's name.
+        input: String,
+    },
+    /// An input that is not an image tensor of rank 4.
+    #[error(
+        "{}: expected one image input of rank 4 (NCHW or NHWC), found rank {rank}",
+        path.display()
+    )]
+    InputRank {
+        /// The model file.
+        path: PathBuf,
+        /// The input's rank.
+        rank: usize,
+    },
+    /// `--engine ort` without a usable ONNX Runtime.
+    #[error(transparent)]
+    OrtUnavailable(#[from] OrtUnavailable),
+    /// ONNX Runtime refuses the model.
+    #[error("{}: ONNX Runtime cannot load it: {reason}", path.display())]
+    OrtLoad {
+        /// The model file.
+        path: PathBuf,
+        /// ONNX Runtime's message.
+        reason: String,
+    },
+    /// tract refuses the model.
+    #[error("{}: tract cannot load it: {reason}", path.display())]
+    TractLoad {
+        /// The model file.
+        path: PathBuf,
+        /// tract's message, with its causes.
+        reason: String,
+    },
+    /// An input tensor of the wrong length.
+    #[error("input has {len} values, the model takes {shape:?} = {expected}")]
+    InputLength {
+        /// Values given.
+        len: usize,
+        /// The model's input shape.
+        shape: Vec<usize>,
+        /// Values it takes.
+        expected: usize,
+    },
+    /// The engine cannot build the input tensor.
+    #[error("building the input tensor: {reason}")]
+    InputTensor {
+        /// The engine's message.
+        reason: String,
+    },
+    /// ONNX Runtime fails on the input.
+    #[error("ONNX Runtime: {reason}")]
+    OrtRun {
+        /// ONNX Runtime's message.
+        reason: String,
+    },
+    /// tract fails on the input.
+    #[error("tract: {reason}")]
+    TractRun {
+        /// tract's message.
+        reason: String,
+    },
+    /// A declared output that the run did not return.
+    #[error("output {name:?} missing")]
+    OutputMissing {
+        /// The output's name.
+        name: String,
+    },
+    /// An output that is not a tensor of `f32`.
+    #[error("output {output}: {reason}")]
+    Output {
+        /// The output's name (quoted) or index.
+        output: String,
+        /// The engine's message.
+        reason: String,
+    },
+    /// An output with a negative dimension.
+    #[error("output {name:?} has a negative dimension")]
+    NegativeDimension {
+        /// The output's name.
+        name: String,
+    },
+}
 
 /// Which inference engine to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -79,24 +231,31 @@ struct Header {
     metadata: BTreeMap<String, String>,
 }
 
-fn read_header(path: &Path) -> Result<Header> {
+fn read_header(path: &Path) -> Result<Header, ModelError> {
     use tract_onnx::pb::tensor_shape_proto::dimension::Value as Dim;
     use tract_onnx::pb::type_proto::Value as Type;
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let proto = tract_onnx::onnx()
         .proto_model_for_read(&mut bytes.as_slice())
-        .map_err(|e| anyhow!("{} is not an ONNX model: {e}", path.display()))?;
-    let graph = proto
-        .graph
-        .as_ref()
-        .ok_or_else(|| anyhow!("{} is not an ONNX model: it has no graph", path.display()))?;
+        .map_err(|e| ModelError::NotOnnx {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+    let graph = proto.graph.as_ref().ok_or_else(|| ModelError::NoGraph {
+        path: path.to_path_buf(),
+    })?;
     let initializers: std::collections::HashSet<&str> =
         graph.initializer.iter().map(|t| t.name.as_str()).collect();
     let input = graph
         .input
         .iter()
         .find(|i| !initializers.contains(i.name.as_str()))
-        .ok_or_else(|| anyhow!("{}: the model has no input", path.display()))?;
+        .ok_or_else(|| ModelError::NoInput {
+            path: path.to_path_buf(),
+        })?;
     let input_dims = match input.r#type.as_ref().and_then(|t| t.value.as_ref()) {
         Some(Type::TensorType(t)) => t
             .shape
@@ -111,7 +270,12 @@ fn read_header(path: &Path) -> Result<Header> {
                     .collect()
             })
             .unwrap_or_default(),
-        _ => bail!("{}: input {:?} is not a tensor", path.display(), input.name),
+        _ => {
+            return Err(ModelError::InputNotTensor {
+                path: path.to_path_buf(),
+                input: input.name.clone(),
+            });
+        }
     };
     let metadata = proto
         .metadata_props
@@ -125,7 +289,8 @@ fn read_header(path: &Path) -> Result<Header> {
 }
 
 /// Where the ONNX Runtime library was looked for and what was found; loaded once per process.
-static ORT: OnceLock<Result<(ort::environment::Environment, String), String>> = OnceLock::new();
+static ORT: OnceLock<Result<(ort::environment::Environment, String), OrtUnavailable>> =
+    OnceLock::new();
 static ORT_INIT: Mutex<()> = Mutex::new(());
 
 /// The library file names ONNX Runtime ships as.
@@ -168,13 +333,16 @@ fn site_packages_under(prefix: &Path) -> Vec<PathBuf> {
 /// environment; `DESKRANGE_ORT_VENV`; `~/.local`; the project's tool venvs under
 /// `~/.cache/deskrange/py`; pyenv versions; `/usr/local` and `/usr`; finally `python3 -c "import
 /// onnxruntime"`.
-pub fn find_ort_library() -> Result<PathBuf, String> {
+///
+/// # Errors
+/// `ORT_DYLIB_PATH` is set to something that is not a file, or no library is found.
+pub fn find_ort_library() -> Result<PathBuf, OrtUnavailable> {
     if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
-        let p = PathBuf::from(p);
-        return if p.is_file() {
-            Ok(p)
+        let path = PathBuf::from(p);
+        return if path.is_file() {
+            Ok(path)
         } else {
-            Err(format!("ORT_DYLIB_PATH={} is not a file", p.display()))
+            Err(OrtUnavailable::NotAFile { path })
         };
     }
     let home = std::env::var_os("HOME").map(PathBuf::from);
@@ -222,25 +390,27 @@ pub fn find_ort_library() -> Result<PathBuf, String> {
             return Ok(lib);
         }
     }
-    Err(
-        "no ONNX Runtime library found (pip install onnxruntime, or set ORT_DYLIB_PATH to \
-         libonnxruntime.so)"
-            .to_owned(),
-    )
+    Err(OrtUnavailable::NotFound)
 }
 
-fn ort_environment() -> Result<&'static (ort::environment::Environment, String), String> {
+fn ort_environment() -> Result<&'static (ort::environment::Environment, String), OrtUnavailable> {
     let _guard = ORT_INIT
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     ORT.get_or_init(|| {
         let lib = find_ort_library()?;
         let env = ort::init_from(&lib)
-            .map_err(|e| format!("loading ONNX Runtime from {}: {e}", lib.display()))?
+            .map_err(|e| OrtUnavailable::Load {
+                library: lib.clone(),
+                reason: e.to_string(),
+            })?
             .with_name("deskrange")
             .with_telemetry(false)
             .build()
-            .map_err(|e| format!("starting ONNX Runtime from {}: {e}", lib.display()))?;
+            .map_err(|e| OrtUnavailable::Start {
+                library: lib.clone(),
+                reason: e.to_string(),
+            })?;
         let version = lib
             .file_name()
             .and_then(|n| n.to_str())
@@ -254,7 +424,10 @@ fn ort_environment() -> Result<&'static (ort::environment::Environment, String),
 }
 
 /// Whether ONNX Runtime can be used in this process, and if so which one.
-pub fn ort_status() -> Result<String, String> {
+///
+/// # Errors
+/// Why it cannot.
+pub fn ort_status() -> Result<String, OrtUnavailable> {
     ort_environment().map(|(_, name)| name.clone())
 }
 
@@ -265,14 +438,17 @@ impl Model {
     /// # Errors
     /// A missing file, a file that is not ONNX, an input that is not a rank-4 tensor, or an
     /// engine that cannot load or optimise the model.
-    pub fn load(path: &Path, choice: EngineChoice, default_hw: [usize; 2]) -> Result<Self> {
+    pub fn load(
+        path: &Path,
+        choice: EngineChoice,
+        default_hw: [usize; 2],
+    ) -> Result<Self, ModelError> {
         let header = read_header(path)?;
         if header.input_dims.len() != 4 {
-            bail!(
-                "{}: expected one image input of rank 4 (NCHW or NHWC), found rank {}",
-                path.display(),
-                header.input_dims.len()
-            );
+            return Err(ModelError::InputRank {
+                path: path.to_path_buf(),
+                rank: header.input_dims.len(),
+            });
         }
         // NHWC when the last dimension is 3, NCHW otherwise; dynamic H and W take default_hw.
         let nhwc = header.input_dims.get(3) == Some(&Some(3));
@@ -291,12 +467,13 @@ impl Model {
             .collect();
         let ort = match choice {
             EngineChoice::Tract => None,
-            EngineChoice::Ort => Some(ort_environment().map_err(|e| anyhow!(e))?),
+            EngineChoice::Ort => Some(ort_environment()?),
             EngineChoice::Auto => ort_environment().ok(),
         };
         let (inner, engine) = if let Some((env, name)) = ort {
-            let refuse = |e: &dyn std::fmt::Display| {
-                anyhow!("{}: ONNX Runtime cannot load it: {e}", path.display())
+            let refuse = |e: &dyn std::fmt::Display| ModelError::OrtLoad {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
             };
             let builder = ort::session::Session::builder(env).map_err(|e| refuse(&e))?;
             let mut builder = builder.with_intra_threads(2).map_err(|e| refuse(&e))?;
@@ -314,7 +491,10 @@ impl Model {
                 .and_then(|m| m.with_input_fact(0, fact))
                 .and_then(tract_onnx::prelude::InferenceModelExt::into_optimized)
                 .and_then(tract_onnx::prelude::IntoRunnable::into_runnable)
-                .map_err(|e| anyhow!("{}: tract cannot load it: {e:#}", path.display()))?;
+                .map_err(|e| ModelError::TractLoad {
+                    path: path.to_path_buf(),
+                    reason: format!("{e:#}"),
+                })?;
             (Inner::Tract(model), "tract 0.23 (pure Rust)".to_owned())
         };
         Ok(Self {
@@ -355,41 +535,52 @@ impl Model {
     ///
     /// # Errors
     /// A wrong input length, or the engine's error.
-    pub fn run(&mut self, input: Vec<f32>) -> Result<Vec<Output>> {
+    pub fn run(&mut self, input: Vec<f32>) -> Result<Vec<Output>, ModelError> {
         let expected: usize = self.input_shape.iter().product();
         if input.len() != expected {
-            bail!(
-                "input has {} values, the model takes {:?} = {expected}",
-                input.len(),
-                self.input_shape
-            );
+            return Err(ModelError::InputLength {
+                len: input.len(),
+                shape: self.input_shape.clone(),
+                expected,
+            });
         }
         match &mut self.inner {
             Inner::Ort(session) => {
                 let tensor = ort::value::Tensor::from_array((self.input_shape.clone(), input))
-                    .map_err(|e| anyhow!("building the input tensor: {e}"))?;
+                    .map_err(|e| ModelError::InputTensor {
+                        reason: e.to_string(),
+                    })?;
                 let names: Vec<String> = session
                     .outputs()
                     .iter()
                     .map(|o| o.name().to_owned())
                     .collect();
-                let outputs = session
-                    .run(ort::inputs![tensor])
-                    .map_err(|e| anyhow!("ONNX Runtime: {e}"))?;
+                let outputs =
+                    session
+                        .run(ort::inputs![tensor])
+                        .map_err(|e| ModelError::OrtRun {
+                            reason: e.to_string(),
+                        })?;
                 names
                     .into_iter()
                     .map(|name| {
-                        let value = outputs
-                            .get(&name)
-                            .ok_or_else(|| anyhow!("output {name:?} missing"))?;
-                        let (shape, data) = value
-                            .try_extract_tensor::<f32>()
-                            .map_err(|e| anyhow!("output {name:?}: {e}"))?;
-                        let shape = shape
+                        let Some(value) = outputs.get(&name) else {
+                            return Err(ModelError::OutputMissing { name });
+                        };
+                        let (shape, data) =
+                            value
+                                .try_extract_tensor::<f32>()
+                                .map_err(|e| ModelError::Output {
+                                    output: format!("{name:?}"),
+                                    reason: e.to_string(),
+                                })?;
+                        let Ok(shape) = shape
                             .iter()
                             .map(|&d| usize::try_from(d))
                             .collect::<Result<Vec<_>, _>>()
-                            .map_err(|_| anyhow!("output {name:?} has a negative dimension"))?;
+                        else {
+                            return Err(ModelError::NegativeDimension { name });
+                        };
                         Ok(Output {
                             name,
                             shape,
@@ -400,14 +591,20 @@ impl Model {
             }
             Inner::Tract(model) => {
                 let tensor = tract_onnx::prelude::Tensor::from_shape(&self.input_shape, &input)
-                    .map_err(|e| anyhow!("building the input tensor: {e}"))?;
+                    .map_err(|e| ModelError::InputTensor {
+                        reason: e.to_string(),
+                    })?;
                 let outputs = model
                     .run(std::iter::once(tensor.into()).collect())
-                    .map_err(|e| anyhow!("tract: {e:#}"))?;
+                    .map_err(|e| ModelError::TractRun {
+                        reason: format!("{e:#}"),
+                    })?;
                 let names: Vec<String> = model
                     .model()
                     .output_outlets()
-                    .map_err(|e| anyhow!("tract: {e}"))?
+                    .map_err(|e| ModelError::TractRun {
+                        reason: e.to_string(),
+                    })?
                     .iter()
                     .map(|o| model.model().node(o.node).name.clone())
                     .collect();
@@ -415,9 +612,12 @@ impl Model {
                     .iter()
                     .enumerate()
                     .map(|(i, t)| {
-                        let view = t
-                            .to_plain_array_view::<f32>()
-                            .map_err(|e| anyhow!("output {i}: {e}"))?;
+                        let view =
+                            t.to_plain_array_view::<f32>()
+                                .map_err(|e| ModelError::Output {
+                                    output: i.to_string(),
+                                    reason: e.to_string(),
+                                })?;
                         Ok(Output {
                             name: names
                                 .get(i)

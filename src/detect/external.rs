@@ -12,11 +12,224 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use anyhow::{Context as _, Result, bail};
-
-use super::Detector;
 use super::boxes::{BoxDetection, PixelsRef};
-use crate::formats::{DetectionRecord, FrameRecord};
+use super::{DetectError, Detector};
+use crate::formats::{DetectionRecord, FormatError, FrameRecord};
+
+/// Why boxes from another program could not be read, written or received. `name` is the file
+/// (or stream) and `line` its 1-based line.
+#[derive(Debug, thiserror::Error)]
+pub enum ExternalError {
+    /// A detections JSONL file's error, the file named in front.
+    #[error(transparent)]
+    Jsonl(NamedFormatError),
+    /// A MOT file that cannot be read.
+    #[error("{name}: reading line {line}")]
+    MotRead {
+        /// The file.
+        name: String,
+        /// The line being read.
+        line: usize,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A MOT line with fewer than 7 fields.
+    #[error("{name}: line {line}: expected at least 7 comma-separated fields, got {fields}")]
+    MotFields {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+        /// Its field count.
+        fields: usize,
+    },
+    /// A MOT field that is not a number.
+    #[error("{name}: line {line}: {what} (field {field}) is not a number: {text:?}")]
+    MotNumber {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+        /// The field's name (`bb_left`).
+        what: &'static str,
+        /// The field's 1-based column.
+        field: usize,
+        /// The field as written.
+        text: String,
+        /// The parse error.
+        #[source]
+        source: std::num::ParseFloatError,
+    },
+    /// A MOT field that is NaN or infinite.
+    #[error("{name}: line {line}: {what} (field {field}) is not finite")]
+    MotNotFinite {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+        /// The field's name.
+        what: &'static str,
+        /// The field's 1-based column.
+        field: usize,
+    },
+    /// A MOT frame number below 1 or with a fraction.
+    #[error("{name}: line {line}: frame must be a whole number ≥ 1 (MOT counts from 1)")]
+    MotFrame {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+    },
+    /// A MOT box without a positive size.
+    #[error("{name}: line {line}: bb_width and bb_height must be > 0")]
+    MotSize {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+    },
+    /// A folder of YOLO txt files that cannot be listed.
+    #[error("reading the folder {}", path.display())]
+    ReadDir {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A label file that cannot be read.
+    #[error("reading {}", path.display())]
+    ReadFile {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A YOLO txt line with other than 5 or 6 fields.
+    #[error("{name}: line {line}: expected `class cx cy w h [conf]`, got {fields} fields")]
+    YoloFields {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+        /// Its field count.
+        fields: usize,
+    },
+    /// A YOLO txt class that is not a whole number.
+    #[error("{name}: line {line}: the class must be a whole number")]
+    YoloClass {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+    },
+    /// A YOLO txt class index past the class names.
+    #[error("{name}: line {line}: class {class} has no name ({names} names given)")]
+    YoloClassName {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+        /// The class index.
+        class: usize,
+        /// How many names there are.
+        names: usize,
+    },
+    /// A YOLO txt field that is not a finite number.
+    #[error("{name}: line {line}: field {field} is not a finite number: {text:?}")]
+    YoloNumber {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+        /// The field's 1-based column.
+        field: usize,
+        /// The field as written.
+        text: String,
+    },
+    /// A YOLO txt box that overflows once scaled to pixels.
+    #[error("{name}: line {line}: the box is out of range once scaled to the image")]
+    YoloBox {
+        /// The file.
+        name: String,
+        /// The line.
+        line: usize,
+    },
+    /// An output folder that cannot be created.
+    #[error("creating {}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A label that is not among the class names, writing YOLO txt.
+    #[error("frame {frame}: label {label:?} is not among the class names")]
+    UnknownLabel {
+        /// The frame.
+        frame: u64,
+        /// The label.
+        label: String,
+    },
+    /// A file that cannot be written (the error of [`crate::session`], naming the file).
+    #[error(transparent)]
+    Write(Box<dyn std::error::Error + Send + Sync>),
+    /// YOLO txt labels without the image size and class names.
+    #[error("YOLO txt labels need the image size and the class names")]
+    NoYoloContext,
+    /// A detections file that cannot be opened.
+    #[error("opening {name}")]
+    Open {
+        /// The file.
+        name: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A feed address that is not loopback.
+    #[error("the external feed only listens on loopback addresses, not {addr}")]
+    NotLoopback {
+        /// The address asked for.
+        addr: SocketAddr,
+    },
+    /// A feed port that cannot be bound.
+    #[error("listening on {addr}")]
+    Listen {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// The bind error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The feed's thread did not start.
+    #[error("starting the feed thread")]
+    Thread(#[source] std::io::Error),
+}
+
+/// A [`FormatError`] of a named detections file: `d.jsonl: detections line 2 is malformed …`,
+/// with the format error's own cause (an I/O error) as its source.
+#[derive(Debug)]
+pub struct NamedFormatError {
+    /// The file.
+    pub name: String,
+    /// What is wrong in it.
+    pub error: FormatError,
+}
+
+impl std::fmt::Display for NamedFormatError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.name, self.error)
+    }
+}
+
+impl std::error::Error for NamedFormatError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        std::error::Error::source(&self.error)
+    }
+}
 
 /// The file formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,54 +310,65 @@ pub fn frame_record(
 ///
 /// # Errors
 /// An unreadable file, a malformed line, or no frame lines at all.
-pub fn read_jsonl(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
-    crate::formats::read_frames(reader).with_context(|| name.to_owned())
+pub fn read_jsonl(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>, ExternalError> {
+    crate::formats::read_frames(reader).map_err(|error| {
+        ExternalError::Jsonl(NamedFormatError {
+            name: name.to_owned(),
+            error,
+        })
+    })
 }
 
 /// Read a MOTChallenge `det.txt`.
 ///
 /// # Errors
 /// A line with fewer than 7 fields or a field that is not a number, naming the line and column.
-pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
+pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>, ExternalError> {
     let mut frames: BTreeMap<u64, Vec<DetectionRecord>> = BTreeMap::new();
     for (n, line) in reader.lines().enumerate() {
-        let line = line.with_context(|| format!("{name}: reading line {}", n + 1))?;
+        let line = line.map_err(|source| ExternalError::MotRead {
+            name: name.to_owned(),
+            line: n + 1,
+            source,
+        })?;
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() < 7 {
-            bail!(
-                "{name}: line {}: expected at least 7 comma-separated fields, got {}",
-                n + 1,
-                fields.len()
-            );
+            return Err(ExternalError::MotFields {
+                name: name.to_owned(),
+                line: n + 1,
+                fields: fields.len(),
+            });
         }
-        let num = |k: usize, what: &str| -> Result<f64> {
+        let num = |k: usize, what: &'static str| -> Result<f64, ExternalError> {
             let text = fields.get(k).copied().unwrap_or("");
-            let v: f64 = text.parse().with_context(|| {
-                format!(
-                    "{name}: line {}: {what} (field {}) is not a number: {text:?}",
-                    n + 1,
-                    k + 1
-                )
+            let v: f64 = text.parse().map_err(|source| ExternalError::MotNumber {
+                name: name.to_owned(),
+                line: n + 1,
+                what,
+                field: k + 1,
+                text: text.to_owned(),
+                source,
             })?;
             if !v.is_finite() {
-                bail!(
-                    "{name}: line {}: {what} (field {}) is not finite",
-                    n + 1,
-                    k + 1
-                );
+                return Err(ExternalError::MotNotFinite {
+                    name: name.to_owned(),
+                    line: n + 1,
+                    what,
+                    field: k + 1,
+                });
             }
             Ok(v)
         };
         let frame = num(0, "frame")?;
         if frame < 1.0 || frame.fract() != 0.0 {
-            bail!(
-                "{name}: line {}: frame must be a whole number ≥ 1 (MOT counts from 1)",
-                n + 1
-            );
+            return Err(ExternalError::MotFrame {
+                name: name.to_owned(),
+                line: n + 1,
+            });
         }
         let id = num(1, "id")?;
         let (left, top, w, h) = (
@@ -154,7 +378,10 @@ pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>> {
             num(5, "bb_height")?,
         );
         if !(w > 0.0 && h > 0.0) {
-            bail!("{name}: line {}: bb_width and bb_height must be > 0", n + 1);
+            return Err(ExternalError::MotSize {
+                name: name.to_owned(),
+                line: n + 1,
+            });
         }
         let conf = num(6, "conf")?;
         let x0 = left - 1.5;
@@ -206,17 +433,22 @@ pub fn write_mot(frames: &[FrameRecord]) -> String {
 ///
 /// # Errors
 /// An unreadable folder, a class index with no name, or a malformed line (file and line named).
-pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord>> {
+pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord>, ExternalError> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("reading the folder {}", dir.display()))?
+        .map_err(|source| ExternalError::ReadDir {
+            path: dir.to_path_buf(),
+            source,
+        })?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "txt") && !p.ends_with("classes.txt"))
         .collect();
     files.sort();
     let mut out = Vec::new();
     for (frame, file) in files.iter().enumerate() {
-        let text =
-            std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+        let text = std::fs::read_to_string(file).map_err(|source| ExternalError::ReadFile {
+            path: file.clone(),
+            source,
+        })?;
         let detections = parse_yolo_txt(&text, &file.display().to_string(), ctx)?;
         out.push(FrameRecord {
             frame: frame as u64,
@@ -236,7 +468,7 @@ pub fn parse_yolo_txt(
     text: &str,
     name: &str,
     ctx: &YoloTxtContext,
-) -> Result<Vec<DetectionRecord>> {
+) -> Result<Vec<DetectionRecord>, ExternalError> {
     let [w, h] = ctx.image_wh.map(f64::from);
     let mut detections = Vec::new();
     for (n, line) in text.lines().enumerate() {
@@ -244,35 +476,40 @@ pub fn parse_yolo_txt(
         if fields.is_empty() {
             continue;
         }
-        let at = || format!("{name}: line {}", n + 1);
+        let line = n + 1;
         if fields.len() != 5 && fields.len() != 6 {
-            bail!(
-                "{}: expected `class cx cy w h [conf]`, got {} fields",
-                at(),
-                fields.len()
-            );
+            return Err(ExternalError::YoloFields {
+                name: name.to_owned(),
+                line,
+                fields: fields.len(),
+            });
         }
-        let class: usize = fields
-            .first()
-            .and_then(|c| c.parse().ok())
-            .with_context(|| format!("{}: the class must be a whole number", at()))?;
-        let label = ctx.names.get(class).with_context(|| {
-            format!(
-                "{}: class {class} has no name ({} names given)",
-                at(),
-                ctx.names.len()
-            )
-        })?;
+        let Some(class) = fields.first().and_then(|c| c.parse::<usize>().ok()) else {
+            return Err(ExternalError::YoloClass {
+                name: name.to_owned(),
+                line,
+            });
+        };
+        let Some(label) = ctx.names.get(class) else {
+            return Err(ExternalError::YoloClassName {
+                name: name.to_owned(),
+                line,
+                class,
+                names: ctx.names.len(),
+            });
+        };
         let mut v = [0.0f64; 5];
         for (k, slot) in v.iter_mut().enumerate() {
             let text = fields.get(k + 1).copied().unwrap_or("1");
-            *slot = text
-                .parse()
-                .ok()
-                .filter(|x: &f64| x.is_finite())
-                .with_context(|| {
-                    format!("{}: field {} is not a finite number: {text:?}", at(), k + 2)
-                })?;
+            let Some(value) = text.parse().ok().filter(|x: &f64| x.is_finite()) else {
+                return Err(ExternalError::YoloNumber {
+                    name: name.to_owned(),
+                    line,
+                    field: k + 2,
+                    text: text.to_owned(),
+                });
+            };
+            *slot = value;
         }
         let [cx, cy, bw, bh, conf] = v;
         let bbox_xyxy_px = [
@@ -282,7 +519,10 @@ pub fn parse_yolo_txt(
             (cy + 0.5 * bh) * h - 0.5,
         ];
         if !bbox_xyxy_px.iter().all(|x| x.is_finite()) {
-            bail!("{}: the box is out of range once scaled to the image", at());
+            return Err(ExternalError::YoloBox {
+                name: name.to_owned(),
+                line,
+            });
         }
         detections.push(DetectionRecord {
             track_id: None,
@@ -300,18 +540,25 @@ pub fn parse_yolo_txt(
 ///
 /// # Errors
 /// A label without a class index, or a write error.
-pub fn write_yolo_dir(frames: &[FrameRecord], dir: &Path, ctx: &YoloTxtContext) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+pub fn write_yolo_dir(
+    frames: &[FrameRecord],
+    dir: &Path,
+    ctx: &YoloTxtContext,
+) -> Result<(), ExternalError> {
+    std::fs::create_dir_all(dir).map_err(|source| ExternalError::CreateDir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let [w, h] = ctx.image_wh.map(f64::from);
     for f in frames {
         let mut text = String::new();
         for d in &f.detections {
             let label = d.label.as_deref().unwrap_or("object");
-            let class = ctx.names.iter().position(|n| n == label).with_context(|| {
-                format!(
-                    "frame {}: label {label:?} is not among the class names",
-                    f.frame
-                )
+            let class = ctx.names.iter().position(|n| n == label).ok_or_else(|| {
+                ExternalError::UnknownLabel {
+                    frame: f.frame,
+                    label: label.to_owned(),
+                }
             })?;
             let [x0, y0, x1, y1] = d.bbox_xyxy_px;
             text.push_str(&format!(
@@ -323,7 +570,8 @@ pub fn write_yolo_dir(frames: &[FrameRecord], dir: &Path, ctx: &YoloTxtContext) 
                 d.score.unwrap_or(1.0)
             ));
         }
-        crate::session::write_atomic(&dir.join(format!("{:06}.txt", f.frame)), text.as_bytes())?;
+        crate::session::write_atomic(&dir.join(format!("{:06}.txt", f.frame)), text.as_bytes())
+            .map_err(|e| ExternalError::Write(e.into()))?;
     }
     Ok(())
 }
@@ -336,15 +584,18 @@ pub fn read_path(
     path: &Path,
     format: ExternalFormat,
     yolo: Option<&YoloTxtContext>,
-) -> Result<Vec<FrameRecord>> {
+) -> Result<Vec<FrameRecord>, ExternalError> {
     let name = path.display().to_string();
     match format {
         ExternalFormat::Yolo => {
-            let ctx = yolo.context("YOLO txt labels need the image size and the class names")?;
+            let ctx = yolo.ok_or(ExternalError::NoYoloContext)?;
             read_yolo_dir(path, ctx)
         }
         ExternalFormat::Jsonl | ExternalFormat::Mot => {
-            let file = std::fs::File::open(path).with_context(|| format!("opening {name}"))?;
+            let file = match std::fs::File::open(path) {
+                Ok(f) => f,
+                Err(source) => return Err(ExternalError::Open { name, source }),
+            };
             let reader = BufReader::new(file);
             if format == ExternalFormat::Mot {
                 read_mot(reader, &name)
@@ -380,7 +631,11 @@ impl Detector for ExternalDetector {
         self.description.clone()
     }
 
-    fn detect(&mut self, frame: u64, _image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+    fn detect(
+        &mut self,
+        frame: u64,
+        _image: &PixelsRef<'_>,
+    ) -> Result<Vec<BoxDetection>, DetectError> {
         Ok(self.frames.get(&frame).cloned().unwrap_or_default())
     }
 }
@@ -454,11 +709,12 @@ impl ExternalFeed {
     ///
     /// # Errors
     /// A non-loopback address or a port that cannot be bound.
-    pub fn listen(addr: SocketAddr) -> Result<Self> {
+    pub fn listen(addr: SocketAddr) -> Result<Self, ExternalError> {
         if !addr.ip().is_loopback() {
-            bail!("the external feed only listens on loopback addresses, not {addr}");
+            return Err(ExternalError::NotLoopback { addr });
         }
-        let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
+        let listener =
+            TcpListener::bind(addr).map_err(|source| ExternalError::Listen { addr, source })?;
         let address = listener
             .local_addr()
             .map_or_else(|_| addr.to_string(), |a| a.to_string());
@@ -473,7 +729,7 @@ impl ExternalFeed {
                     worker.ingest(BufReader::new(stream));
                 }
             })
-            .context("starting the feed thread")?;
+            .map_err(ExternalError::Thread)?;
         Ok(feed)
     }
 
@@ -481,13 +737,13 @@ impl ExternalFeed {
     ///
     /// # Errors
     /// The thread could not start.
-    pub fn stdin() -> Result<Self> {
+    pub fn stdin() -> Result<Self, ExternalError> {
         let feed = Self::empty("stdin".to_owned());
         let worker = feed.clone();
         std::thread::Builder::new()
             .name("deskrange-external-stdin".to_owned())
             .spawn(move || worker.ingest(std::io::stdin().lock()))
-            .context("starting the feed thread")?;
+            .map_err(ExternalError::Thread)?;
         Ok(feed)
     }
 
@@ -514,7 +770,11 @@ impl Detector for ExternalFeed {
         format!("external boxes on {}", self.address)
     }
 
-    fn detect(&mut self, frame: u64, _image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+    fn detect(
+        &mut self,
+        frame: u64,
+        _image: &PixelsRef<'_>,
+    ) -> Result<Vec<BoxDetection>, DetectError> {
         Ok(self.get(frame).unwrap_or_default())
     }
 }

@@ -46,6 +46,47 @@ impl Zone {
     }
 }
 
+/// A filter setting that is out of range, named by its field under `[filter]`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    /// A zone with fewer than three vertices.
+    #[error("zone[{zone}].polygon_px: needs at least 3 vertices, got {vertices}")]
+    ZoneVertices {
+        /// Which zone, from 0.
+        zone: usize,
+        /// Its vertex count.
+        vertices: usize,
+    },
+    /// A zone with a NaN or infinite coordinate.
+    #[error("zone[{zone}].polygon_px: every coordinate must be finite")]
+    ZoneNotFinite {
+        /// Which zone, from 0.
+        zone: usize,
+    },
+    /// `min_area_px` below 0 or NaN.
+    #[error("min_area_px: must be ≥ 0, got {value}")]
+    MinArea {
+        /// The value.
+        value: f64,
+    },
+    /// `max_area_px` below 0 or NaN.
+    #[error("max_area_px: must be ≥ 0 (0: no limit), got {value}")]
+    MaxArea {
+        /// The value.
+        value: f64,
+    },
+    /// A table edge band whose top row is not above its bottom row.
+    #[error(
+        "table_edge_rows_px: the top row must be above (less than) the bottom row, got [{top}, {bottom}]"
+    )]
+    EdgeRows {
+        /// The top row, pixels.
+        top: f64,
+        /// The bottom row, pixels.
+        bottom: f64,
+    },
+}
+
 /// The filter's settings (`[filter]` in a detector settings file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -105,30 +146,32 @@ impl FilterOptions {
     /// # Errors
     /// A zone with fewer than three vertices or a non-finite one, negative areas, or an edge
     /// band whose top is below its bottom, naming the field.
-    pub fn validate(&self) -> Result<(), String> {
-        for (i, z) in self.zones.iter().enumerate() {
+    pub fn validate(&self) -> Result<(), FilterError> {
+        for (zone, z) in self.zones.iter().enumerate() {
             if z.polygon_px.len() < 3 {
-                return Err(format!("zone[{i}].polygon_px: needs at least 3 vertices"));
+                return Err(FilterError::ZoneVertices {
+                    zone,
+                    vertices: z.polygon_px.len(),
+                });
             }
             if z.polygon_px.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(format!(
-                    "zone[{i}].polygon_px: every coordinate must be finite"
-                ));
+                return Err(FilterError::ZoneNotFinite { zone });
             }
         }
         if !(self.min_area_px >= 0.0) {
-            return Err("min_area_px: must be ≥ 0".to_owned());
+            return Err(FilterError::MinArea {
+                value: self.min_area_px,
+            });
         }
         if !(self.max_area_px >= 0.0) {
-            return Err("max_area_px: must be ≥ 0 (0: no limit)".to_owned());
+            return Err(FilterError::MaxArea {
+                value: self.max_area_px,
+            });
         }
         if let Some([top, bottom]) = self.table_edge_rows_px
             && !(top < bottom)
         {
-            return Err(
-                "table_edge_rows_px: the top row must be above (less than) the bottom row"
-                    .to_owned(),
-            );
+            return Err(FilterError::EdgeRows { top, bottom });
         }
         Ok(())
     }
@@ -233,7 +276,7 @@ mod tests {
         });
         assert!(
             f.validate()
-                .is_err_and(|e| e.starts_with("zone[0].polygon_px"))
+                .is_err_and(|e| e.to_string().starts_with("zone[0].polygon_px"))
         );
         let f = FilterOptions {
             table_edge_rows_px: Some([800.0, 700.0]),
@@ -241,7 +284,7 @@ mod tests {
         };
         assert!(
             f.validate()
-                .is_err_and(|e| e.starts_with("table_edge_rows_px"))
+                .is_err_and(|e| e.to_string().starts_with("table_edge_rows_px"))
         );
     }
 }

@@ -21,13 +21,106 @@ pub mod yolo;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 
-pub use boxes::{BoxDetection, PixelsRef};
-pub use engine::EngineChoice;
-pub use filter::{FilterOptions, Rejection, Zone};
+pub use boxes::{BoxDetection, PixelsError, PixelsRef};
+pub use engine::{EngineChoice, ModelError, OrtUnavailable};
+pub use external::ExternalError;
+pub use filter::{FilterError, FilterOptions, Rejection, Zone};
+pub use palm::PalmError;
 pub use tracker::{Tracker, TrackerOptions};
+pub use workspace::WorkspaceError;
+pub use yolo::YoloError;
+
+/// Why detector settings were refused, a detector could not be built, or a frame could not be
+/// detected: the settings' own reasons, and each backend's error as it is.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    /// A settings file that cannot be read.
+    #[error("reading {}", path.display())]
+    ReadSettings {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Settings that are not valid TOML for [`DetectSettings`].
+    #[error("{name}: not valid detector settings")]
+    Settings {
+        /// The settings' file name.
+        name: String,
+        /// The TOML error, naming the field.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A schema other than [`DETECT_SCHEMA`].
+    #[error("{name}: schema {schema:?} is not {expected:?}", expected = DETECT_SCHEMA)]
+    Schema {
+        /// The settings' file name.
+        name: String,
+        /// The schema they name.
+        schema: String,
+    },
+    /// Invalid `[filter]` settings.
+    #[error("{name}: filter.{error}")]
+    Filter {
+        /// The settings' file name.
+        name: String,
+        /// The field and what is wrong with it.
+        error: FilterError,
+    },
+    /// The YOLO backend without a model.
+    #[error("the YOLO backend needs a model (--model FILE.onnx)")]
+    NoModel,
+    /// A background image that cannot be read.
+    #[error("reading the background {}", path.display())]
+    Background {
+        /// The image file.
+        path: PathBuf,
+        /// The decoder's error.
+        #[source]
+        source: image::ImageError,
+    },
+    /// The workspace backend without a background.
+    #[error(
+        "the workspace backend needs an image of the empty workspace (--background FILE, or capture one in the app)"
+    )]
+    NoBackground,
+    /// An `external.listen` that is not a socket address.
+    #[error("external.listen: {listen:?} is not an address like 127.0.0.1:7878")]
+    ListenAddress {
+        /// The text given.
+        listen: String,
+        /// The parse error.
+        #[source]
+        source: std::net::AddrParseError,
+    },
+    /// The external backend without a file or an address.
+    #[error("the external backend needs a file (--boxes FILE) or --listen ADDR")]
+    NoExternalInput,
+    /// YOLO txt labels without class names.
+    #[error("YOLO txt labels need class names (--names FILE)")]
+    NoClassNames,
+    /// A malformed frame.
+    #[error(transparent)]
+    Pixels(#[from] PixelsError),
+    /// A model that cannot be loaded or run.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The YOLO backend's error.
+    #[error(transparent)]
+    Yolo(#[from] YoloError),
+    /// The palm detector's error.
+    #[error(transparent)]
+    Palm(#[from] PalmError),
+    /// The background model's error.
+    #[error(transparent)]
+    Workspace(#[from] WorkspaceError),
+    /// The external backend's error.
+    #[error(transparent)]
+    External(#[from] ExternalError),
+}
 
 /// Something that finds boxes in a frame.
 pub trait Detector: Send {
@@ -39,7 +132,11 @@ pub trait Detector: Send {
     ///
     /// # Errors
     /// A malformed image, or the engine's error.
-    fn detect(&mut self, frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>>;
+    fn detect(
+        &mut self,
+        frame: u64,
+        image: &PixelsRef<'_>,
+    ) -> Result<Vec<BoxDetection>, DetectError>;
 }
 
 /// Schema tag of detector settings files.
@@ -150,18 +247,26 @@ impl DetectSettings {
     ///
     /// # Errors
     /// TOML errors with the field, a wrong schema, or invalid filter settings.
-    pub fn from_toml_str(text: &str, name: &str) -> Result<Self> {
-        let settings: Self =
-            toml::from_str(text).with_context(|| format!("{name}: not valid detector settings"))?;
+    pub fn from_toml_str(text: &str, name: &str) -> Result<Self, DetectError> {
+        let settings: Self = toml::from_str(text).map_err(|source| DetectError::Settings {
+            name: name.to_owned(),
+            source,
+        })?;
         if let Some(s) = &settings.schema
             && s != DETECT_SCHEMA
         {
-            bail!("{name}: schema {s:?} is not {DETECT_SCHEMA:?}");
+            return Err(DetectError::Schema {
+                name: name.to_owned(),
+                schema: s.clone(),
+            });
         }
         settings
             .filter
             .validate()
-            .map_err(|e| anyhow::anyhow!("{name}: filter.{e}"))?;
+            .map_err(|error| DetectError::Filter {
+                name: name.to_owned(),
+                error,
+            })?;
         Ok(settings)
     }
 
@@ -169,9 +274,11 @@ impl DetectSettings {
     ///
     /// # Errors
     /// As [`Self::from_toml_str`], or an unreadable file.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    pub fn load(path: &Path) -> Result<Self, DetectError> {
+        let text = std::fs::read_to_string(path).map_err(|source| DetectError::ReadSettings {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -179,7 +286,7 @@ impl DetectSettings {
     ///
     /// # Errors
     /// A missing model, background or file; anything the backends refuse.
-    pub fn build(&self, image_wh: Option<[u32; 2]>) -> Result<Box<dyn Detector>> {
+    pub fn build(&self, image_wh: Option<[u32; 2]>) -> Result<Box<dyn Detector>, DetectError> {
         self.build_with_background(image_wh, None)
     }
 
@@ -192,8 +299,8 @@ impl DetectSettings {
         &self,
         image_wh: Option<[u32; 2]>,
         captured: Option<&PixelsRef<'_>>,
-    ) -> Result<Box<dyn Detector>> {
-        let palm = || -> Result<palm::PalmDetector> {
+    ) -> Result<Box<dyn Detector>, DetectError> {
+        let palm = || -> Result<palm::PalmDetector, PalmError> {
             let mut options = palm::PalmOptions::default();
             if let Some(s) = self.palm.score_min {
                 options.score_min = s;
@@ -202,11 +309,7 @@ impl DetectSettings {
         };
         Ok(match self.backend {
             BackendKind::Yolo => {
-                let model = self
-                    .yolo
-                    .model
-                    .as_deref()
-                    .context("the YOLO backend needs a model (--model FILE.onnx)")?;
+                let model = self.yolo.model.as_deref().ok_or(DetectError::NoModel)?;
                 let d = yolo::YoloOptions::default();
                 let options = yolo::YoloOptions {
                     score_min: self.yolo.score_min.unwrap_or(d.score_min),
@@ -226,7 +329,10 @@ impl DetectSettings {
                 let mut d = match (self.workspace.background.as_deref(), captured) {
                     (Some(path), _) => {
                         let image = image::open(path)
-                            .with_context(|| format!("reading the background {}", path.display()))?
+                            .map_err(|source| DetectError::Background {
+                                path: path.to_path_buf(),
+                                source,
+                            })?
                             .to_rgb8();
                         workspace::WorkspaceDetector::new(
                             &PixelsRef::rgb(&image),
@@ -236,10 +342,7 @@ impl DetectSettings {
                     (None, Some(pixels)) => {
                         workspace::WorkspaceDetector::new(pixels, self.workspace.options.clone())?
                     }
-                    (None, None) => bail!(
-                        "the workspace backend needs an image of the empty workspace (--background FILE, or \
-                         capture one in the app)"
-                    ),
+                    (None, None) => return Err(DetectError::NoBackground),
                 };
                 if self.workspace.hands {
                     d = d.with_hands(Box::new(palm()?));
@@ -251,17 +354,20 @@ impl DetectSettings {
                     if listen == "-" {
                         Box::new(external::ExternalFeed::stdin()?)
                     } else {
-                        let addr = listen.parse().with_context(|| {
-                            format!(
-                                "external.listen: {listen:?} is not an address like 127.0.0.1:7878"
-                            )
-                        })?;
+                        let addr = listen
+                            .parse()
+                            .map_err(|source| DetectError::ListenAddress {
+                                listen: listen.clone(),
+                                source,
+                            })?;
                         Box::new(external::ExternalFeed::listen(addr)?)
                     }
                 } else {
-                    let path = self.external.path.as_deref().context(
-                        "the external backend needs a file (--boxes FILE) or --listen ADDR",
-                    )?;
+                    let path = self
+                        .external
+                        .path
+                        .as_deref()
+                        .ok_or(DetectError::NoExternalInput)?;
                     let format = external::ExternalFormat::guess(path);
                     let ctx = match (format, image_wh) {
                         (external::ExternalFormat::Yolo, Some(image_wh)) => {
@@ -269,9 +375,7 @@ impl DetectSettings {
                                 image_wh,
                                 names: match &self.external.names {
                                     Some(n) => yolo::read_names_file(n)?,
-                                    None => {
-                                        bail!("YOLO txt labels need class names (--names FILE)")
-                                    }
+                                    None => return Err(DetectError::NoClassNames),
                                 },
                             })
                         }
@@ -349,7 +453,11 @@ impl Pipeline {
     ///
     /// # Errors
     /// The detector's error (the tracker is left as it was).
-    pub fn process(&mut self, frame: u64, image: &PixelsRef<'_>) -> Result<PipelineFrame> {
+    pub fn process(
+        &mut self,
+        frame: u64,
+        image: &PixelsRef<'_>,
+    ) -> Result<PipelineFrame, DetectError> {
         let start = Instant::now();
         let boxes = self.detector.detect(frame, image)?;
         let detect_time = start.elapsed();

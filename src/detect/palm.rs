@@ -4,11 +4,53 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result, bail};
+use super::boxes::{BoxDetection, Letterbox, PixelsError, PixelsRef, iou};
+use super::engine::{EngineChoice, Model, ModelError};
+use super::{DetectError, Detector};
 
-use super::Detector;
-use super::boxes::{BoxDetection, Letterbox, PixelsRef, iou};
-use super::engine::{EngineChoice, Model};
+/// Why the palm model was refused or a frame could not go through it.
+#[derive(Debug, thiserror::Error)]
+pub enum PalmError {
+    /// The model cannot be loaded.
+    #[error("loading the palm detector {}", path.display())]
+    Load {
+        /// The model file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: ModelError,
+    },
+    /// A model whose input is not a square NHWC image.
+    #[error(
+        "{}: the palm detector takes a square NHWC input [1, S, S, 3], this model takes {shape:?}",
+        path.display()
+    )]
+    Input {
+        /// The model file.
+        path: PathBuf,
+        /// Its input shape.
+        shape: Vec<usize>,
+    },
+    /// A model without the box and score outputs of its anchors.
+    #[error(
+        "{}: expected outputs [1, {anchors}, 18] and [1, {anchors}, 1], got {shapes:?}",
+        path.display()
+    )]
+    Outputs {
+        /// The model file.
+        path: PathBuf,
+        /// The number of anchors.
+        anchors: usize,
+        /// The shapes of its outputs.
+        shapes: Vec<Vec<usize>>,
+    },
+    /// The model fails on a frame.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A malformed frame.
+    #[error(transparent)]
+    Pixels(#[from] PixelsError),
+}
 
 /// The shipped model, relative to the crate root.
 pub const PALM_MODEL: &str = "assets/models/palm_detection_full.onnx";
@@ -230,18 +272,22 @@ impl PalmDetector {
     ///
     /// # Errors
     /// A missing or wrong model (it must take `[1, 192, 192, 3]`).
-    pub fn load(path: Option<&Path>, engine: EngineChoice, options: PalmOptions) -> Result<Self> {
+    pub fn load(
+        path: Option<&Path>,
+        engine: EngineChoice,
+        options: PalmOptions,
+    ) -> Result<Self, PalmError> {
         let path = path.map_or_else(default_model_path, Path::to_path_buf);
-        let model = Model::load(&path, engine, [192, 192])
-            .with_context(|| format!("loading the palm detector {}", path.display()))?;
+        let model = match Model::load(&path, engine, [192, 192]) {
+            Ok(m) => m,
+            Err(source) => return Err(PalmError::Load { path, source }),
+        };
         let [h, w] = model.input_hw();
         if !model.is_nhwc() || h != w {
-            bail!(
-                "{}: the palm detector takes a square NHWC input [1, S, S, 3], this model takes \
-                 {:?}",
-                path.display(),
-                model.input_shape
-            );
+            return Err(PalmError::Input {
+                path,
+                shape: model.input_shape,
+            });
         }
         let anchors = palm_anchors(h);
         let description = format!("MediaPipe palm detector ({h} × {w}) on {}", model.engine);
@@ -257,7 +303,7 @@ impl PalmDetector {
     ///
     /// # Errors
     /// A bad image or an engine error.
-    pub fn palms(&mut self, image: &PixelsRef<'_>) -> Result<Vec<Palm>> {
+    pub fn palms(&mut self, image: &PixelsRef<'_>) -> Result<Vec<Palm>, PalmError> {
         image.check()?;
         let [s, _] = self.model.input_hw();
         let image_wh = [image.width_px, image.height_px];
@@ -270,12 +316,11 @@ impl PalmDetector {
             })
         };
         let (Some(reg), Some(scores)) = (find(18), find(1)) else {
-            bail!(
-                "{}: expected outputs [1, {n}, 18] and [1, {n}, 1], got {:?}",
-                self.model.path().display(),
-                outputs.iter().map(|o| &o.shape).collect::<Vec<_>>(),
-                n = self.anchors.len()
-            );
+            return Err(PalmError::Outputs {
+                path: self.model.path().to_path_buf(),
+                anchors: self.anchors.len(),
+                shapes: outputs.iter().map(|o| o.shape.clone()).collect(),
+            });
         };
         let palms = decode_palms(
             &reg.data,
@@ -313,7 +358,11 @@ impl Detector for PalmDetector {
         self.description.clone()
     }
 
-    fn detect(&mut self, _frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+    fn detect(
+        &mut self,
+        _frame: u64,
+        image: &PixelsRef<'_>,
+    ) -> Result<Vec<BoxDetection>, DetectError> {
         let (w, h) = (f64::from(image.width_px), f64::from(image.height_px));
         Ok(self
             .palms(image)?

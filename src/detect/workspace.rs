@@ -4,10 +4,33 @@
 //! object boxes. Hands found by a hand detector are cut out of the objects they hold and reported
 //! on their own.
 
-use anyhow::{Result, bail};
+use super::boxes::{BoxDetection, PixelsError, PixelsRef};
+use super::{DetectError, Detector};
 
-use super::Detector;
-use super::boxes::{BoxDetection, PixelsRef};
+/// Why a background was refused or a frame does not fit it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WorkspaceError {
+    /// A background without pixels.
+    #[error("the background image is empty")]
+    EmptyBackground,
+    /// A frame of another size than the background.
+    #[error(
+        "the frame is {} × {} but the background was captured at {} × {}: capture it again",
+        frame_wh_px[0],
+        frame_wh_px[1],
+        background_wh_px[0],
+        background_wh_px[1]
+    )]
+    SizeMismatch {
+        /// The frame's width and height, pixels.
+        frame_wh_px: [u32; 2],
+        /// The background's width and height, pixels.
+        background_wh_px: [u32; 2],
+    },
+    /// A malformed image.
+    #[error(transparent)]
+    Pixels(#[from] PixelsError),
+}
 
 /// Thresholds of the background model.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -73,10 +96,13 @@ impl WorkspaceDetector {
     ///
     /// # Errors
     /// An empty or malformed background image.
-    pub fn new(background: &PixelsRef<'_>, options: WorkspaceOptions) -> Result<Self> {
+    pub fn new(
+        background: &PixelsRef<'_>,
+        options: WorkspaceOptions,
+    ) -> Result<Self, WorkspaceError> {
         background.check()?;
         if background.is_empty() {
-            bail!("the background image is empty");
+            return Err(WorkspaceError::EmptyBackground);
         }
         let pixels: Vec<[u8; 3]> = (0..background.len()).map(|i| background.pixel(i)).collect();
         let background_chroma = pixels
@@ -371,17 +397,18 @@ impl Detector for WorkspaceDetector {
         )
     }
 
-    fn detect(&mut self, frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+    fn detect(
+        &mut self,
+        frame: u64,
+        image: &PixelsRef<'_>,
+    ) -> Result<Vec<BoxDetection>, DetectError> {
         image.check()?;
         if (image.width_px, image.height_px) != (self.width_px, self.height_px) {
-            bail!(
-                "the frame is {} × {} but the background was captured at {} × {}: capture it \
-                 again",
-                image.width_px,
-                image.height_px,
-                self.width_px,
-                self.height_px
-            );
+            return Err(WorkspaceError::SizeMismatch {
+                frame_wh_px: [image.width_px, image.height_px],
+                background_wh_px: [self.width_px, self.height_px],
+            }
+            .into());
         }
         let hands = match self.hands.as_mut() {
             Some(h) => h.detect(frame, image)?,

@@ -1,13 +1,81 @@
 //! Ultralytics-style YOLO exports: YOLOv5 (`[1, N, 5 + C]`, with objectness) and YOLOv8/11
 //! (`[1, 4 + C, N]`), letterboxed input, per-class NMS, boxes back in image pixels.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result, bail};
+use super::boxes::{BoxDetection, Letterbox, PixelsError, PixelsRef, nms};
+use super::engine::{EngineChoice, Model, ModelError};
+use super::{DetectError, Detector};
 
-use super::Detector;
-use super::boxes::{BoxDetection, Letterbox, PixelsRef, nms};
-use super::engine::{EngineChoice, Model};
+/// Why a YOLO model, its class names or its output were refused.
+#[derive(Debug, thiserror::Error)]
+pub enum YoloError {
+    /// A names file that cannot be read.
+    #[error("reading {}", path.display())]
+    ReadNames {
+        /// The names file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A names file without names.
+    #[error("{}: no class names in it", path.display())]
+    NoNames {
+        /// The names file.
+        path: PathBuf,
+    },
+    /// An output that is not two-dimensional once leading 1s are removed.
+    #[error("expected a detection output [1, N, 5+C] or [1, 4+C, N], got {shape:?}")]
+    OutputRank {
+        /// The output's shape without leading 1s.
+        shape: Vec<usize>,
+    },
+    /// An output that does not match the number of class names.
+    #[error(
+        "output {shape:?} fits neither [N, 5+{classes}] (YOLOv5) nor [4+{classes}, N] (YOLOv8) for {classes} class names"
+    )]
+    OutputClasses {
+        /// The output's shape without leading 1s.
+        shape: Vec<usize>,
+        /// How many class names there are.
+        classes: usize,
+    },
+    /// An output with only box columns.
+    #[error("output {shape:?} has no class columns")]
+    NoClassColumns {
+        /// The output's shape without leading 1s.
+        shape: Vec<usize>,
+    },
+    /// A model with NHWC input.
+    #[error(
+        "{}: YOLO models take NCHW [1, 3, H, W] input, this one is {shape:?}",
+        path.display()
+    )]
+    Nhwc {
+        /// The model file.
+        path: PathBuf,
+        /// Its input shape.
+        shape: Vec<usize>,
+    },
+    /// A model without a detection output.
+    #[error(
+        "{}: no output of shape [1, N, 5+C] or [1, 4+C, N] among {shapes:?}",
+        path.display()
+    )]
+    NoOutput {
+        /// The model file.
+        path: PathBuf,
+        /// The shapes of its outputs.
+        shapes: Vec<Vec<usize>>,
+    },
+    /// The model cannot be loaded or run.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A malformed frame.
+    #[error(transparent)]
+    Pixels(#[from] PixelsError),
+}
 
 /// The two output layouts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,9 +145,11 @@ pub fn parse_names_metadata(text: &str) -> Option<Vec<String>> {
 ///
 /// # Errors
 /// An unreadable or empty file.
-pub fn read_names_file(path: &Path) -> Result<Vec<String>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+pub fn read_names_file(path: &Path) -> Result<Vec<String>, YoloError> {
+    let text = std::fs::read_to_string(path).map_err(|source| YoloError::ReadNames {
+        path: path.to_path_buf(),
+        source,
+    })?;
     if let Some(names) = parse_names_metadata(&text) {
         return Ok(names);
     }
@@ -90,7 +160,9 @@ pub fn read_names_file(path: &Path) -> Result<Vec<String>> {
         .map(str::to_owned)
         .collect();
     if names.is_empty() {
-        bail!("{}: no class names in it", path.display());
+        return Err(YoloError::NoNames {
+            path: path.to_path_buf(),
+        });
     }
     Ok(names)
 }
@@ -99,9 +171,14 @@ pub fn read_names_file(path: &Path) -> Result<Vec<String>> {
 ///
 /// # Errors
 /// A shape that is neither.
-pub fn detect_layout(shape: &[usize], classes: Option<usize>) -> Result<(Layout, usize, usize)> {
+pub fn detect_layout(
+    shape: &[usize],
+    classes: Option<usize>,
+) -> Result<(Layout, usize, usize), YoloError> {
     let &[a, b] = shape else {
-        bail!("expected a detection output [1, N, 5+C] or [1, 4+C, N], got {shape:?}");
+        return Err(YoloError::OutputRank {
+            shape: shape.to_vec(),
+        });
     };
     // With known classes the match is exact; otherwise the long axis is the candidates.
     let layout = match classes {
@@ -114,17 +191,23 @@ pub fn detect_layout(shape: &[usize], classes: Option<usize>) -> Result<(Layout,
                 Layout::V5
             }
         }
-        Some(c) => bail!(
-            "output {shape:?} fits neither [N, 5+{c}] (YOLOv5) nor [4+{c}, N] (YOLOv8) for {c} \
-             class names"
-        ),
+        Some(c) => {
+            return Err(YoloError::OutputClasses {
+                shape: shape.to_vec(),
+                classes: c,
+            });
+        }
         None if a < b => Layout::V8,
         None => Layout::V5,
     };
     let (candidates, classes) = match layout {
         Layout::V5 if b > 5 => (a, b - 5),
         Layout::V8 if a > 4 => (b, a - 4),
-        _ => bail!("output {shape:?} has no class columns"),
+        _ => {
+            return Err(YoloError::NoClassColumns {
+                shape: shape.to_vec(),
+            });
+        }
     };
     Ok((layout, candidates, classes))
 }
@@ -198,14 +281,13 @@ impl YoloDetector {
         names_file: Option<&Path>,
         engine: EngineChoice,
         options: YoloOptions,
-    ) -> Result<Self> {
+    ) -> Result<Self, YoloError> {
         let model = Model::load(path, engine, [options.input_size_px; 2])?;
         if model.is_nhwc() {
-            bail!(
-                "{}: YOLO models take NCHW [1, 3, H, W] input, this one is {:?}",
-                path.display(),
-                model.input_shape
-            );
+            return Err(YoloError::Nhwc {
+                path: path.to_path_buf(),
+                shape: model.input_shape,
+            });
         }
         let names = match names_file {
             Some(f) => read_names_file(f)?,
@@ -253,7 +335,11 @@ impl Detector for YoloDetector {
         self.description.clone()
     }
 
-    fn detect(&mut self, _frame: u64, image: &PixelsRef<'_>) -> Result<Vec<BoxDetection>> {
+    fn detect(
+        &mut self,
+        _frame: u64,
+        image: &PixelsRef<'_>,
+    ) -> Result<Vec<BoxDetection>, DetectError> {
         image.check()?;
         let [mh, mw] = self.model.input_hw();
         let image_wh = [image.width_px, image.height_px];
@@ -263,12 +349,9 @@ impl Detector for YoloDetector {
         let output = outputs
             .iter()
             .find(|o| o.squeezed_shape().len() == 2)
-            .with_context(|| {
-                format!(
-                    "{}: no output of shape [1, N, 5+C] or [1, 4+C, N] among {:?}",
-                    self.model.path().display(),
-                    outputs.iter().map(|o| &o.shape).collect::<Vec<_>>()
-                )
+            .ok_or_else(|| YoloError::NoOutput {
+                path: self.model.path().to_path_buf(),
+                shapes: outputs.iter().map(|o| o.shape.clone()).collect(),
             })?;
         let known = (!self.names.is_empty()).then_some(self.names.len());
         let layout = match self.layout {

@@ -6,10 +6,73 @@ use std::io::Read as _;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use anyhow::{Context as _, Result, bail};
-
-use super::{Live, Sink};
+use super::{Live, LiveError, Sink};
 use crate::source::Frame;
+
+/// A camera mode that cannot be asked for: a pixel format or a frame size, as typed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CameraModeError {
+    /// A pixel format not in [`CAMERA_FORMATS`].
+    #[error("camera pixel format {format:?}: expected one of {}", CAMERA_FORMATS.join(", "))]
+    Format {
+        /// The format as given.
+        format: String,
+    },
+    /// A size without an `x`.
+    #[error("camera size \"{text}\" must be WIDTHxHEIGHT, e.g. 1280x720")]
+    Size {
+        /// The size as given.
+        text: String,
+    },
+    /// A width or height that is not a whole number in 16..=16384.
+    #[error("camera size \"{text}\": {value} must be a whole number of pixels in 16..=16384")]
+    SizeValue {
+        /// The size as given.
+        text: String,
+        /// The part that is wrong.
+        value: String,
+    },
+}
+
+/// Why a camera or stream could not be read through FFmpeg (reported by the source's status,
+/// then retried).
+#[derive(Debug, thiserror::Error)]
+pub enum FfmpegError {
+    /// A `/dev/videoN` that does not exist.
+    #[error("no camera at {input}")]
+    NoCamera {
+        /// The device.
+        input: String,
+    },
+    /// `ffprobe` did not run.
+    #[error("running ffprobe (install FFmpeg: apt-get install ffmpeg)")]
+    Ffprobe(#[source] std::io::Error),
+    /// `ffprobe` could not open the input.
+    #[error("{input}: cannot open it: {stderr}")]
+    CannotOpen {
+        /// The device or URL.
+        input: String,
+        /// What `ffprobe` printed.
+        stderr: String,
+    },
+    /// `ffmpeg` did not run.
+    #[error("running ffmpeg")]
+    Ffmpeg(#[source] std::io::Error),
+    /// `ffmpeg` started without a pipe to read from.
+    #[error("ffmpeg's output pipe is missing")]
+    NoPipe,
+    /// Reading `ffmpeg`'s pipe failed.
+    #[error("reading ffmpeg's frames")]
+    Read(#[source] std::io::Error),
+    /// `ffmpeg` ended with an error.
+    #[error("{input}: {stderr}")]
+    Failed {
+        /// The device or URL.
+        input: String,
+        /// What `ffmpeg` printed.
+        stderr: String,
+    },
+}
 
 /// Whether `input` names a V4L2 device.
 fn is_device(input: &str) -> bool {
@@ -49,13 +112,14 @@ impl CameraMode {
     ///
     /// # Errors
     /// A format not in [`CAMERA_FORMATS`], named with the list.
-    pub fn new(size: Option<[u32; 2]>, format: Option<&str>) -> Result<Self> {
+    pub fn new(size: Option<[u32; 2]>, format: Option<&str>) -> Result<Self, CameraModeError> {
         let format = match format.map(str::trim).filter(|f| !f.is_empty()) {
             Some(f) if CAMERA_FORMATS.contains(&f) => Some(f.to_owned()),
-            Some(f) => bail!(
-                "camera pixel format {f:?}: expected one of {}",
-                CAMERA_FORMATS.join(", ")
-            ),
+            Some(f) => {
+                return Err(CameraModeError::Format {
+                    format: f.to_owned(),
+                });
+            }
             None => None,
         };
         Ok(Self { size, format })
@@ -75,16 +139,17 @@ impl CameraMode {
 /// `WIDTHxHEIGHT`, each in 16..=16384.
 ///
 /// # Errors
-/// A message naming the text.
-pub fn parse_camera_size(s: &str) -> std::result::Result<[u32; 2], String> {
+/// The text is not `WIDTHxHEIGHT` or a number is out of range, naming the text.
+pub fn parse_camera_size(s: &str) -> Result<[u32; 2], CameraModeError> {
     let (w, h) = s
         .split_once(['x', 'X'])
-        .ok_or_else(|| format!("camera size \"{s}\" must be WIDTHxHEIGHT, e.g. 1280x720"))?;
+        .ok_or_else(|| CameraModeError::Size { text: s.to_owned() })?;
     let parse = |v: &str| match v.trim().parse::<u32>() {
         Ok(n) if (16..=16384).contains(&n) => Ok(n),
-        _ => Err(format!(
-            "camera size \"{s}\": {v} must be a whole number of pixels in 16..=16384"
-        )),
+        _ => Err(CameraModeError::SizeValue {
+            text: s.to_owned(),
+            value: v.to_owned(),
+        }),
     };
     Ok([parse(w)?, parse(h)?])
 }
@@ -99,9 +164,11 @@ fn input_args(cmd: &mut Command, input: &str, mode: &CameraMode) {
 }
 
 /// The stream's frame size.
-fn probe(input: &str, mode: &CameraMode) -> Result<[u32; 2]> {
+fn probe(input: &str, mode: &CameraMode) -> Result<[u32; 2], FfmpegError> {
     if is_device(input) && !Path::new(input).exists() {
-        bail!("no camera at {input}");
+        return Err(FfmpegError::NoCamera {
+            input: input.to_owned(),
+        });
     }
     let mut cmd = Command::new("ffprobe");
     cmd.args([
@@ -117,10 +184,7 @@ fn probe(input: &str, mode: &CameraMode) -> Result<[u32; 2]> {
     if is_device(input) {
         mode.v4l2_args(&mut cmd);
     }
-    let out = cmd
-        .arg(input)
-        .output()
-        .context("running ffprobe (install FFmpeg: apt-get install ffmpeg)")?;
+    let out = cmd.arg(input).output().map_err(FfmpegError::Ffprobe)?;
     let text = String::from_utf8_lossy(&out.stdout);
     let dims: Vec<u32> = text
         .trim()
@@ -129,14 +193,14 @@ fn probe(input: &str, mode: &CameraMode) -> Result<[u32; 2]> {
         .collect();
     match dims[..] {
         [w, h] if out.status.success() && w > 0 && h > 0 => Ok([w, h]),
-        _ => bail!(
-            "{input}: cannot open it: {}",
-            String::from_utf8_lossy(&out.stderr).trim()
-        ),
+        _ => Err(FfmpegError::CannotOpen {
+            input: input.to_owned(),
+            stderr: String::from_utf8_lossy(&out.stderr).trim().to_owned(),
+        }),
     }
 }
 
-fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<()> {
+fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<(), FfmpegError> {
     let [w, h] = probe(input, mode)?;
     let mut cmd = Command::new("ffmpeg");
     cmd.args(["-v", "error", "-nostdin"]);
@@ -145,8 +209,12 @@ fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<()> {
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    let mut child = cmd.spawn().context("running ffmpeg")?;
-    let mut out = child.stdout.take().context("ffmpeg's output")?;
+    let mut child = cmd.spawn().map_err(FfmpegError::Ffmpeg)?;
+    let Some(mut out) = child.stdout.take() else {
+        let _ = child.kill();
+        let _ = child.wait();
+        return Err(FfmpegError::NoPipe);
+    };
     let len = w as usize * h as usize * 4;
     let result = loop {
         if sink.stopped() {
@@ -161,7 +229,7 @@ fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<()> {
                 rgba,
             }),
             Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => break Ok(()),
-            Err(e) => break Err(e).context("reading ffmpeg's frames"),
+            Err(e) => break Err(FfmpegError::Read(e)),
         }
     };
     let _ = child.kill();
@@ -172,7 +240,10 @@ fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<()> {
     let _ = child.wait();
     match (result, err.trim()) {
         (Ok(()), "") => Ok(()),
-        (Ok(()), e) if !sink.stopped() => bail!("{input}: {e}"),
+        (Ok(()), e) if !sink.stopped() => Err(FfmpegError::Failed {
+            input: input.to_owned(),
+            stderr: e.to_owned(),
+        }),
         (r, _) => r,
     }
 }
@@ -182,7 +253,7 @@ fn session(input: &str, mode: &CameraMode, sink: &Sink) -> Result<()> {
 /// # Errors
 /// The thread could not start (a missing camera or a dead URL is reported by the source's
 /// status and retried).
-pub fn open(input: &str, mode: &CameraMode) -> Result<Live> {
+pub fn open(input: &str, mode: &CameraMode) -> Result<Live, LiveError> {
     let name = input.to_owned();
     let mode = mode.clone();
     let what = if is_device(input) { "camera" } else { "stream" };

@@ -4,13 +4,108 @@
 //! end marker. Reconnects with back-off through [`super::Live`].
 
 use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{TcpStream, ToSocketAddrs};
+use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
-use anyhow::{Context as _, Result, bail};
-
-use super::{Live, Sink};
+use super::{Live, LiveError, Sink};
 use crate::source::Frame;
+
+/// Why an MJPEG URL was refused or a connection to it ended.
+#[derive(Debug, thiserror::Error)]
+pub enum MjpegError {
+    /// A scheme other than `http://`.
+    #[error("{url}: only http:// MJPEG streams are supported")]
+    Scheme {
+        /// The URL.
+        url: String,
+    },
+    /// A port that is not a number in 0..=65535.
+    #[error("{url}: bad port {port:?}")]
+    Port {
+        /// The URL.
+        url: String,
+        /// The port as written.
+        port: String,
+        /// Why it is not a port.
+        #[source]
+        source: std::num::ParseIntError,
+    },
+    /// A URL without a host.
+    #[error("{url}: no host")]
+    NoHost {
+        /// The URL.
+        url: String,
+    },
+    /// The host name cannot be resolved.
+    #[error("resolving {host}")]
+    Resolve {
+        /// The host.
+        host: String,
+        /// The resolver's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The host name resolves to nothing.
+    #[error("{host} has no address")]
+    NoAddress {
+        /// The host.
+        host: String,
+    },
+    /// The server does not accept the connection.
+    #[error("connecting to {addr}")]
+    Connect {
+        /// The address tried.
+        addr: SocketAddr,
+        /// The connection error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A read or write on the connection failed.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// The connection closed where a line was expected.
+    #[error("the server closed the connection")]
+    Closed,
+    /// A header block that does not end.
+    #[error("more than 100 header lines")]
+    TooManyHeaders,
+    /// An HTTP status other than 200.
+    #[error("the server answered {status:?}")]
+    Status {
+        /// The status line.
+        status: String,
+    },
+    /// A response that is not `multipart/…`.
+    #[error("not an MJPEG stream (Content-Type {content_type:?})")]
+    NotMjpeg {
+        /// The `Content-Type` header.
+        content_type: String,
+    },
+    /// A multipart `Content-Type` without `boundary=`.
+    #[error("the Content-Type has no boundary")]
+    NoBoundary,
+    /// The closing boundary arrived.
+    #[error("the stream ended (closing boundary)")]
+    Ended,
+    /// 10 000 lines without the boundary.
+    #[error("no boundary {marker:?} in the stream")]
+    BoundaryMissing {
+        /// The boundary line looked for.
+        marker: String,
+    },
+    /// A part larger than 64 MB.
+    #[error("a part of {bytes} bytes is too large")]
+    PartTooLarge {
+        /// Its `Content-Length`.
+        bytes: usize,
+    },
+    /// The connection closed inside a JPEG.
+    #[error("the server closed the connection inside a frame")]
+    ClosedInFrame,
+    /// 64 MB without the JPEG end marker.
+    #[error("no JPEG end marker in 64 MB")]
+    NoJpegEnd,
+}
 
 /// `http://host[:port]/path` split up.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -27,9 +122,11 @@ pub struct HttpUrl {
 ///
 /// # Errors
 /// Another scheme (`https` is not supported: put a local proxy in front), a bad port.
-pub fn parse_url(url: &str) -> Result<HttpUrl> {
+pub fn parse_url(url: &str) -> Result<HttpUrl, MjpegError> {
     let Some(rest) = url.strip_prefix("http://") else {
-        bail!("{url}: only http:// MJPEG streams are supported");
+        return Err(MjpegError::Scheme {
+            url: url.to_owned(),
+        });
     };
     let (authority, path) = match rest.find('/') {
         Some(i) => (rest.get(..i).unwrap_or(""), rest.get(i..).unwrap_or("/")),
@@ -38,13 +135,18 @@ pub fn parse_url(url: &str) -> Result<HttpUrl> {
     let (host, port) = match authority.rsplit_once(':') {
         Some((h, p)) => (
             h,
-            p.parse()
-                .with_context(|| format!("{url}: bad port {p:?}"))?,
+            p.parse().map_err(|source| MjpegError::Port {
+                url: url.to_owned(),
+                port: p.to_owned(),
+                source,
+            })?,
         ),
         None => (authority, 80),
     };
     if host.is_empty() {
-        bail!("{url}: no host");
+        return Err(MjpegError::NoHost {
+            url: url.to_owned(),
+        });
     }
     Ok(HttpUrl {
         host: host.to_owned(),
@@ -53,17 +155,17 @@ pub fn parse_url(url: &str) -> Result<HttpUrl> {
     })
 }
 
-fn read_line(r: &mut impl BufRead) -> Result<String> {
+fn read_line(r: &mut impl BufRead) -> Result<String, MjpegError> {
     let mut line = String::new();
     let n = r.read_line(&mut line)?;
     if n == 0 {
-        bail!("the server closed the connection");
+        return Err(MjpegError::Closed);
     }
     Ok(line.trim_end_matches(['\r', '\n']).to_owned())
 }
 
 /// Headers until the blank line, lower-cased names.
-fn read_headers(r: &mut impl BufRead) -> Result<Vec<(String, String)>> {
+fn read_headers(r: &mut impl BufRead) -> Result<Vec<(String, String)>, MjpegError> {
     let mut headers = Vec::new();
     loop {
         let line = read_line(r)?;
@@ -74,7 +176,7 @@ fn read_headers(r: &mut impl BufRead) -> Result<Vec<(String, String)>> {
             headers.push((k.trim().to_ascii_lowercase(), v.trim().to_owned()));
         }
         if headers.len() > 100 {
-            bail!("more than 100 header lines");
+            return Err(MjpegError::TooManyHeaders);
         }
     }
 }
@@ -87,14 +189,19 @@ fn header<'a>(headers: &'a [(String, String)], name: &str) -> Option<&'a str> {
 }
 
 /// One connection: request, then frames until an error or a stop.
-fn session(url: &HttpUrl, sink: &Sink) -> Result<()> {
+fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
     let addr = (url.host.as_str(), url.port)
         .to_socket_addrs()
-        .with_context(|| format!("resolving {}", url.host))?
+        .map_err(|source| MjpegError::Resolve {
+            host: url.host.clone(),
+            source,
+        })?
         .next()
-        .with_context(|| format!("{} has no address", url.host))?;
+        .ok_or_else(|| MjpegError::NoAddress {
+            host: url.host.clone(),
+        })?;
     let mut stream = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
-        .with_context(|| format!("connecting to {addr}"))?;
+        .map_err(|source| MjpegError::Connect { addr, source })?;
     stream.set_read_timeout(Some(Duration::from_secs(5)))?;
     write!(
         stream,
@@ -105,18 +212,20 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<()> {
     let status = read_line(&mut r)?;
     let code = status.split_whitespace().nth(1).unwrap_or("");
     if code != "200" {
-        bail!("the server answered {status:?}");
+        return Err(MjpegError::Status { status });
     }
     let headers = read_headers(&mut r)?;
     let ctype = header(&headers, "content-type").unwrap_or("");
     if !ctype.to_ascii_lowercase().starts_with("multipart/") {
-        bail!("not an MJPEG stream (Content-Type {ctype:?})");
+        return Err(MjpegError::NotMjpeg {
+            content_type: ctype.to_owned(),
+        });
     }
     let boundary = ctype
         .split(';')
         .find_map(|p| p.trim().strip_prefix("boundary="))
         .map(|b| b.trim_matches('"').trim_start_matches("--").to_owned())
-        .context("the Content-Type has no boundary")?;
+        .ok_or(MjpegError::NoBoundary)?;
     let marker = format!("--{boundary}");
     while !sink.stopped() {
         // Skip to the next boundary line.
@@ -125,13 +234,13 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<()> {
             let line = read_line(&mut r)?;
             if line.starts_with(&marker) {
                 if line.ends_with("--") {
-                    bail!("the stream ended (closing boundary)");
+                    return Err(MjpegError::Ended);
                 }
                 break;
             }
             guard += 1;
             if guard > 10_000 {
-                bail!("no boundary {marker:?} in the stream");
+                return Err(MjpegError::BoundaryMissing { marker });
             }
         }
         let part = read_headers(&mut r)?;
@@ -141,7 +250,7 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<()> {
                 r.read_exact(&mut buf)?;
                 buf
             }
-            Some(n) => bail!("a part of {n} bytes is too large"),
+            Some(n) => return Err(MjpegError::PartTooLarge { bytes: n }),
             None => read_until_jpeg_end(&mut r)?,
         };
         match image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg) {
@@ -153,12 +262,12 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<()> {
 }
 
 /// A JPEG without `Content-Length`: bytes up to and including the end-of-image marker FF D9.
-fn read_until_jpeg_end(r: &mut impl BufRead) -> Result<Vec<u8>> {
+fn read_until_jpeg_end(r: &mut impl BufRead) -> Result<Vec<u8>, MjpegError> {
     let mut out = Vec::new();
     loop {
         let buf = r.fill_buf()?;
         if buf.is_empty() {
-            bail!("the server closed the connection inside a frame");
+            return Err(MjpegError::ClosedInFrame);
         }
         let start = out.len();
         out.extend_from_slice(buf);
@@ -176,7 +285,7 @@ fn read_until_jpeg_end(r: &mut impl BufRead) -> Result<Vec<u8>> {
         }
         r.consume(n);
         if out.len() > 64 << 20 {
-            bail!("no JPEG end marker in 64 MB");
+            return Err(MjpegError::NoJpegEnd);
         }
     }
 }
@@ -185,7 +294,7 @@ fn read_until_jpeg_end(r: &mut impl BufRead) -> Result<Vec<u8>> {
 ///
 /// # Errors
 /// A URL that is not `http://`, or the thread could not start.
-pub fn open(url: &str) -> Result<Live> {
+pub fn open(url: &str) -> Result<Live, LiveError> {
     let parsed = parse_url(url)?;
     Live::spawn(format!("MJPEG {url}"), move |sink| session(&parsed, sink))
 }

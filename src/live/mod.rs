@@ -14,7 +14,47 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use crate::source::Frame;
+use crate::error_chain::ErrorChain;
+use crate::source::{Frame, SourceError};
+
+/// Why a live source could not start (a source that starts and then fails reports it in its
+/// [`LiveStatus`] instead).
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// The source's thread did not start.
+    #[error("starting the thread of {describe}")]
+    Thread {
+        /// The source ([`Live::describe`]).
+        describe: String,
+        /// The spawn error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A malformed MJPEG URL.
+    #[error(transparent)]
+    Mjpeg(#[from] mjpeg::MjpegError),
+    /// A replay rate outside (0, 1000] frames/s.
+    #[error("replay rate {fps} frames/s: must be in (0, 1000]")]
+    ReplayRate {
+        /// The rate asked for.
+        fps: f64,
+    },
+    /// A replay input that cannot be opened.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// A replay input without a known frame count.
+    #[error("{input}: the replay needs a source with a known length")]
+    ReplayLength {
+        /// The input.
+        input: String,
+    },
+    /// A replay input none of whose frames decodes.
+    #[error("{input}: no readable frame to replay")]
+    ReplayEmpty {
+        /// The input.
+        input: String,
+    },
+}
 
 /// A frame from a live source.
 #[derive(Debug, Clone, PartialEq)]
@@ -133,14 +173,14 @@ pub fn backoff(attempt: u32) -> Duration {
 
 impl Live {
     /// Run `session` on a thread until stopped: each call connects and streams until an error;
-    /// errors are reported and retried with [`backoff`].
+    /// errors are reported (with their causes) and retried with [`backoff`].
     ///
     /// # Errors
     /// The thread could not start.
-    pub fn spawn(
+    pub fn spawn<E: std::error::Error + 'static>(
         describe: String,
-        mut session: impl FnMut(&Sink) -> anyhow::Result<()> + Send + 'static,
-    ) -> anyhow::Result<Self> {
+        mut session: impl FnMut(&Sink) -> Result<(), E> + Send + 'static,
+    ) -> Result<Self, LiveError> {
         let live = Self {
             slot: Arc::default(),
             status: Arc::new(Mutex::new(LiveStatus::Connecting)),
@@ -165,7 +205,7 @@ impl Live {
                     attempt += 1;
                     let error = match result {
                         Ok(()) => "the stream ended".to_owned(),
-                        Err(e) => format!("{e:#}"),
+                        Err(e) => ErrorChain(&e).to_string(),
                     };
                     let wait = backoff(attempt);
                     sink.live.set_status(LiveStatus::Retrying {
@@ -185,6 +225,10 @@ impl Live {
                 }
                 sink.live.set_status(LiveStatus::Stopped);
                 sink.live.slot.ready.notify_all();
+            })
+            .map_err(|source| LiveError::Thread {
+                describe: live.describe.clone(),
+                source,
             })?;
         Ok(live)
     }
@@ -244,15 +288,16 @@ impl Live {
 ///
 /// # Errors
 /// The input cannot be opened or has no readable frame.
-pub fn replay(input: &str, fps: f64) -> anyhow::Result<Live> {
-    use anyhow::Context as _;
+pub fn replay(input: &str, fps: f64) -> Result<Live, LiveError> {
     if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
-        anyhow::bail!("replay rate {fps} frames/s: must be in (0, 1000]");
+        return Err(LiveError::ReplayRate { fps });
     }
     let mut source = crate::source::video::open_frames(input)?;
     let n = source
         .frame_count()
-        .with_context(|| format!("{input}: the replay needs a source with a known length"))?;
+        .ok_or_else(|| LiveError::ReplayLength {
+            input: input.to_owned(),
+        })?;
     let mut frames = Vec::with_capacity(n);
     let mut unreadable = 0u64;
     for i in 0..n {
@@ -262,7 +307,9 @@ pub fn replay(input: &str, fps: f64) -> anyhow::Result<Live> {
         }
     }
     if frames.is_empty() {
-        anyhow::bail!("{input}: no readable frame to replay");
+        return Err(LiveError::ReplayEmpty {
+            input: input.to_owned(),
+        });
     }
     let period = Duration::from_secs_f64(1.0 / fps);
     let live = Live::spawn(
@@ -283,7 +330,7 @@ pub fn replay(input: &str, fps: f64) -> anyhow::Result<Live> {
                     sink.deliver(f.clone());
                 }
             }
-            Ok(())
+            Ok::<(), std::convert::Infallible>(())
         },
     )?;
     live.stats.corrupt.fetch_add(unreadable, Ordering::Relaxed);
@@ -308,7 +355,7 @@ impl LiveInput {
     /// # Errors
     /// A malformed URL, an unreadable replay input; a camera or server that is not there is
     /// reported by the source's status and retried instead.
-    pub fn open(&self) -> anyhow::Result<Live> {
+    pub fn open(&self) -> Result<Live, LiveError> {
         match self {
             Self::Mjpeg(url) => mjpeg::open(url),
             Self::Stream(input, mode) => ffmpeg::open(input, mode),

@@ -3,14 +3,44 @@
 //! datagram per line to a target address).
 
 use std::io::Write as _;
-use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
-use anyhow::{Context as _, Result};
-
 use crate::formats::ResultRecord;
+
+/// Why a results output could not be opened or fed.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// The TCP port cannot be bound.
+    #[error("listening on {addr}")]
+    Listen {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// The bind error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The bound socket does not say its address.
+    #[error("the address of the results server on {addr}")]
+    LocalAddr {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// The socket's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The thread accepting clients did not start.
+    #[error("starting the results server thread")]
+    Thread(#[source] std::io::Error),
+    /// No UDP socket.
+    #[error("opening a UDP socket")]
+    Udp(#[source] std::io::Error),
+    /// A record that cannot be written as JSON (never for valid records).
+    #[error(transparent)]
+    Serialize(#[from] serde_json::Error),
+}
 
 /// Where results go.
 #[derive(Debug)]
@@ -45,9 +75,12 @@ impl ResultOutput {
     ///
     /// # Errors
     /// The port cannot be bound.
-    pub fn tcp(addr: SocketAddr) -> Result<Self> {
-        let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
-        let address = listener.local_addr()?;
+    pub fn tcp(addr: SocketAddr) -> Result<Self, OutputError> {
+        let listener =
+            TcpListener::bind(addr).map_err(|source| OutputError::Listen { addr, source })?;
+        let address = listener
+            .local_addr()
+            .map_err(|source| OutputError::LocalAddr { addr, source })?;
         let clients: Arc<Mutex<Vec<TcpStream>>> = Arc::default();
         let accepted = clients.clone();
         std::thread::Builder::new()
@@ -63,7 +96,8 @@ impl ResultOutput {
                         .unwrap_or_else(PoisonError::into_inner)
                         .push(stream);
                 }
-            })?;
+            })
+            .map_err(OutputError::Thread)?;
         Ok(Self::Tcp { address, clients })
     }
 
@@ -71,15 +105,13 @@ impl ResultOutput {
     ///
     /// # Errors
     /// No socket.
-    pub fn udp(target: SocketAddr) -> Result<Self> {
-        let bind: SocketAddr = if target.is_ipv4() {
-            "0.0.0.0:0"
+    pub fn udp(target: SocketAddr) -> Result<Self, OutputError> {
+        let bind = if target.is_ipv4() {
+            SocketAddr::from((Ipv4Addr::UNSPECIFIED, 0))
         } else {
-            "[::]:0"
-        }
-        .parse()
-        .context("bind address")?;
-        let socket = UdpSocket::bind(bind).context("opening a UDP socket")?;
+            SocketAddr::from((Ipv6Addr::UNSPECIFIED, 0))
+        };
+        let socket = UdpSocket::bind(bind).map_err(OutputError::Udp)?;
         Ok(Self::Udp { socket, target })
     }
 
@@ -97,7 +129,7 @@ impl ResultOutput {
     ///
     /// # Errors
     /// Serialisation (never for valid records).
-    pub fn send(&self, records: &[ResultRecord], stats: &OutputStats) -> Result<()> {
+    pub fn send(&self, records: &[ResultRecord], stats: &OutputStats) -> Result<(), OutputError> {
         for r in records {
             let mut line = serde_json::to_string(r)?;
             line.push('\n');

@@ -11,7 +11,68 @@ use std::thread;
 
 pub mod video;
 
-use anyhow::{Context as _, Result, bail};
+pub use video::VideoError;
+
+/// Why frames could not be found, opened or decoded.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceError {
+    /// An empty list of image files.
+    #[error("no image files given")]
+    NoImages,
+    /// A folder that cannot be listed.
+    #[error("reading folder {folder}")]
+    ReadFolder {
+        /// The folder as given.
+        folder: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A folder without image files.
+    #[error("folder {folder} holds no images ({})", IMAGE_EXTENSIONS.join(", "))]
+    EmptyFolder {
+        /// The folder as given.
+        folder: String,
+    },
+    /// Neither a file, a folder nor a glob pattern.
+    #[error("{spec} is neither a file, a folder nor a valid glob")]
+    Glob {
+        /// The text as given.
+        spec: String,
+        /// Why it is not a pattern.
+        #[source]
+        source: glob::PatternError,
+    },
+    /// A pattern that matches no file.
+    #[error("nothing matches {spec}")]
+    NoMatch {
+        /// The pattern.
+        spec: String,
+    },
+    /// An index past the last frame.
+    #[error("no frame {index} (the source has {count})")]
+    NoFrame {
+        /// The index asked for.
+        index: usize,
+        /// How many frames there are.
+        count: usize,
+    },
+    /// An image that cannot be read or decoded.
+    #[error("cannot decode {}", path.display())]
+    Decode {
+        /// The image (its locator for embedded ones).
+        path: PathBuf,
+        /// The decoder's error.
+        #[source]
+        source: image::ImageError,
+    },
+    /// The decoder thread did not start.
+    #[error("starting the decoder thread")]
+    Thread(#[source] std::io::Error),
+    /// A video file's error.
+    #[error(transparent)]
+    Video(#[from] VideoError),
+}
 
 /// A decoded frame: RGBA8, row-major.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -51,7 +112,7 @@ pub trait FrameSource: Send {
     ///
     /// # Errors
     /// An unreadable or corrupt frame, naming it.
-    fn read(&mut self, index: usize) -> Result<Frame>;
+    fn read(&mut self, index: usize) -> Result<Frame, SourceError>;
 
     /// A second, independent reader of the same frames (for the detector thread), where the
     /// source can have one; live sources cannot.
@@ -80,9 +141,9 @@ impl ImageFiles {
     ///
     /// # Errors
     /// No paths.
-    pub fn from_paths(paths: Vec<PathBuf>) -> Result<Self> {
+    pub fn from_paths(paths: Vec<PathBuf>) -> Result<Self, SourceError> {
         if paths.is_empty() {
-            bail!("no image files given");
+            return Err(SourceError::NoImages);
         }
         let label = if paths.len() == 1 {
             paths
@@ -99,20 +160,22 @@ impl ImageFiles {
     ///
     /// # Errors
     /// Nothing matches, or the folder cannot be read.
-    pub fn open(spec: &str) -> Result<Self> {
+    pub fn open(spec: &str) -> Result<Self, SourceError> {
         let path = Path::new(spec);
         if path.is_dir() {
             let mut paths: Vec<PathBuf> = std::fs::read_dir(path)
-                .with_context(|| format!("reading folder {spec}"))?
+                .map_err(|source| SourceError::ReadFolder {
+                    folder: spec.to_owned(),
+                    source,
+                })?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| p.is_file() && is_image(p))
                 .collect();
             paths.sort();
             if paths.is_empty() {
-                bail!(
-                    "folder {spec} holds no images ({})",
-                    IMAGE_EXTENSIONS.join(", ")
-                );
+                return Err(SourceError::EmptyFolder {
+                    folder: spec.to_owned(),
+                });
             }
             let label = format!("{} images in {spec}", paths.len());
             return Ok(Self { paths, label });
@@ -121,13 +184,18 @@ impl ImageFiles {
             return Self::from_paths(vec![path.to_path_buf()]);
         }
         let mut paths: Vec<PathBuf> = glob::glob(spec)
-            .with_context(|| format!("{spec} is neither a file, a folder nor a valid glob"))?
+            .map_err(|source| SourceError::Glob {
+                spec: spec.to_owned(),
+                source,
+            })?
             .filter_map(Result::ok)
             .filter(|p| p.is_file())
             .collect();
         paths.sort();
         if paths.is_empty() {
-            bail!("nothing matches {spec}");
+            return Err(SourceError::NoMatch {
+                spec: spec.to_owned(),
+            });
         }
         let label = format!("{} images matching {spec}", paths.len());
         Ok(Self { paths, label })
@@ -156,13 +224,15 @@ impl FrameSource for ImageFiles {
         self.paths.get(index).map(|p| p.display().to_string())
     }
 
-    fn read(&mut self, index: usize) -> Result<Frame> {
-        let path = self
-            .paths
-            .get(index)
-            .with_context(|| format!("no frame {index}"))?;
-        let image =
-            image::open(path).with_context(|| format!("cannot decode {}", path.display()))?;
+    fn read(&mut self, index: usize) -> Result<Frame, SourceError> {
+        let path = self.paths.get(index).ok_or(SourceError::NoFrame {
+            index,
+            count: self.paths.len(),
+        })?;
+        let image = image::open(path).map_err(|source| SourceError::Decode {
+            path: path.clone(),
+            source,
+        })?;
         Ok(Frame::from_image(index, &image))
     }
 }
@@ -202,7 +272,7 @@ impl SourceWorker {
     pub fn spawn(
         mut source: Box<dyn FrameSource>,
         wake: impl Fn() + Send + 'static,
-    ) -> Result<Self> {
+    ) -> Result<Self, SourceError> {
         let (requests, request_rx) = mpsc::channel::<usize>();
         let (reply_tx, replies) = mpsc::channel();
         let len = source.frame_count();
@@ -233,7 +303,7 @@ impl SourceWorker {
                             }
                             Err(e) => Decoded::Failed {
                                 index,
-                                reason: format!("{e:#}"),
+                                reason: crate::error_chain::ErrorChain(&e).to_string(),
                             },
                         }
                     };
@@ -243,7 +313,7 @@ impl SourceWorker {
                     wake();
                 }
             })
-            .context("starting the decoder thread")?;
+            .map_err(SourceError::Thread)?;
         Ok(Self {
             requests,
             replies,

@@ -7,9 +7,85 @@ use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 
-use anyhow::{Context as _, Result, bail};
+use super::{Frame, FrameSource, SourceError};
 
-use super::{Frame, FrameSource};
+/// Why a video file could not be probed or decoded; each names the file where there is one.
+#[derive(Debug, thiserror::Error)]
+pub enum VideoError {
+    /// `ffprobe` did not run.
+    #[error("running ffprobe (install FFmpeg: apt-get install ffmpeg)")]
+    Ffprobe(#[source] std::io::Error),
+    /// `ffprobe` refused the file.
+    #[error("{}: FFmpeg cannot read it: {stderr}", path.display())]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// What `ffprobe` printed.
+        stderr: String,
+    },
+    /// `ffprobe` printed something other than its JSON.
+    #[error("{}: unexpected ffprobe output", path.display())]
+    Probe {
+        /// The file.
+        path: PathBuf,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A file without a video stream.
+    #[error("{}: no video stream", path.display())]
+    NoStream {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A video stream without a frame size.
+    #[error("{}: the video stream has no size", path.display())]
+    NoSize {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A video stream without frames.
+    #[error("{}: the video has no frames", path.display())]
+    NoFrames {
+        /// The file.
+        path: PathBuf,
+    },
+    /// `ffmpeg` did not run.
+    #[error("running ffmpeg (install FFmpeg: apt-get install ffmpeg)")]
+    Ffmpeg(#[source] std::io::Error),
+    /// `ffmpeg` started without a pipe to read from.
+    #[error("ffmpeg's output pipe is missing")]
+    NoPipe,
+    /// A read without a running decoder (never: a read starts one).
+    #[error("{}: no decoder", path.display())]
+    NoDecoder {
+        /// The file.
+        path: PathBuf,
+    },
+    /// An index past the last frame.
+    #[error("{}: frame {index} is past the end ({frames} frames)", path.display())]
+    PastEnd {
+        /// The file.
+        path: PathBuf,
+        /// The index asked for.
+        index: usize,
+        /// How many frames the file has.
+        frames: usize,
+    },
+    /// A frame that did not come out of the decoder.
+    #[error(
+        "{}: frame {index} could not be decoded (the file may be truncated): {error}",
+        path.display()
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// The frame.
+        index: usize,
+        /// The read error on `ffmpeg`'s pipe.
+        error: std::io::Error,
+    },
+}
 
 /// File extensions opened as video.
 pub const VIDEO_EXTENSIONS: &[&str] = &["mp4", "mkv", "avi", "mov", "webm", "m4v"];
@@ -82,7 +158,7 @@ impl VideoFile {
     ///
     /// # Errors
     /// No `ffprobe` on PATH, a file FFmpeg cannot read, or no video stream — naming the file.
-    pub fn open(path: &Path) -> Result<Self> {
+    pub fn open(path: &Path) -> Result<Self, VideoError> {
         let out = Command::new("ffprobe")
             .args([
                 "-v",
@@ -96,28 +172,36 @@ impl VideoFile {
             .args(["-of", "json"])
             .arg(path)
             .output()
-            .context("running ffprobe (install FFmpeg: apt-get install ffmpeg)")?;
+            .map_err(VideoError::Ffprobe)?;
         if !out.status.success() {
-            bail!(
-                "{}: FFmpeg cannot read it: {}",
-                path.display(),
-                String::from_utf8_lossy(&out.stderr).trim()
-            );
+            return Err(VideoError::Unreadable {
+                path: path.to_path_buf(),
+                stderr: String::from_utf8_lossy(&out.stderr).trim().to_owned(),
+            });
         }
-        let probe: Probe = serde_json::from_slice(&out.stdout)
-            .with_context(|| format!("{}: unexpected ffprobe output", path.display()))?;
+        let probe: Probe =
+            serde_json::from_slice(&out.stdout).map_err(|source| VideoError::Probe {
+                path: path.to_path_buf(),
+                source,
+            })?;
         let Some(s) = probe.streams.first() else {
-            bail!("{}: no video stream", path.display());
+            return Err(VideoError::NoStream {
+                path: path.to_path_buf(),
+            });
         };
         let (Some(width_px), Some(height_px)) = (s.width, s.height) else {
-            bail!("{}: the video stream has no size", path.display());
+            return Err(VideoError::NoSize {
+                path: path.to_path_buf(),
+            });
         };
         let frames: usize = s
             .nb_read_packets
             .as_deref()
             .and_then(|n| n.parse().ok())
             .filter(|n| *n > 0)
-            .with_context(|| format!("{}: the video has no frames", path.display()))?;
+            .ok_or_else(|| VideoError::NoFrames {
+                path: path.to_path_buf(),
+            })?;
         let fps = rate(s.avg_frame_rate.as_deref())
             .or_else(|| rate(s.r_frame_rate.as_deref()))
             .unwrap_or(30.0);
@@ -136,7 +220,7 @@ impl VideoFile {
         self.fps
     }
 
-    fn start(&mut self, index: usize) -> Result<()> {
+    fn start(&mut self, index: usize) -> Result<(), VideoError> {
         let mut cmd = Command::new("ffmpeg");
         cmd.args(["-v", "error", "-nostdin"]);
         if index > 0 {
@@ -152,10 +236,12 @@ impl VideoFile {
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::null());
-        let mut child = cmd
-            .spawn()
-            .context("running ffmpeg (install FFmpeg: apt-get install ffmpeg)")?;
-        let out = child.stdout.take().context("ffmpeg's output")?;
+        let mut child = cmd.spawn().map_err(VideoError::Ffmpeg)?;
+        let Some(out) = child.stdout.take() else {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(VideoError::NoPipe);
+        };
         self.decoder = Some(Decoder {
             child,
             out,
@@ -185,13 +271,14 @@ impl FrameSource for VideoFile {
         Some(format!("{}#frame={index}", self.path.display()))
     }
 
-    fn read(&mut self, index: usize) -> Result<Frame> {
+    fn read(&mut self, index: usize) -> Result<Frame, SourceError> {
         if index >= self.frames {
-            bail!(
-                "{}: frame {index} is past the end ({} frames)",
-                self.path.display(),
-                self.frames
-            );
+            return Err(VideoError::PastEnd {
+                path: self.path.clone(),
+                index,
+                frames: self.frames,
+            }
+            .into());
         }
         if self.decoder.as_ref().is_none_or(|d| d.next != index) {
             self.start(index)?;
@@ -199,14 +286,19 @@ impl FrameSource for VideoFile {
         let len = self.width_px as usize * self.height_px as usize * 4;
         let mut rgba = vec![0u8; len];
         let Some(d) = self.decoder.as_mut() else {
-            bail!("no decoder");
+            return Err(VideoError::NoDecoder {
+                path: self.path.clone(),
+            }
+            .into());
         };
-        if let Err(e) = d.out.read_exact(&mut rgba) {
+        if let Err(error) = d.out.read_exact(&mut rgba) {
             self.decoder = None;
-            bail!(
-                "{}: frame {index} could not be decoded (the file may be truncated): {e}",
-                self.path.display()
-            );
+            return Err(VideoError::Truncated {
+                path: self.path.clone(),
+                index,
+                error,
+            }
+            .into());
         }
         d.next += 1;
         Ok(Frame {
@@ -233,7 +325,7 @@ impl FrameSource for VideoFile {
 ///
 /// # Errors
 /// As [`VideoFile::open`] or [`super::ImageFiles::open`].
-pub fn open_frames(spec: &str) -> Result<Box<dyn FrameSource>> {
+pub fn open_frames(spec: &str) -> Result<Box<dyn FrameSource>, SourceError> {
     let path = Path::new(spec);
     if path.is_file() && is_video(path) {
         return Ok(Box::new(VideoFile::open(path)?));

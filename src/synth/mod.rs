@@ -14,16 +14,126 @@
 pub mod render;
 pub mod rng;
 
-use anyhow::{Context as _, Result, bail};
+use std::path::PathBuf;
+
 use serde::{Deserialize, Serialize};
 
-use crate::formats::{DetectionRecord, FrameRecord, SupportRecord};
+use crate::formats::{DetectionRecord, FormatError, FrameRecord, SupportRecord};
 use crate::solver::calibration::RigidTransform;
 use crate::solver::profile::{
     CameraSection, MarkerSection, PROFILE_SCHEMA, Profile, WorkspaceSection,
 };
-use crate::solver::{Distortion, Intrinsics};
+use crate::solver::{Distortion, Intrinsics, ProfileError};
 use rng::Rng;
+
+/// Why a scene could not be read, generated or written.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// The scene TOML does not parse into a scene.
+    #[error("the scene is not valid")]
+    Toml(#[source] toml::de::Error),
+    /// A schema other than [`SCENE_SCHEMA`].
+    #[error(
+        "unknown scene schema \"{schema}\": this deskrange reads \"{expected}\"",
+        expected = SCENE_SCHEMA
+    )]
+    Schema {
+        /// The schema the scene names.
+        schema: String,
+    },
+    /// The scene's camera fails the profile's rules.
+    #[error("the scene's camera is not valid")]
+    Camera(#[source] ProfileError),
+    /// A scene without intrinsics.
+    #[error("the scene needs [camera] intrinsics")]
+    NoIntrinsics,
+    /// A marker without a positive size.
+    #[error(
+        "marker.width_m and marker.depth_m must be > 0 (marker.width_m = {width_m}, marker.depth_m = {depth_m})"
+    )]
+    MarkerSize {
+        /// `marker.width_m`.
+        width_m: f64,
+        /// `marker.depth_m`.
+        depth_m: f64,
+    },
+    /// The marker does not project into the image.
+    #[error("the marker is behind the camera")]
+    MarkerBehind,
+    /// The marker's bottom edge is not inside the image.
+    #[error("the marker's bottom edge leaves the image: {left_px:?} .. {right_px:?}")]
+    MarkerOutside {
+        /// Its left end, image pixels.
+        left_px: [f64; 2],
+        /// Its right end, image pixels.
+        right_px: [f64; 2],
+    },
+    /// The profile made from the scene fails the profile's rules.
+    #[error("the generated profile is not valid")]
+    Profile(#[source] ProfileError),
+    /// An object without a positive size.
+    #[error("object {track_id} must have width_m and height_m > 0")]
+    ObjectSize {
+        /// The object's `track_id`.
+        track_id: u64,
+    },
+    /// An object path below the table.
+    #[error("object {track_id} is below the table at frame {frame}")]
+    BelowTable {
+        /// The object's `track_id`.
+        track_id: u64,
+        /// The frame.
+        frame: usize,
+    },
+    /// An object behind the camera.
+    #[error("object {track_id} is behind the camera at frame {frame}")]
+    ObjectBehind {
+        /// The object's `track_id`.
+        track_id: u64,
+        /// The frame.
+        frame: usize,
+    },
+    /// An object whose box is not inside the image.
+    #[error("object {track_id} leaves the image at frame {frame}: box {bbox_xyxy_px:?}")]
+    ObjectOutside {
+        /// The object's `track_id`.
+        track_id: u64,
+        /// The frame.
+        frame: usize,
+        /// Its box, image pixels.
+        bbox_xyxy_px: [f64; 4],
+    },
+    /// An output folder that cannot be created.
+    #[error("creating {}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An image that cannot be encoded.
+    #[error("encoding {}", path.display())]
+    Encode {
+        /// The file it was for.
+        path: PathBuf,
+        /// The encoder's error.
+        #[source]
+        source: image::ImageError,
+    },
+    /// A record that cannot be written as JSON Lines.
+    #[error(transparent)]
+    Format(#[from] FormatError),
+    /// A file that cannot be written (the error of [`crate::session`], naming the file).
+    #[error(transparent)]
+    Write(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl SynthError {
+    fn write(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Self::Write(e.into())
+    }
+}
 
 /// The one scene schema.
 pub const SCENE_SCHEMA: &str = "deskrange/scene@1";
@@ -261,13 +371,12 @@ impl Scene {
     ///
     /// # Errors
     /// TOML errors, an unknown schema.
-    pub fn from_toml_str(text: &str) -> Result<Self> {
-        let scene: Self = toml::from_str(text).context("the scene is not valid")?;
+    pub fn from_toml_str(text: &str) -> Result<Self, SynthError> {
+        let scene: Self = toml::from_str(text).map_err(SynthError::Toml)?;
         if scene.schema != SCENE_SCHEMA {
-            bail!(
-                "unknown scene schema \"{}\": this deskrange reads \"{SCENE_SCHEMA}\"",
-                scene.schema
-            );
+            return Err(SynthError::Schema {
+                schema: scene.schema,
+            });
         }
         Ok(scene)
     }
@@ -276,7 +385,7 @@ impl Scene {
     ///
     /// # Errors
     /// Never for the shipped file (a test checks it).
-    pub fn demo() -> Result<Self> {
+    pub fn demo() -> Result<Self, SynthError> {
         Self::from_toml_str(DEMO_SCENE_TOML)
     }
 
@@ -290,18 +399,14 @@ impl Scene {
     ///
     /// # Errors
     /// Invalid intrinsics or pose, naming the field.
-    pub fn camera(&self) -> Result<SceneCamera> {
+    pub fn camera(&self) -> Result<SceneCamera, SynthError> {
         let profile = self.profile_template(MarkerSection {
             width_px: Some(1.0),
             bottom_v_px: Some(0.0),
             ..MarkerSection::default()
         });
-        let calibration = profile
-            .validate()
-            .context("the scene's camera is not valid")?;
-        let intrinsics = *calibration
-            .intrinsics()
-            .context("the scene needs [camera] intrinsics")?;
+        let calibration = profile.validate().map_err(SynthError::Camera)?;
+        let intrinsics = *calibration.intrinsics().ok_or(SynthError::NoIntrinsics)?;
         Ok(SceneCamera {
             intrinsics,
             world_from_camera: *calibration.world_from_camera(),
@@ -358,7 +463,7 @@ impl Scene {
     ///
     /// # Errors
     /// An object or the marker outside the image or behind the camera, invalid sizes.
-    pub fn generate(&self, noise: &Noise, hints: bool) -> Result<Synth> {
+    pub fn generate(&self, noise: &Noise, hints: bool) -> Result<Synth, SynthError> {
         let camera = self.camera()?;
         let k = camera.intrinsics;
         let (w, h) = (f64::from(k.width_px), f64::from(k.height_px));
@@ -366,17 +471,23 @@ impl Scene {
         let mut rng = Rng::new(noise.seed);
         let m = &self.marker;
         if !(m.width_m > 0.0 && m.depth_m > 0.0) {
-            bail!("marker.width_m and marker.depth_m must be > 0");
+            return Err(SynthError::MarkerSize {
+                width_m: m.width_m,
+                depth_m: m.depth_m,
+            });
         }
         let left_w = [m.distance_m, m.lateral_m + 0.5 * m.width_m, 0.0];
         let right_w = [m.distance_m, m.lateral_m - 0.5 * m.width_m, 0.0];
         let (Some(left), Some(right)) =
             (camera.project_world(left_w), camera.project_world(right_w))
         else {
-            bail!("the marker is behind the camera");
+            return Err(SynthError::MarkerBehind);
         };
         if !(inside(left) && inside(right)) {
-            bail!("the marker's bottom edge leaves the image: {left:?} .. {right:?}");
+            return Err(SynthError::MarkerOutside {
+                left_px: left,
+                right_px: right,
+            });
         }
         let mut click = |p: [f64; 2]| {
             [
@@ -390,9 +501,7 @@ impl Scene {
             ..MarkerSection::default()
         };
         let profile = self.profile_template(marker);
-        profile
-            .validate()
-            .context("the generated profile is not valid")?;
+        profile.validate().map_err(SynthError::Profile)?;
 
         let mut frames = Vec::new();
         let mut truth = Vec::new();
@@ -404,36 +513,36 @@ impl Scene {
             };
             for (index, object) in self.objects.iter().enumerate() {
                 if !(object.width_m > 0.0 && object.height_m > 0.0) {
-                    bail!(
-                        "object {} must have width_m and height_m > 0",
-                        object.track_id
-                    );
+                    return Err(SynthError::ObjectSize {
+                        track_id: object.track_id,
+                    });
                 }
                 let Some([x, y, lift]) = self.object_position(index, frame) else {
                     continue;
                 };
                 if lift < 0.0 {
-                    bail!(
-                        "object {} is below the table at frame {frame}",
-                        object.track_id
-                    );
+                    return Err(SynthError::BelowTable {
+                        track_id: object.track_id,
+                        frame,
+                    });
                 }
                 let Some(card) = self.card_in_camera(&camera, index, frame) else {
                     continue;
                 };
                 let [xl, xr, yt, yb, z] = card;
                 if z <= 0.0 {
-                    bail!(
-                        "object {} is behind the camera at frame {frame}",
-                        object.track_id
-                    );
+                    return Err(SynthError::ObjectBehind {
+                        track_id: object.track_id,
+                        frame,
+                    });
                 }
                 let bbox = card_box(&k, [xl, xr, yt, yb, z]);
                 if !(inside([bbox[0], bbox[1]]) && inside([bbox[2], bbox[3]])) {
-                    bail!(
-                        "object {} leaves the image at frame {frame}: box {bbox:?}",
-                        object.track_id
-                    );
+                    return Err(SynthError::ObjectOutside {
+                        track_id: object.track_id,
+                        frame,
+                        bbox_xyxy_px: bbox,
+                    });
                 }
                 let support = if lift > 0.0 {
                     SupportRecord::Air
@@ -522,24 +631,32 @@ pub fn write_dir(
     images: bool,
     out: &std::path::Path,
     mut on_frame: impl FnMut(usize, usize),
-) -> Result<Synth> {
+) -> Result<Synth, SynthError> {
     let synth = scene.generate(noise, hints)?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    crate::session::save_profile(&out.join("profile.toml"), &synth.profile)?;
+    std::fs::create_dir_all(out).map_err(|source| SynthError::CreateDir {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    crate::session::save_profile(&out.join("profile.toml"), &synth.profile)
+        .map_err(SynthError::write)?;
     crate::session::write_atomic(
         &out.join("detections.jsonl"),
         crate::formats::to_jsonl(&synth.frames)?.as_bytes(),
-    )?;
+    )
+    .map_err(SynthError::write)?;
     crate::session::write_atomic(
         &out.join("truth.jsonl"),
         crate::formats::to_jsonl(&synth.truth)?.as_bytes(),
-    )?;
+    )
+    .map_err(SynthError::write)?;
     if images {
         let camera = scene.camera()?;
         let total = scene.frame_count();
         let background = out.join("background");
-        std::fs::create_dir_all(&background)
-            .with_context(|| format!("creating {}", background.display()))?;
+        std::fs::create_dir_all(&background).map_err(|source| SynthError::CreateDir {
+            path: background.clone(),
+            source,
+        })?;
         let path = background.join("empty.png");
         let mut bytes = Vec::new();
         render::render_empty(scene, &camera)
@@ -547,8 +664,11 @@ pub fn write_dir(
                 &mut std::io::Cursor::new(&mut bytes),
                 image::ImageFormat::Png,
             )
-            .with_context(|| format!("encoding {}", path.display()))?;
-        crate::session::write_atomic(&path, &bytes)?;
+            .map_err(|source| SynthError::Encode {
+                path: path.clone(),
+                source,
+            })?;
+        crate::session::write_atomic(&path, &bytes).map_err(SynthError::write)?;
         for frame in 0..total {
             let image = render::render_frame(scene, &camera, frame);
             let path = out.join(format!("frame_{frame:04}.png"));
@@ -558,8 +678,11 @@ pub fn write_dir(
                     &mut std::io::Cursor::new(&mut bytes),
                     image::ImageFormat::Png,
                 )
-                .with_context(|| format!("encoding {}", path.display()))?;
-            crate::session::write_atomic(&path, &bytes)?;
+                .map_err(|source| SynthError::Encode {
+                    path: path.clone(),
+                    source,
+                })?;
+            crate::session::write_atomic(&path, &bytes).map_err(SynthError::write)?;
             on_frame(frame + 1, total);
         }
     }

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use egui::Ui;
 
 use crate::detect::{BackendKind, DetectSettings, EngineChoice, Pipeline, PixelsRef, Zone};
+use crate::error_chain::ErrorChain;
 use crate::formats::FrameRecord;
 use crate::source::{Frame, FrameSource};
 
@@ -93,7 +94,7 @@ impl DetectJob {
                 let detector = match settings.build_with_background(None, bg.as_ref()) {
                     Ok(d) => d,
                     Err(e) => {
-                        send(JobEvent::Failed(format!("{e:#}")));
+                        send(JobEvent::Failed(ErrorChain(&e).to_string()));
                         send(JobEvent::Finished);
                         return;
                     }
@@ -108,7 +109,7 @@ impl DetectJob {
                     let frame = match source.read(index) {
                         Ok(f) => f,
                         Err(e) => {
-                            send(JobEvent::Skipped(index, format!("{e:#}")));
+                            send(JobEvent::Skipped(index, ErrorChain(&e).to_string()));
                             continue;
                         }
                     };
@@ -120,7 +121,10 @@ impl DetectJob {
                             dropped: out.dropped.len(),
                         }),
                         Err(e) => {
-                            send(JobEvent::Failed(format!("frame {index}: {e:#}")));
+                            send(JobEvent::Failed(format!(
+                                "frame {index}: {}",
+                                ErrorChain(&e)
+                            )));
                             break;
                         }
                     }

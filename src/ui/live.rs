@@ -15,6 +15,7 @@ use egui::Ui;
 
 use super::{App, Level};
 use crate::detect::{DetectSettings, Pipeline, PixelsRef};
+use crate::error_chain::ErrorChain;
 use crate::formats::{FrameOutcomes, FrameRecord};
 use crate::live::{Live, LiveFrame, LiveInput, LiveStatus};
 use crate::rerun_log::{FrameLog, ImageMode, RerunLogger, RerunTarget, Scene};
@@ -252,7 +253,7 @@ fn worker(
                 Ok(d) => pipeline = Some(Pipeline::new(d, s.filter.clone(), s.tracker)),
                 Err(e) => {
                     *shared.error.lock().unwrap_or_else(PoisonError::into_inner) =
-                        Some(format!("the detector: {e:#}"));
+                        Some(format!("the detector: {}", ErrorChain(&e)));
                 }
             }
         }
@@ -273,7 +274,7 @@ fn worker(
                     }
                     Err(e) => {
                         *shared.error.lock().unwrap_or_else(PoisonError::into_inner) =
-                            Some(format!("frame {}: {e:#}", frame.seq));
+                            Some(format!("frame {}: {}", frame.seq, ErrorChain(&e)));
                         empty_record(&frame)
                     }
                 }
@@ -311,7 +312,7 @@ fn form_input(state: &super::State) -> Result<LiveInput, String> {
         LiveKind::Stream => {
             let size = match state.camera_size.trim() {
                 "" => None,
-                s => Some(crate::live::ffmpeg::parse_camera_size(s)?),
+                s => Some(crate::live::ffmpeg::parse_camera_size(s).map_err(|e| e.to_string())?),
             };
             let mode = crate::live::ffmpeg::CameraMode::new(size, Some(&state.camera_format))
                 .map_err(|e| e.to_string())?;
@@ -407,7 +408,7 @@ impl App {
                 self.work.rerun_logged = None;
                 self.message(Level::Info, format!("Rerun: logging to {target}"));
             }
-            Err(e) => self.message(Level::Error, format!("Rerun: {e:#}")),
+            Err(e) => self.message(Level::Error, format!("Rerun: {}", ErrorChain(&e))),
         }
     }
 
@@ -423,7 +424,12 @@ impl App {
                         c.logged, c.dropped
                     ),
                 ),
-                Err(e) => self.message(Level::Error, format!("Rerun ({target}): {e:#}")),
+                Err(e) => {
+                    self.message(
+                        Level::Error,
+                        format!("Rerun ({target}): {}", ErrorChain(&e)),
+                    );
+                }
             }
         }
     }

@@ -24,11 +24,12 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, Result};
 use serde::{Deserialize, Serialize};
 
+use crate::error_chain::ErrorChain;
 use crate::formats::{self, FrameRecord};
 use crate::intrinsics_io::ExportFormat;
 use crate::session::{self, Session};
 use crate::solver::Profile;
-use crate::source::{Decoded, Frame, FrameSource, ImageFiles, SourceWorker};
+use crate::source::{Decoded, Frame, FrameSource, ImageFiles, SourceError, SourceWorker};
 use form::{Evaluation, ProfileForm};
 use view::ImageView;
 
@@ -79,12 +80,15 @@ impl FrameSource for DemoFrames {
         (index < demo::FRAMES.len()).then(|| format!("demo:frame_{index:04}.png"))
     }
 
-    fn read(&mut self, index: usize) -> Result<Frame> {
-        let bytes = demo::FRAMES
-            .get(index)
-            .with_context(|| format!("no demo frame {index}"))?;
-        let image = image::load_from_memory(bytes)
-            .with_context(|| format!("decoding demo frame {index}"))?;
+    fn read(&mut self, index: usize) -> Result<Frame, SourceError> {
+        let bytes = demo::FRAMES.get(index).ok_or(SourceError::NoFrame {
+            index,
+            count: demo::FRAMES.len(),
+        })?;
+        let image = image::load_from_memory(bytes).map_err(|source| SourceError::Decode {
+            path: format!("demo:frame_{index:04}.png").into(),
+            source,
+        })?;
         Ok(Frame::from_image(index, &image))
     }
 }
@@ -643,7 +647,7 @@ impl App {
                 self.work.failed_frames.clear();
                 self.work.view.fit_pending = true;
             }
-            Err(e) => self.message(Level::Error, format!("{e:#}")),
+            Err(e) => self.message(Level::Error, ErrorChain(&e).to_string()),
         }
     }
 
@@ -667,7 +671,10 @@ impl App {
         }
         match formats::read_frames(demo::DETECTIONS.as_bytes()) {
             Ok(frames) => self.set_detections(frames, None),
-            Err(e) => self.message(Level::Error, format!("the demo detections: {e:#}")),
+            Err(e) => self.message(
+                Level::Error,
+                format!("the demo detections: {}", ErrorChain(&e)),
+            ),
         }
         match Profile::from_toml_str(demo::START_PROFILE) {
             Ok(p) => {
