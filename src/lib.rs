@@ -26,6 +26,8 @@ pub mod cli;
 #[cfg(feature = "cli")]
 pub mod detect;
 #[cfg(feature = "cli")]
+pub mod error_chain;
+#[cfg(feature = "cli")]
 pub mod eval;
 #[cfg(feature = "cli")]
 pub mod formats;

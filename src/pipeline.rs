@@ -18,7 +18,7 @@ use crate::source::Frame;
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
     /// The detector failed on this frame (the tracker is left as it was; the frame is skipped).
-    #[error("frame {frame}: the detector: {source}")]
+    #[error("frame {frame}: the detector")]
     Detector {
         /// The frame's number.
         frame: u64,
@@ -27,7 +27,7 @@ pub enum PipelineError {
         source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// A sink could not take the frame (a results file that cannot be written).
-    #[error("{sink}: {source}")]
+    #[error("{sink}")]
     Sink {
         /// The sink's name.
         sink: String,

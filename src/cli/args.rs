@@ -2,7 +2,7 @@
 
 /// `--camera-size WxH`.
 pub(super) fn parse_camera_size(s: &str) -> Result<[u32; 2], String> {
-    crate::live::ffmpeg::parse_camera_size(s)
+    crate::live::ffmpeg::parse_camera_size(s).map_err(|e| e.to_string())
 }
 
 /// `--camera-format NAME`.

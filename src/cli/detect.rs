@@ -271,7 +271,8 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
                 let image = match source.read(i) {
                     Ok(f) => f,
                     Err(e) => {
-                        bar.suspend(|| eprintln!("skipping frame {frame}: {e:#}"));
+                        let e = crate::error_chain::ErrorChain(&e);
+                        bar.suspend(|| eprintln!("skipping frame {frame}: {e}"));
                         skipped += 1;
                         continue;
                     }

@@ -240,7 +240,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
             }
             // A frame the detector failed on is skipped and counted; the run goes on.
             Err(e @ PipelineError::Detector { .. }) => {
-                eprintln!("{e}");
+                eprintln!("{}", crate::error_chain::ErrorChain(&e));
                 skipped += 1;
             }
             Err(e) => {

@@ -94,7 +94,7 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
                 sink.frame(&out, None)
                     .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
             }
-            Ok(())
+            anyhow::Ok(())
         },
     )
     .with_context(|| format!("solving {}", args.detections.display()))?;

@@ -165,7 +165,13 @@ impl App {
         }
         match formats::read_frames(demo::DETECTIONS.as_bytes()) {
             Ok(frames) => self.set_detections(frames, None),
-            Err(e) => self.message(Level::Error, format!("the demo detections: {e:#}")),
+            Err(e) => self.message(
+                Level::Error,
+                format!(
+                    "the demo detections: {}",
+                    crate::error_chain::ErrorChain(&e)
+                ),
+            ),
         }
         match Profile::from_toml_str(demo::START_PROFILE) {
             Ok(p) => {

@@ -1,8 +1,6 @@
 //! The embedded demo: 12 frames made by `deskrange synth`, their detections and a half-finished
 //! profile (intrinsics only: the operator clicks the marker and types the rest).
 
-use anyhow::{Context as _, Result};
-
 use crate::source::{Frame, FrameSource};
 
 /// The frames, PNG.
@@ -48,12 +46,16 @@ impl FrameSource for DemoFrames {
         (index < FRAMES.len()).then(|| format!("demo:frame_{index:04}.png"))
     }
 
-    fn read(&mut self, index: usize) -> Result<Frame> {
-        let bytes = FRAMES
-            .get(index)
-            .with_context(|| format!("no demo frame {index}"))?;
-        let image = image::load_from_memory(bytes)
-            .with_context(|| format!("decoding demo frame {index}"))?;
+    fn read(&mut self, index: usize) -> Result<Frame, crate::source::SourceError> {
+        use crate::source::SourceError;
+        let bytes = FRAMES.get(index).ok_or(SourceError::NoFrame {
+            index,
+            count: FRAMES.len(),
+        })?;
+        let image = image::load_from_memory(bytes).map_err(|source| SourceError::Decode {
+            path: format!("demo:frame_{index:04}.png").into(),
+            source,
+        })?;
         Ok(Frame::from_image(index, &image))
     }
 }

@@ -25,7 +25,7 @@ impl App {
                 self.work.playback.failed_frames.clear();
                 self.work.view.fit_pending = true;
             }
-            Err(e) => self.message(Level::Error, format!("{e:#}")),
+            Err(e) => self.message(Level::Error, crate::error_chain::ErrorChain(&e).to_string()),
         }
     }
 

@@ -261,7 +261,11 @@ fn ctrl_c_and_sigterm_end_a_live_run_with_its_summary_and_finished_files() {
         );
         let processed: u64 = stderr
             .lines()
-            .find_map(|l| l.split(" frames processed").next().filter(|_| l.contains(" frames processed")))
+            .find_map(|l| {
+                l.split(" frames processed")
+                    .next()
+                    .filter(|_| l.contains(" frames processed"))
+            })
             .and_then(|n| n.trim().parse().ok())
             .unwrap_or_else(|| panic!("no summary: {stderr}"));
         assert!(processed >= 5, "{stderr}");
