@@ -76,14 +76,20 @@ def main():
     path = sys.argv[1]
     linear = "--no-summary" in sys.argv[2:]
     with open(path, "rb") as f:
+        # The header from a reader of its own: a non-seeking reader's stream moves on.
+        header = NonSeekingReader(f).get_header()
+        f.seek(0)
         if linear:
             reader = NonSeekingReader(f, decoder_factories=[DecoderFactory()])
         else:
             reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        header = reader.get_header()
         count = 0
         try:
-            for schema, channel, message, decoded in reader.iter_decoded_messages():
+            # In file order: a cut-off file is read up to where it ends (sorting by log time
+            # would read it all first).
+            for schema, channel, message, decoded in reader.iter_decoded_messages(
+                log_time_order=not linear
+            ):
                 count += 1
                 out = {
                     "topic": channel.topic,
