@@ -12,6 +12,7 @@
 pub mod boxes;
 pub mod engine;
 pub mod external;
+mod external_error;
 pub mod filter;
 pub mod palm;
 pub mod tracker;
