@@ -63,6 +63,9 @@ pub struct FrameOut {
     pub detect_time: Duration,
     /// From decode to the last sink, when the decode time was given.
     pub latency: Option<Duration>,
+    /// When the frame was taken, seconds since the Unix epoch (UTC): for a live frame, the wall
+    /// clock at its decode; `None` offline (the sinks then read `record.time_s`).
+    pub capture_time_unix_s: Option<f64>,
 }
 
 /// An output of the pipeline: takes every frame, then is finished once.
@@ -199,11 +202,18 @@ impl FramePipeline {
             Some(solver) => crate::formats::solve_record(solver, &record),
             None => Vec::new(),
         };
+        let capture_time_unix_s = decoded_at.and_then(|t| {
+            let since_epoch = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()?;
+            Some(since_epoch.checked_sub(t.elapsed())?.as_secs_f64())
+        });
         let mut out = FrameOut {
             record,
             results,
             detect_time,
             latency: None,
+            capture_time_unix_s,
         };
         for sink in &mut self.sinks {
             sink.frame(&out, image)

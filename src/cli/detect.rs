@@ -228,6 +228,7 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
                 .unwrap_or_default(),
             detect_time: std::time::Duration::ZERO,
             latency: None,
+            capture_time_unix_s: None,
         };
         let image = image.map(std::sync::Arc::new);
         for sink in &mut sinks {

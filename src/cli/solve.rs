@@ -89,6 +89,7 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
                 results,
                 detect_time: std::time::Duration::ZERO,
                 latency: None,
+                capture_time_unix_s: None,
             };
             for sink in &mut sinks {
                 sink.frame(&out, None)

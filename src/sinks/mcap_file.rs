@@ -1,7 +1,8 @@
 //! MCAP recordings of what deskrange sends robots: profile `ros2`, `ros2msg` schemas, `cdr`
 //! messages on `/<cell>/detections` (`vision_msgs/msg/Detection3DArray`, one per frame, empty ones
 //! included), `/<cell>/camera_info` (`sensor_msgs/msg/CameraInfo`) and `/tf_static`
-//! (`tf2_msgs/msg/TFMessage`); log time = publish time = the frame's capture time.
+//! (`tf2_msgs/msg/TFMessage`); log time = publish time = the frame's capture time (live: the
+//! wall clock, UTC since the Unix epoch, when the frame was decoded; offline: `time_s`).
 //!
 //! The file is chunked (zstd). A live recording finishes its chunk at least every second, so a
 //! process killed mid-run leaves every message up to the last finished chunk readable; a
@@ -206,7 +207,9 @@ impl McapSink {
     /// # Errors
     /// The file cannot be written.
     pub fn record(&mut self, out: &FrameOut) -> Result<(), McapError> {
-        let stamp_s = frame_stamp_s(&out.record);
+        let stamp_s = out
+            .capture_time_unix_s
+            .unwrap_or_else(|| frame_stamp_s(&out.record));
         if !self.statics_written {
             if let Some(g) = self.geometry.clone() {
                 self.write(self.channels.tf_static, stamp_s, &g.tf_static(stamp_s))?;
@@ -217,7 +220,7 @@ impl McapSink {
             self.statics_written = true;
         }
         let array = match &self.geometry {
-            Some(g) => g.detections(&out.record, &out.results),
+            Some(g) => g.detections(stamp_s, &out.results),
             None => crate::sinks::ros2::Detection3DArray {
                 header: crate::sinks::ros2::Header {
                     stamp: Time::from_unix_s(stamp_s),

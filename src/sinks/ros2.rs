@@ -443,10 +443,11 @@ impl CellGeometry {
         }
     }
 
-    /// `/<cell>/detections`: one frame's results (`ok` rows only, in input order).
-    pub fn detections(&self, record: &FrameRecord, results: &[ResultRecord]) -> Detection3DArray {
+    /// `/<cell>/detections`: one frame's results (`ok` rows only, in input order), stamped
+    /// `stamp_s` (seconds since the Unix epoch).
+    pub fn detections(&self, stamp_s: f64, results: &[ResultRecord]) -> Detection3DArray {
         let header = Header {
-            stamp: Time::from_unix_s(frame_stamp_s(record)),
+            stamp: Time::from_unix_s(stamp_s),
             frame_id: WORLD_FRAME_ID.to_owned(),
         };
         let detections = results

@@ -281,6 +281,24 @@ fn ctrl_c_and_sigterm_end_a_live_run_with_its_summary_and_finished_files() {
             .filter(|m| m["topic"] == "/deskrange/detections")
             .count();
         assert_eq!(arrays as u64, processed, "SIG{name}");
+        // Live stamps are the wall clock (UTC since the epoch) at each frame's capture: within
+        // the minutes this test ran, increasing.
+        let now_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64;
+        let mut last = 0;
+        for m in messages
+            .iter()
+            .filter(|m| m["topic"] == "/deskrange/detections")
+        {
+            let t = m["log_time"].as_u64().unwrap();
+            assert!(
+                t >= last && t <= now_ns && now_ns - t < 600_000_000_000,
+                "{t} vs {now_ns}"
+            );
+            last = t;
+        }
         // The results file ends on a whole line.
         let text = std::fs::read_to_string(dir.path().join("results.jsonl")).unwrap();
         assert!(text.ends_with('\n'));
