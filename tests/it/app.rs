@@ -917,3 +917,43 @@ fn a_camera_is_opened_from_the_form_with_its_size_and_format() {
             .is_some()
     );
 }
+
+#[test]
+fn ctrl_o_and_ctrl_shift_s_open_the_path_dialogs() {
+    use deskrange::ui::Purpose;
+    let mut h = harness(AppArgs::default(), State::default());
+    h.step();
+    for (modifiers, key, purpose) in [
+        (egui::Modifiers::COMMAND, egui::Key::O, Purpose::OpenProfile),
+        (
+            egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+            egui::Key::S,
+            Purpose::SaveProfileAs,
+        ),
+    ] {
+        h.state_mut().work.dialogs.path = None;
+        let errors_before = h
+            .state()
+            .messages()
+            .iter()
+            .filter(|m| m.level == Level::Error)
+            .count();
+        h.event(egui::Event::Key {
+            key,
+            physical_key: None,
+            pressed: true,
+            repeat: false,
+            modifiers,
+        });
+        h.run_steps(2);
+        let dialog = h.state().work.dialogs.path.as_ref();
+        assert_eq!(dialog.map(|d| d.purpose), Some(purpose), "{key:?}");
+        let errors = h
+            .state()
+            .messages()
+            .iter()
+            .filter(|m| m.level == Level::Error)
+            .count();
+        assert_eq!(errors, errors_before, "{:?}", h.state().messages().last());
+    }
+}

@@ -14,12 +14,12 @@ pub fn shortcuts(ctx: &egui::Context, commands: &mut Vec<Command>) {
     let typing = ctx.memory(|m| m.focused().is_some());
     ctx.input_mut(|i| {
         if i.consume_shortcut(&save_as) {
-            commands.push(Command::SaveProfileAs(std::path::PathBuf::new()));
+            commands.push(Command::OpenDialog(Purpose::SaveProfileAs));
         } else if i.consume_shortcut(&save) {
             commands.push(Command::SaveProfile);
         }
         if i.consume_shortcut(&open) {
-            commands.push(Command::OpenProfile(std::path::PathBuf::new()));
+            commands.push(Command::OpenDialog(Purpose::OpenProfile));
         }
         if !typing {
             if i.consume_key(Modifiers::NONE, Key::ArrowRight) {
