@@ -9,6 +9,7 @@ use anyhow::{Context as _, Result, bail};
 use clap::Args;
 
 use super::args::{parse_pair, parse_rect};
+use super::mcap_args::McapArgs;
 use super::rerun_args::RerunArgs;
 use super::{open_output, progress_bar};
 use crate::formats;
@@ -83,12 +84,9 @@ pub struct DetectArgs {
     /// Rerun logging.
     #[command(flatten)]
     pub rerun: RerunArgs,
-    /// Record every frame as ROS 2 messages into this MCAP file (positions need `--profile`).
-    #[arg(long)]
-    pub mcap: Option<PathBuf>,
-    /// The cell's name: the topics are `/<cell>/…`.
-    #[arg(long, default_value = "deskrange")]
-    pub cell: String,
+    /// MCAP recording (positions need `--profile`).
+    #[command(flatten)]
+    pub mcap: McapArgs,
 }
 
 /// The detector settings: the settings file (or the defaults) with the flags over it.
@@ -208,13 +206,11 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
         }
         sinks.push(Box::new(crate::sinks::RerunSink::new(l, false)));
     }
-    if let Some(path) = &args.mcap {
-        let geometry = solver
-            .as_ref()
-            .map(|s| crate::sinks::ros2::CellGeometry::from_calibration(s.calibration()));
-        sinks.push(Box::new(crate::sinks::McapSink::create(
-            path, &args.cell, geometry, false,
-        )?));
+    let geometry = solver
+        .as_ref()
+        .map(|s| crate::sinks::ros2::CellGeometry::from_calibration(s.calibration()));
+    if let Some(sink) = args.mcap.start(geometry, false)? {
+        sinks.push(Box::new(sink));
     }
     let mut to_sinks = |rec: &formats::FrameRecord, image: Option<crate::source::Frame>| {
         if sinks.is_empty() {

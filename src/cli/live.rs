@@ -7,6 +7,7 @@ use anyhow::{Context as _, Result};
 use clap::Args;
 
 use super::args::{parse_camera_format, parse_camera_size};
+use super::mcap_args::McapArgs;
 use super::rerun_args::RerunArgs;
 use super::{open_output, resident_mib};
 use crate::pipeline::FramePipeline;
@@ -66,13 +67,9 @@ pub struct LiveArgs {
     /// Also write the results JSONL here (`-`: standard output).
     #[arg(long)]
     pub output: Option<PathBuf>,
-    /// Also record the ROS 2 messages (`/<cell>/detections`, `/<cell>/camera_info`,
-    /// `/tf_static`) into this MCAP file; a chunk is finished at least every second.
-    #[arg(long)]
-    pub mcap: Option<PathBuf>,
-    /// The cell's name: the topics are `/<cell>/…`.
-    #[arg(long, default_value = "deskrange")]
-    pub cell: String,
+    /// MCAP recording (a chunk finished at least every second).
+    #[command(flatten)]
+    pub mcap: McapArgs,
     /// Stop after this many processed frames (0: run until interrupted).
     #[arg(long, default_value_t = 0)]
     pub frames: u64,
@@ -136,9 +133,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         Some(p) => pipeline.add_sink(Box::new(JsonlSink::new(open_output(Some(p))?))),
         None => {}
     }
-    if let Some(path) = &args.mcap {
-        let sink = crate::sinks::McapSink::create(path, &args.cell, Some(geometry), true)?;
-        eprintln!("recording MCAP to {}", path.display());
+    if let Some(sink) = args.mcap.start(Some(geometry), true)? {
         pipeline.add_sink(Box::new(sink));
     }
     // The logger's counters for the periodic report (the sink owns the logger).

@@ -18,6 +18,7 @@ mod eval;
 #[cfg(feature = "gui")]
 mod gui;
 mod live;
+mod mcap_args;
 mod profile;
 mod rerun_args;
 mod solve;

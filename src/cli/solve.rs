@@ -8,6 +8,7 @@ use anyhow::{Context as _, Result};
 use clap::Args;
 use indicatif::ProgressBar;
 
+use super::mcap_args::McapArgs;
 use super::rerun_args::RerunArgs;
 use super::{open_output, progress_bar};
 use crate::formats;
@@ -30,13 +31,9 @@ pub struct SolveArgs {
     /// Rerun logging (no frame is dropped: the solve waits for the logger).
     #[command(flatten)]
     pub rerun: RerunArgs,
-    /// Also record every frame as ROS 2 messages (`/<cell>/detections`, one per frame, empty
-    /// ones included; `/<cell>/camera_info`; `/tf_static`) into this MCAP file.
-    #[arg(long)]
-    pub mcap: Option<PathBuf>,
-    /// The cell's name: the topics are `/<cell>/…`.
-    #[arg(long, default_value = "deskrange")]
-    pub cell: String,
+    /// MCAP recording.
+    #[command(flatten)]
+    pub mcap: McapArgs,
 }
 
 /// `deskrange solve`.
@@ -65,14 +62,9 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
         ));
         sinks.push(Box::new(crate::sinks::RerunSink::new(l, false)));
     }
-    if let Some(path) = &args.mcap {
-        let geometry = crate::sinks::ros2::CellGeometry::from_calibration(solver.calibration());
-        sinks.push(Box::new(crate::sinks::McapSink::create(
-            path,
-            &args.cell,
-            Some(geometry),
-            false,
-        )?));
+    let geometry = crate::sinks::ros2::CellGeometry::from_calibration(solver.calibration());
+    if let Some(sink) = args.mcap.start(Some(geometry), false)? {
+        sinks.push(Box::new(sink));
     }
     let summary = formats::solve_stream_observed(
         &mut solver,
