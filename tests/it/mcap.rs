@@ -334,3 +334,47 @@ fn a_live_recording_killed_with_sigkill_is_readable_up_to_its_last_chunk() {
         assert_eq!(a["detections"].as_array().unwrap().len(), 4, "{a}");
     }
 }
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn detect_with_a_profile_records_the_solved_boxes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("detect.mcap");
+    let run = Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["detect", "--images", &demo("")])
+        .args(["--backend", "workspace", "--no-hands", "--background"])
+        .arg(root().join("assets/demo/background/empty.png"))
+        .args(["--profile", &demo("profile.toml"), "--frame-rate", "10"])
+        .arg("--output")
+        .arg(dir.path().join("dets.jsonl"))
+        .arg("--mcap")
+        .arg(&mcap)
+        .args(["--cell", "bench2"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (messages, summary) = read_back(&mcap, false);
+    assert_eq!(
+        summary["channels"],
+        serde_json::json!(["/bench2/camera_info", "/bench2/detections", "/tf_static"])
+    );
+    let arrays: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/bench2/detections")
+        .collect();
+    assert_eq!(arrays.len(), 12);
+    for (i, a) in arrays.iter().enumerate() {
+        // --frame-rate 10: frame i at i/10 s.
+        assert_eq!(a["log_time"].as_u64(), Some(i as u64 * 100_000_000));
+        let d = a["detections"].as_array().unwrap();
+        assert_eq!(d.len(), 4, "frame {i}: {a}");
+        for det in d {
+            let z = det["position"][2].as_f64().unwrap();
+            assert!(z.abs() < 0.5, "frame {i}: {det}");
+        }
+    }
+}
