@@ -92,7 +92,7 @@ pub trait Sink: Send {
 pub struct FramePipeline {
     detect: DetectPipeline,
     solver: Option<Solver>,
-    sinks: Vec<Box<dyn Sink>>,
+    sinks: Sinks,
     frames: u64,
     detect_total: Duration,
     latency_total: Duration,
@@ -103,10 +103,7 @@ impl std::fmt::Debug for FramePipeline {
         f.debug_struct("FramePipeline")
             .field("detect", &self.detect)
             .field("solving", &self.solver.is_some())
-            .field(
-                "sinks",
-                &self.sinks.iter().map(|s| s.name()).collect::<Vec<_>>(),
-            )
+            .field("sinks", &self.sinks.names())
             .finish_non_exhaustive()
     }
 }
@@ -117,7 +114,7 @@ impl FramePipeline {
         Self {
             detect,
             solver,
-            sinks: Vec::new(),
+            sinks: Sinks::default(),
             frames: 0,
             detect_total: Duration::ZERO,
             latency_total: Duration::ZERO,
@@ -215,13 +212,7 @@ impl FramePipeline {
             latency: None,
             capture_time_unix_s,
         };
-        for sink in &mut self.sinks {
-            sink.frame(&out, image)
-                .map_err(|source| PipelineError::Sink {
-                    sink: sink.name(),
-                    source,
-                })?;
-        }
+        self.sinks.frame(&out, image)?;
         out.latency = decoded_at.map(|t| t.elapsed());
         self.frames += 1;
         self.detect_total += detect_time;
@@ -234,9 +225,58 @@ impl FramePipeline {
     /// # Errors
     /// The first sink that could not finish.
     pub fn finish(&mut self) -> Result<Vec<String>, PipelineError> {
+        self.sinks.finish()
+    }
+}
+
+/// The outputs of a run, fed and finished together (the pipeline's, and those of `solve` and
+/// `detect`, whose frames come from elsewhere).
+#[derive(Default)]
+pub struct Sinks(Vec<Box<dyn Sink>>);
+
+impl Sinks {
+    /// Add an output.
+    pub fn push(&mut self, sink: Box<dyn Sink>) {
+        self.0.push(sink);
+    }
+
+    /// No output at all.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Their names.
+    pub fn names(&self) -> Vec<String> {
+        self.0.iter().map(|s| s.name()).collect()
+    }
+
+    /// Hand one frame to every output.
+    ///
+    /// # Errors
+    /// [`PipelineError::Sink`] for the first output that cannot take it.
+    pub fn frame(
+        &mut self,
+        out: &FrameOut,
+        image: Option<&Arc<Frame>>,
+    ) -> Result<(), PipelineError> {
+        for sink in &mut self.0 {
+            sink.frame(out, image)
+                .map_err(|source| PipelineError::Sink {
+                    sink: sink.name(),
+                    source,
+                })?;
+        }
+        Ok(())
+    }
+
+    /// Finish every output (all of them, even after one failed); their summary lines.
+    ///
+    /// # Errors
+    /// The first output that could not finish.
+    pub fn finish(&mut self) -> Result<Vec<String>, PipelineError> {
         let mut lines = Vec::new();
         let mut first_error = None;
-        for sink in &mut self.sinks {
+        for sink in &mut self.0 {
             match sink.finish() {
                 Ok(line) => lines.extend(line),
                 Err(source) => {

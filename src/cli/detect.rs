@@ -199,7 +199,7 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
         Some(p) => Some(Solver::new(session::load_profile(p)?.1)),
         None => None,
     };
-    let mut sinks: Vec<Box<dyn crate::pipeline::Sink>> = Vec::new();
+    let mut sinks = crate::pipeline::Sinks::default();
     if let Some(l) = args.rerun.start()? {
         if let Some(s) = &solver {
             l.set_scene(crate::rerun_log::Scene::from_calibration(s.calibration()));
@@ -227,10 +227,7 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
             capture_time_unix_s: None,
         };
         let image = image.map(std::sync::Arc::new);
-        for sink in &mut sinks {
-            sink.frame(&out, image.as_ref())
-                .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
-        }
+        sinks.frame(&out, image.as_ref())?;
         anyhow::Ok(())
     };
     // JSONL and MOT stream out frame by frame; YOLO txt needs every label first.
@@ -339,13 +336,8 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
     if let Some(mut out) = output {
         out.flush()?;
     }
-    for sink in &mut sinks {
-        let line = sink
-            .finish()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
-        if let Some(line) = line {
-            eprintln!("{line}");
-        }
+    for line in sinks.finish()? {
+        eprintln!("{line}");
     }
     if args.format == external::ExternalFormat::Yolo {
         let dir = args

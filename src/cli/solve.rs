@@ -12,7 +12,7 @@ use super::mcap_args::McapArgs;
 use super::rerun_args::RerunArgs;
 use super::{open_output, progress_bar};
 use crate::formats;
-use crate::pipeline::{FrameOut, Sink};
+use crate::pipeline::{FrameOut, Sinks};
 use crate::session;
 use crate::solver::Solver;
 
@@ -55,7 +55,7 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
         ProgressBar::hidden()
     };
     // The outputs beside the results file: Rerun (waited for: nothing dropped) and MCAP.
-    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    let mut sinks = Sinks::default();
     if let Some(l) = args.rerun.start()? {
         l.set_scene(crate::rerun_log::Scene::from_calibration(
             solver.calibration(),
@@ -83,22 +83,14 @@ pub(super) fn run(args: &SolveArgs) -> Result<()> {
                 latency: None,
                 capture_time_unix_s: None,
             };
-            for sink in &mut sinks {
-                sink.frame(&out, None)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
-            }
+            sinks.frame(&out, None)?;
             anyhow::Ok(())
         },
     )
     .with_context(|| format!("solving {}", args.detections.display()))?;
     bar.finish_and_clear();
-    for sink in &mut sinks {
-        let line = sink
-            .finish()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", sink.name()))?;
-        if let Some(line) = line {
-            eprintln!("{line}");
-        }
+    for line in sinks.finish()? {
+        eprintln!("{line}");
     }
     eprintln!(
         "solved {} detections in {} frames: {} ok, {} errors",
