@@ -98,6 +98,10 @@ pub struct FrameRecord {
     /// Frame time, seconds (optional).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_s: Option<f64>,
+    /// When the frame was captured: UTC, seconds since the Unix epoch (optional; live sources
+    /// stamp it where the frame is decoded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture_time_unix_s: Option<f64>,
     /// The boxes of this frame.
     pub detections: Vec<DetectionRecord>,
 }
@@ -179,6 +183,24 @@ pub struct ResultRecord {
     /// First-order standard deviation of `depth_m`, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sigma_depth_m: Option<f64>,
+    /// The frame's capture time, UTC seconds since the Unix epoch, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture_time_unix_s: Option<f64>,
+    /// `--smooth`: the track's Kalman-filtered point, World frame, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filtered_point_in_world_m: Option<[f64; 3]>,
+    /// `--smooth`: the track's filtered velocity, World frame, m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_in_world_m_s: Option<[f64; 3]>,
+    /// `--smooth`: σ of the filtered point along its largest axis, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_filtered_m: Option<f64>,
+    /// `--smooth`, while the object moves: where its current motion will end, World, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion_end_in_world_m: Option<[f64; 3]>,
+    /// `--smooth`, while the object moves: when it will end, on the rows' `time_s` clock.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion_end_time_s: Option<f64>,
     /// Why this detection has no result (error rows).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -204,6 +226,12 @@ impl ResultRecord {
             point_in_camera_m: None,
             point_in_world_m: None,
             sigma_depth_m: None,
+            capture_time_unix_s: frame.capture_time_unix_s,
+            filtered_point_in_world_m: None,
+            velocity_in_world_m_s: None,
+            sigma_filtered_m: None,
+            motion_end_in_world_m: None,
+            motion_end_time_s: None,
             error: None,
         };
         match outcome {
@@ -231,8 +259,36 @@ pub fn solve_record(solver: &mut Solver, frame: &FrameRecord) -> Vec<ResultRecor
     frame
         .detections
         .iter()
-        .map(|d| ResultRecord::new(frame, d, &solver.solve(&d.to_detection())))
+        .map(|d| solve_detection(solver, frame, d).0)
         .collect()
+}
+
+/// Solve one detection into its result row (smoothed, with `--smooth`), and the solver's outcome.
+pub fn solve_detection(
+    solver: &mut Solver,
+    frame: &FrameRecord,
+    detection: &DetectionRecord,
+) -> (ResultRecord, Result<Solution, DetectionError>) {
+    let outcome = solver.solve(&detection.to_detection());
+    let mut row = ResultRecord::new(frame, detection, &outcome);
+    if let (Ok(solution), Some(id)) = (&outcome, detection.track_id)
+        && let Some(filtered) = solver.smooth(id, frame.frame, frame.time_s, solution)
+    {
+        match filtered {
+            Ok(f) => {
+                row.filtered_point_in_world_m = Some(f.point_in_world_m);
+                row.velocity_in_world_m_s = Some(f.velocity_in_world_m_s);
+                row.sigma_filtered_m = Some(f.sigma_filtered_m);
+                if let Some(end) = f.motion_end {
+                    row.motion_end_in_world_m = Some(end.point_in_world_m);
+                    row.motion_end_time_s = Some(end.time_s);
+                }
+            }
+            // The row keeps its raw point; the filter says why it did not take it.
+            Err(e) => row.error = Some(format!("not smoothed: {e}")),
+        }
+    }
+    (row, outcome)
 }
 
 /// A distance as the app and the Rerun log print it: `0.712 m ± 4 mm` (σ shown as at least
@@ -339,14 +395,13 @@ where
         summary.frames += 1;
         let mut rows = Vec::with_capacity(frame.detections.len());
         for detection in &frame.detections {
-            let outcome = solver.solve(&detection.to_detection());
+            let (row, outcome) = solve_detection(solver, &frame, detection);
             summary.detections += 1;
             if outcome.is_ok() {
                 summary.ok += 1;
             } else {
                 summary.errors += 1;
             }
-            let row = ResultRecord::new(&frame, detection, &outcome);
             out.clear();
             serde_json::to_writer(&mut out, &row)?;
             out.push(b'\n');

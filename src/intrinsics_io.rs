@@ -284,6 +284,7 @@ fn camera_from_k(
         cx_px: cx,
         cy_px: cy,
         distortion: Some(distortion),
+        calibration: None,
     })
 }
 

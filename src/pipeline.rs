@@ -190,21 +190,25 @@ impl FramePipeline {
 
     fn finish_frame(
         &mut self,
-        record: FrameRecord,
+        mut record: FrameRecord,
         detect_time: Duration,
         image: Option<&Arc<Frame>>,
         decoded_at: Option<Instant>,
     ) -> Result<FrameOut, PipelineError> {
+        // The capture time: the record's own (a replayed file), else when the frame was decoded.
+        let capture_time_unix_s = record.capture_time_unix_s.or_else(|| {
+            decoded_at.and_then(|t| {
+                let since_epoch = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .ok()?;
+                Some(since_epoch.checked_sub(t.elapsed())?.as_secs_f64())
+            })
+        });
+        record.capture_time_unix_s = capture_time_unix_s;
         let results = match self.solver.as_mut() {
             Some(solver) => crate::formats::solve_record(solver, &record),
             None => Vec::new(),
         };
-        let capture_time_unix_s = decoded_at.and_then(|t| {
-            let since_epoch = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .ok()?;
-            Some(since_epoch.checked_sub(t.elapsed())?.as_secs_f64())
-        });
         let mut out = FrameOut {
             record,
             results,

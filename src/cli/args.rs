@@ -59,3 +59,14 @@ pub(super) fn parse_window_size(s: &str) -> Result<[f32; 2], String> {
     };
     Ok([parse(w)?, parse(h)?])
 }
+
+/// A frame rate: a positive, finite number of frames per second.
+pub(super) fn positive_rate(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!(
+            "must be a positive number of frames per second, got {v}"
+        )),
+        Err(e) => Err(format!("not a number: {e}")),
+    }
+}

@@ -14,6 +14,7 @@ use crate::pipeline::FramePipeline;
 use crate::session;
 use crate::sinks::JsonlSink;
 use crate::solver::Solver;
+use crate::solver::smooth::SmoothConfig;
 
 /// `deskrange live`.
 #[derive(Debug, Args)]
@@ -70,6 +71,10 @@ pub struct LiveArgs {
     /// MCAP recording (a chunk finished at least every second).
     #[command(flatten)]
     pub mcap: McapArgs,
+    /// Smooth each track with a Kalman filter and predict where a moving object will stop (the
+    /// results and the robot outputs carry the filtered point).
+    #[arg(long)]
+    pub smooth: bool,
     /// Stop after this many processed frames (0: run until interrupted).
     #[arg(long, default_value_t = 0)]
     pub frames: u64,
@@ -109,7 +114,11 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     let scene = crate::rerun_log::Scene::from_calibration(&calibration);
     let mut pipeline = FramePipeline::new(
         Pipeline::new(detector, settings.filter.clone(), settings.tracker),
-        Some(Solver::new(calibration)),
+        Some(if args.smooth {
+            Solver::new(calibration).with_smoothing(SmoothConfig::default(), args.replay_fps)
+        } else {
+            Solver::new(calibration)
+        }),
     );
     let mut outputs = Vec::new();
     if let Some(a) = args.serve_tcp {

@@ -95,25 +95,34 @@ pub(super) fn run(cmd: ProfileCommand) -> Result<()> {
         } => check(&profile, fixed_roll),
         ProfileCommand::Validate { profile } => {
             let (_, cal) = session::load_profile(&profile)?;
-            let m = cal.marker();
             let mut out = String::new();
             let _ = writeln!(out, "{}: valid", profile.display());
-            let _ = writeln!(out, "  L (Eq. 13)            {:.4} m", cal.l_m());
-            let _ = writeln!(
-                out,
-                "  marker Δu_mark        {:.3} px (undistorted)",
-                m.width_px
-            );
-            let _ = writeln!(
-                out,
-                "  marker v_mark         {:.3} px (undistorted)",
-                m.bottom_v_px
-            );
-            let _ = writeln!(
-                out,
-                "  marker depth L·cos θ  {:.4} m",
-                cal.l_m() * cal.tilt_rad().cos()
-            );
+            match (cal.marker(), cal.l_m()) {
+                (Some(m), Some(l_m)) => {
+                    let _ = writeln!(out, "  L (Eq. 13)            {l_m:.4} m");
+                    let _ = writeln!(
+                        out,
+                        "  marker Δu_mark        {:.3} px (undistorted)",
+                        m.width_px
+                    );
+                    let _ = writeln!(
+                        out,
+                        "  marker v_mark         {:.3} px (undistorted)",
+                        m.bottom_v_px
+                    );
+                    let _ = writeln!(
+                        out,
+                        "  marker depth L·cos θ  {:.4} m",
+                        l_m * cal.tilt_rad().cos()
+                    );
+                }
+                _ => {
+                    let _ = writeln!(
+                        out,
+                        "  marker                none (the plane model needs none)"
+                    );
+                }
+            }
             let _ = match cal.intrinsics() {
                 Some(k) => writeln!(
                     out,

@@ -3,7 +3,9 @@
 use anyhow::Result;
 use clap::Args;
 
-use crate::rerun_log::{ImageMode, RerunLogger, RerunTarget};
+use crate::rerun_log::{
+    DEFAULT_QUEUE_FRAMES, ImageMode, Layout, RerunLogger, RerunTarget, read_blueprint_file,
+};
 
 /// `--rerun` and `--rerun-images`, shared by `gui`, `solve`, `detect` and `live`.
 #[derive(Debug, Args, Default, Clone)]
@@ -16,6 +18,10 @@ pub struct RerunArgs {
     /// How frames go to Rerun.
     #[arg(long, value_enum, default_value = "jpeg")]
     pub rerun_images: ImageMode,
+    /// The viewer layout: a blueprint saved from the Rerun viewer (`.rbl`) instead of
+    /// deskrange's own (3D world, camera image, one depth plot, events).
+    #[arg(long, value_name = "FILE.rbl", requires = "rerun")]
+    pub rerun_blueprint: Option<std::path::PathBuf>,
 }
 
 impl RerunArgs {
@@ -35,10 +41,20 @@ impl RerunArgs {
         let Some(target) = &self.rerun else {
             return Ok(None);
         };
+        let layout = match &self.rerun_blueprint {
+            Some(path) => Layout::User(read_blueprint_file(path)?),
+            None => Layout::Default,
+        };
         let logger = if live {
-            RerunLogger::start_live(target, self.rerun_images)?
+            RerunLogger::start_live_with_layout(target, self.rerun_images, layout)?
         } else {
-            RerunLogger::start(target, self.rerun_images)?
+            RerunLogger::start_with_layout(
+                target,
+                self.rerun_images,
+                DEFAULT_QUEUE_FRAMES,
+                true,
+                layout,
+            )?
         };
         eprintln!("logging to Rerun: {target}");
         Ok(Some(logger))

@@ -15,6 +15,7 @@ use crate::formats;
 use crate::pipeline::{FrameOut, Sinks};
 use crate::session;
 use crate::solver::Solver;
+use crate::solver::smooth::SmoothConfig;
 
 /// `deskrange solve`.
 #[derive(Debug, Args)]
@@ -34,12 +35,23 @@ pub struct SolveArgs {
     /// MCAP recording.
     #[command(flatten)]
     pub mcap: McapArgs,
+    /// Smooth each track with a Kalman filter and predict where a moving object will stop:
+    /// rows gain `filtered_point_in_world_m`, `velocity_in_world_m_s`, `sigma_filtered_m` and,
+    /// while it moves, `motion_end_in_world_m`, `motion_end_time_s`.
+    #[arg(long)]
+    pub smooth: bool,
+    /// Frames per second, for `--smooth` where a frame has no `time_s`.
+    #[arg(long, default_value_t = 30.0, value_parser = super::args::positive_rate)]
+    pub frame_rate: f64,
 }
 
 /// `deskrange solve`.
 pub(super) fn run(args: &SolveArgs) -> Result<()> {
     let (_, calibration) = session::load_profile(&args.profile)?;
     let mut solver = Solver::new(calibration);
+    if args.smooth {
+        solver = solver.with_smoothing(SmoothConfig::default(), args.frame_rate);
+    }
     let (input, total): (Box<dyn BufRead>, u64) = if args.detections == Path::new("-") {
         (Box::new(BufReader::new(io::stdin().lock())), 0)
     } else {

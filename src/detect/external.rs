@@ -84,6 +84,7 @@ pub fn frame_record(
     FrameRecord {
         frame,
         time_s,
+        capture_time_unix_s: None,
         detections: boxes
             .iter()
             .enumerate()
@@ -189,6 +190,7 @@ pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>, Ex
         .map(|(frame, detections)| FrameRecord {
             frame,
             time_s: None,
+            capture_time_unix_s: None,
             detections,
         })
         .collect())
@@ -240,6 +242,7 @@ pub fn read_yolo_dir(dir: &Path, ctx: &YoloTxtContext) -> Result<Vec<FrameRecord
         out.push(FrameRecord {
             frame: frame as u64,
             time_s: None,
+            capture_time_unix_s: None,
             detections,
         });
     }

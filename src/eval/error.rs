@@ -82,13 +82,13 @@ pub enum EvalError {
         /// The frame's folder.
         dir: PathBuf,
     },
-    /// A plot could not be encoded as PNG.
-    #[error("encoding {file}: {}", causes(.cause))]
-    EncodePlot {
+    /// A plot could not be drawn or encoded as PNG.
+    #[error("drawing {file}: {}", causes(.cause))]
+    DrawPlot {
         /// The plot's file name.
         file: &'static str,
-        /// What the encoder said.
-        cause: image::ImageError,
+        /// What the plotting said.
+        cause: crate::plot::PlotError,
     },
     /// A plot could not be written (the cause names the file: the temporary file or the rename).
     #[error("{}", causes(.cause.as_ref()))]

@@ -152,6 +152,7 @@ fn camera_section(c: &FrameCamera) -> CameraSection {
         cx_px: c.cx_px,
         cy_px: c.cy_px,
         distortion: None,
+        calibration: None,
     }
 }
 
@@ -171,8 +172,8 @@ fn marker_profile(
         workspace: Some(WorkspaceSection {
             camera_height_m: h,
             camera_tilt_deg: tilt_deg,
-            marker_width_m: w,
-            marker_distance_m: l,
+            marker_width_m: Some(w),
+            marker_distance_m: Some(l),
             camera_offset_m: 0.0,
             camera_roll_deg: plane.map(|p| p.0),
             model: plane.map(|p| p.1),
@@ -186,6 +187,7 @@ fn marker_profile(
         world_from_camera: None,
         uncertainty: None,
         sheet: None,
+        tag: None,
     }
 }
 

@@ -61,64 +61,76 @@ pub fn markdown(report: &Report) -> String {
 }
 
 /// The three plots (signed error against image row, column and sensor depth), as PNG files in
-/// `out`; returns the Markdown that shows them with a legend.
+/// `out`, each with its title, axis names and units and a legend of the methods; returns the
+/// Markdown that shows them.
 ///
 /// # Errors
-/// [`EvalError::EncodePlot`] or [`EvalError::WritePlot`], naming the file.
+/// [`EvalError::DrawPlot`] or [`EvalError::WritePlot`], naming the file.
 pub fn write_plots(
     out: &Path,
     samples: &[Vec<[f64; 4]>],
     size_px: [f64; 2],
 ) -> Result<String, EvalError> {
-    use crate::plot::{PALETTE, Series, scatter};
-    let mut md = String::from("\n**Legend:** ");
-    for (i, m) in METHODS.iter().enumerate() {
-        let c = PALETTE.get(i).copied().unwrap_or([0, 0, 0]);
-        md.push_str(&format!("{m}: rgb({}, {}, {}); ", c[0], c[1], c[2]));
-    }
-    md.push_str("signed relative depth error in per cent, clipped to ±10 % for display.\n\n");
+    use crate::plot::{Axes, PALETTE, Series, scatter_png};
+    let mut md = String::from(
+        "\nSigned relative depth error of each method, in per cent, clipped to ±10 % for display \
+         (points beyond lie on the border).\n\n",
+    );
     let max_depth = samples.iter().flatten().map(|s| s[2]).fold(0.0, f64::max);
-    let axes: [(&str, &str, usize, [f64; 2]); 3] = [
-        ("error_vs_row.png", "image row v (px)", 1, [0.0, size_px[1]]),
+    let plots: [(&str, &str, &str, usize, [f64; 2]); 3] = [
+        (
+            "error_vs_row.png",
+            "image row",
+            "image row v (px)",
+            1,
+            [0.0, size_px[1]],
+        ),
         (
             "error_vs_column.png",
+            "image column",
             "image column u (px)",
             0,
             [0.0, size_px[0]],
         ),
         (
             "error_vs_distance.png",
+            "sensor depth",
             "sensor depth (m)",
             2,
             [0.0, (max_depth * 10.0).ceil() / 10.0],
         ),
     ];
-    for (file, what, axis, x_range) in axes {
+    for (file, against, x_label, axis, x_range) in plots {
         let series: Vec<Series> = samples
             .iter()
+            .zip(METHODS)
             .enumerate()
-            .map(|(i, v)| Series {
+            .map(|(i, (v, m))| Series {
+                label: format!("{m} (n = {})", v.len()),
                 rgb: PALETTE.get(i).copied().unwrap_or([0, 0, 0]),
                 points: v
                     .iter()
-                    .map(|s| [s.get(axis).copied().unwrap_or(0.0), 100.0 * s[3]])
+                    .map(|s| [s.get(axis).copied().unwrap_or(f64::NAN), 100.0 * s[3]])
                     .collect(),
             })
             .collect();
-        let img = scatter(&series, x_range, [-10.0, 10.0], 900, 420);
-        let mut bytes = Vec::new();
-        img.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )
-        .map_err(|cause| EvalError::EncodePlot { file, cause })?;
+        let axes = Axes {
+            title: format!("Signed depth error against {against}"),
+            x_label: x_label.to_owned(),
+            y_label: "signed depth error (%), clipped to ±10".to_owned(),
+            x_range,
+            y_range: [-10.0, 10.0],
+        };
+        let bytes = scatter_png(&series, &axes, 960, 640)
+            .map_err(|cause| EvalError::DrawPlot { file, cause })?;
         let path = out.join(file);
         crate::session::write_atomic(&path, &bytes).map_err(|cause| EvalError::WritePlot {
             path,
             cause: cause.into(),
         })?;
         md.push_str(&format!(
-            "![error against {what}]({file})\n\n*Error (%) against {what}.*\n\n"
+            "![signed depth error against {against}]({file})\n\n*Signed depth error (%) against \
+             {x_label}.*\n\n"
         ));
     }
     Ok(md)
@@ -157,4 +169,51 @@ pub fn synth_markdown(r: &SynthReport) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn write_plots_writes_three_labelled_pngs_and_their_markdown() {
+        let dir = tempfile::tempdir().unwrap();
+        // [u px, v px, sensor depth m, signed relative error] per method; the last never ran.
+        let samples: Vec<Vec<[f64; 4]>> = vec![
+            vec![[10.0, 400.0, 0.8, 0.01], [600.0, 300.0, 1.2, -0.2]],
+            vec![[320.0, 240.0, 1.0, 0.03]],
+            vec![[100.0, 450.0, 0.6, -0.005]],
+            Vec::new(),
+        ];
+        let md = write_plots(dir.path(), &samples, [640.0, 480.0]).unwrap();
+        for file in [
+            "error_vs_row.png",
+            "error_vs_column.png",
+            "error_vs_distance.png",
+        ] {
+            let img = image::open(dir.path().join(file)).unwrap().to_rgb8();
+            assert_eq!(img.dimensions(), (960, 640), "{file}");
+            assert!(md.contains(&format!("]({file})")), "{md}");
+        }
+        assert!(md.contains("against sensor depth (m)"), "{md}");
+    }
+
+    #[test]
+    fn write_plots_with_no_samples_still_draws() {
+        let dir = tempfile::tempdir().unwrap();
+        let samples = vec![Vec::new(); METHODS.len()];
+        write_plots(dir.path(), &samples, [640.0, 480.0]).unwrap();
+        assert!(dir.path().join("error_vs_distance.png").is_file());
+    }
+
+    #[test]
+    fn a_bad_size_names_the_plot() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = write_plots(dir.path(), &[], [f64::NAN, 480.0]).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("drawing error_vs_column.png: x_range"),
+            "{e}"
+        );
+    }
 }

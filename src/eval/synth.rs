@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use super::METHODS;
 use super::stats::{MethodStats, stats};
-use crate::solver::sheet::{MarkerGeometry, estimate_tilt_roll, plane_from_sheet};
+use crate::solver::sheet::{estimate_tilt_roll, plane_from_sheet};
 use crate::solver::{Calibration, DistanceModel, Profile};
 use crate::synth::rng::Rng;
 
@@ -74,13 +74,7 @@ fn method_profiles(
     let estimated = (|| {
         let cal = Calibration::from_profile(&paper).ok()?;
         let k = *cal.intrinsics()?;
-        let ends = cal.marker().ends_px?;
-        let g = MarkerGeometry {
-            ends_px: ends,
-            width_m: cal.marker_width_m(),
-            forward_m: cal.marker_distance_m() - cal.camera_offset_m(),
-            camera_height_m: cal.camera_height_m(),
-        };
+        let g = crate::solver::health::marker_geometry(&cal).ok()?;
         let (t, _, _) = estimate_tilt_roll(&k, &g, cal.tilt_rad(), Some(0.0)).ok()?;
         let mut p = paper.clone();
         p.workspace.as_mut()?.camera_tilt_deg = t.to_degrees();

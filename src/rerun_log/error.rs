@@ -5,6 +5,14 @@ use std::path::PathBuf;
 /// Why a Rerun log could not be opened, fed or finished.
 #[derive(Debug, thiserror::Error)]
 pub enum RerunError {
+    /// A user's blueprint file cannot be used.
+    #[error("{}: not a Rerun blueprint: {reason}", path.display())]
+    Blueprint {
+        /// The `.rbl` file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
     /// The viewer could not be started.
     #[error(
         "starting the Rerun viewer: {error} (it is the `rerun` program from `pip install rerun-sdk==0.36.3`; is it on PATH?)"

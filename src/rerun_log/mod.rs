@@ -14,24 +14,28 @@
 //! | `world/marker` | the marker's bottom edge on the table (static) |
 //! | `world/camera` | `Transform3D` = `world_from_camera`, `Pinhole` from K, RDF (static) |
 //! | `world/camera/image` | the frame (JPEG, or raw RGBA) |
-//! | `world/camera/image/detections` | 2D boxes, labelled `label #id 0.712 m ± 4 mm (desk)` |
+//! | `world` | also the `AnnotationContext`: one class id and colour per state ([`Class`]) |
+//! | `world/camera/image/detections` | 2D boxes, labelled `#3 0.71 m`; `description` holds `cup #3 0.712 m ± 4 mm (desk)` |
 //! | `world/camera/image/marker` | the clicked marker edge in the image (static) |
 //! | `world/objects/<track_id>` | each tracked object's 3D contact point |
 //! | `world/objects/<track_id>/trajectory` | its last 120 points (4 s at 30 fps) |
 //! | `world/objects/<track_id>/uncertainty` | ±2σ of its depth along the viewing ray |
 //! | `world/objects/untracked` | the points of detections without a track id |
 //! | `plots/depth_m/<track_id>` | its depth (camera z), metres, as a time series |
+//! | `plots/depth_m/<track_id>/plus_2_sigma`, `…/minus_2_sigma` | the ±2σ band around it |
+//! | `events` | `TextLog`: a track appeared, went desk → air or back, was lost; calibration changed |
+//!
+//! Every recording starts with a blueprint ([`default_blueprint`]): a large 3D view, the camera
+//! image, one time-series view and the event log; `--rerun-blueprint FILE.rbl` sends a user's.
 //!
 //! A track that disappears is cleared (recursively) on the next frame.
 
-use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
-use crate::formats::{DetectionRecord, ResultRecord, Status, SupportRecord};
-use crate::solver::vec3;
+use crate::formats::{DetectionRecord, ResultRecord};
 use crate::source::Frame;
 
 /// The Rerun application id of every recording.
@@ -41,10 +45,14 @@ pub const TRAJECTORY_POINTS: usize = 120;
 /// Frames the logging queue holds before [`RerunLogger::try_log`] drops.
 pub const DEFAULT_QUEUE_FRAMES: usize = 8;
 
+mod blueprint;
 mod error;
+mod frame;
 mod target;
 
+pub use blueprint::{default_blueprint, read_blueprint_file};
 pub use error::RerunError;
+pub use frame::{Class, annotation_context, box_label, short_label};
 pub use target::{DEFAULT_URL, RerunTarget};
 
 /// How frames are logged.
@@ -107,6 +115,16 @@ pub struct RerunCounts {
     pub dropped: u64,
 }
 
+/// The viewer layout a recording starts with.
+#[derive(Debug, Default)]
+pub enum Layout {
+    /// deskrange's: 3D world, camera image, one depth plot, events ([`default_blueprint`]).
+    #[default]
+    Default,
+    /// A user's `.rbl`, read by [`read_blueprint_file`].
+    User(Vec<rerun::log::LogMsg>),
+}
+
 enum Msg {
     Scene(Box<Scene>),
     Frame(Box<FrameLog>),
@@ -142,6 +160,34 @@ impl RerunLogger {
         Self::start_with(target, images, DEFAULT_QUEUE_FRAMES, true)
     }
 
+    /// [`Self::start_with`] with a layout: deskrange's own ([`Layout::Default`]) or the user's
+    /// (`--rerun-blueprint FILE.rbl`).
+    ///
+    /// # Errors
+    /// As [`Self::start`].
+    pub fn start_with_layout(
+        target: &RerunTarget,
+        images: ImageMode,
+        queue_frames: usize,
+        rrd_footer: bool,
+        layout: Layout,
+    ) -> Result<Self, RerunError> {
+        Self::open(target, images, queue_frames, rrd_footer, layout)
+    }
+
+    /// [`Self::start`] for a run without an end (`live`, the app) with a layout, see
+    /// [`Self::start_live`].
+    ///
+    /// # Errors
+    /// As [`Self::start`].
+    pub fn start_live_with_layout(
+        target: &RerunTarget,
+        images: ImageMode,
+        layout: Layout,
+    ) -> Result<Self, RerunError> {
+        Self::open(target, images, DEFAULT_QUEUE_FRAMES, false, layout)
+    }
+
     /// [`Self::start`] for a run without an end (`live`, the app): a saved `.rrd` has no footer,
     /// so memory stays flat however long it runs (the footer's index grows by every chunk,
     /// ~12 MB a minute at 30 fps; `rerun rrd optimize` adds it afterwards).
@@ -162,7 +208,24 @@ impl RerunLogger {
         queue_frames: usize,
         rrd_footer: bool,
     ) -> Result<Self, RerunError> {
-        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
+        Self::open(target, images, queue_frames, rrd_footer, Layout::Default)
+    }
+
+    fn open(
+        target: &RerunTarget,
+        images: ImageMode,
+        queue_frames: usize,
+        rrd_footer: bool,
+        layout: Layout,
+    ) -> Result<Self, RerunError> {
+        let mut builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
+        let user_layout = match layout {
+            Layout::Default => {
+                builder = builder.with_blueprint(default_blueprint());
+                None
+            }
+            Layout::User(msgs) => Some(msgs),
+        };
         let rec = match target {
             RerunTarget::Spawn => {
                 let opts = rerun::SpawnOptions {
@@ -206,6 +269,9 @@ impl RerunLogger {
                 rec
             }
         };
+        if let Some(msgs) = user_layout {
+            blueprint::send_blueprint_file(&rec, msgs);
+        }
         let (tx, rx) = mpsc::sync_channel(queue_frames.max(1));
         let stats = Arc::new(RerunStats::default());
         let thread_stats = Arc::clone(&stats);
@@ -297,13 +363,6 @@ impl Drop for RerunLogger {
     }
 }
 
-/// What the logging thread remembers between frames.
-#[derive(Default)]
-struct TrackState {
-    trajectories: HashMap<u64, VecDeque<[f32; 3]>>,
-    seen_last_frame: HashSet<u64>,
-}
-
 fn run(
     rec: &rerun::RecordingStream,
     rx: &Receiver<Msg>,
@@ -311,16 +370,22 @@ fn run(
     stats: &RerunStats,
 ) -> Result<(), RerunError> {
     rec.log_static("world", &rerun::ViewCoordinates::FLU())?;
-    let mut tracks = TrackState::default();
+    rec.log_static("world", &frame::annotation_context())?;
+    let mut tracks = frame::TrackState::default();
     let mut scene: Option<Scene> = None;
     while let Ok(msg) = rx.recv() {
         match msg {
+            // The statics are overwritten in place (no wipe), and only when they changed.
+            Msg::Scene(s) if scene.as_ref() == Some(&*s) => {}
             Msg::Scene(s) => {
                 log_scene(rec, &s)?;
+                if scene.is_some() {
+                    frame::calibration_event(rec)?;
+                }
                 scene = Some(*s);
             }
             Msg::Frame(f) => {
-                log_frame(rec, scene.as_ref(), &f, images, &mut tracks)?;
+                frame::log_frame(rec, scene.as_ref(), &f, images, &mut tracks)?;
                 stats.logged.fetch_add(1, Ordering::Relaxed);
             }
         }
@@ -330,7 +395,7 @@ fn run(
     Ok(())
 }
 
-fn f32x3(p: [f64; 3]) -> [f32; 3] {
+pub(crate) fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 
@@ -394,183 +459,11 @@ fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunErr
     Ok(())
 }
 
-/// `cup #3` (label and track id).
-fn unsolved_label(d: &DetectionRecord) -> String {
-    let mut s = d.label.clone().unwrap_or_else(|| "object".to_owned());
-    if let Some(id) = d.track_id {
-        s.push_str(&format!(" #{id}"));
-    }
-    s
-}
-
-/// `cup #3 0.712 m ± 4 mm (desk)`, or why it has no distance.
-pub fn box_label(d: &DetectionRecord, r: &ResultRecord) -> String {
-    let mut s = unsolved_label(d);
-    match (r.status, r.depth_m) {
-        (Status::Ok, Some(depth)) => {
-            match r.sigma_depth_m {
-                Some(sigma) => {
-                    s.push_str(&format!(" {}", crate::formats::distance_text(depth, sigma)));
-                }
-                None => s.push_str(&format!(" {depth:.3} m")),
-            }
-            match r.support {
-                Some(SupportRecord::Desk) => s.push_str(" (desk)"),
-                Some(SupportRecord::Air) => s.push_str(" (air)"),
-                _ => {}
-            }
-        }
-        _ => {
-            s.push_str(": ");
-            s.push_str(r.error.as_deref().unwrap_or("no result"));
-        }
-    }
-    s
-}
-
-fn box_color(r: &ResultRecord) -> rerun::Color {
-    match (r.status, r.support) {
-        (Status::Error, _) => rerun::Color::from_rgb(230, 60, 60),
-        (_, Some(SupportRecord::Air)) => rerun::Color::from_rgb(255, 150, 30),
-        _ => rerun::Color::from_rgb(60, 200, 90),
-    }
-}
-
-fn log_frame(
+pub(crate) fn log_image(
     rec: &rerun::RecordingStream,
-    scene: Option<&Scene>,
-    f: &FrameLog,
-    images: ImageMode,
-    tracks: &mut TrackState,
+    img: &Frame,
+    mode: ImageMode,
 ) -> Result<(), RerunError> {
-    if !f.results.is_empty() && f.detections.len() != f.results.len() {
-        return Err(RerunError::FrameMismatch {
-            frame: f.frame,
-            detections: f.detections.len(),
-            results: f.results.len(),
-        });
-    }
-    rec.set_time_sequence("frame", i64::try_from(f.frame).unwrap_or(i64::MAX));
-    if let Some(t) = f.time_s.filter(|t| t.is_finite() && *t >= 0.0) {
-        rec.set_time("time", std::time::Duration::from_secs_f64(t));
-    }
-    if let Some(img) = &f.image {
-        log_image(rec, img, images)?;
-    }
-    let mins: Vec<[f32; 2]> = f
-        .detections
-        .iter()
-        .map(|d| [d.bbox_xyxy_px[0] as f32, d.bbox_xyxy_px[1] as f32])
-        .collect();
-    let sizes: Vec<[f32; 2]> = f
-        .detections
-        .iter()
-        .map(|d| {
-            [
-                (d.bbox_xyxy_px[2] - d.bbox_xyxy_px[0]) as f32,
-                (d.bbox_xyxy_px[3] - d.bbox_xyxy_px[1]) as f32,
-            ]
-        })
-        .collect();
-    let labels: Vec<String> = if f.results.is_empty() {
-        f.detections.iter().map(unsolved_label).collect()
-    } else {
-        f.detections
-            .iter()
-            .zip(&f.results)
-            .map(|(d, r)| box_label(d, r))
-            .collect()
-    };
-    let colors: Vec<rerun::Color> = if f.results.is_empty() {
-        vec![rerun::Color::from_rgb(90, 160, 255); f.detections.len()]
-    } else {
-        f.results.iter().map(box_color).collect()
-    };
-    rec.log(
-        "world/camera/image/detections",
-        &rerun::Boxes2D::from_mins_and_sizes(mins, sizes)
-            .with_labels(labels.clone())
-            .with_colors(colors)
-            .with_show_labels(true),
-    )?;
-
-    let mut seen = HashSet::new();
-    let mut untracked = Vec::new();
-    let mut untracked_labels = Vec::new();
-    for ((d, r), label) in f.detections.iter().zip(&f.results).zip(&labels) {
-        let Some(p) = r
-            .point_in_world_m
-            .filter(|p| p.iter().all(|v| v.is_finite()))
-        else {
-            continue;
-        };
-        let Some(id) = d.track_id else {
-            untracked.push(f32x3(p));
-            untracked_labels.push(label.clone());
-            continue;
-        };
-        seen.insert(id);
-        let base = format!("world/objects/{id}");
-        rec.log(
-            base.as_str(),
-            &rerun::Points3D::new([f32x3(p)])
-                .with_radii([rerun::Radius::new_scene_units(0.012)])
-                .with_colors([box_color(r)])
-                .with_labels([label.as_str()]),
-        )?;
-        let trail = tracks.trajectories.entry(id).or_default();
-        trail.push_back(f32x3(p));
-        while trail.len() > TRAJECTORY_POINTS {
-            trail.pop_front();
-        }
-        rec.log(
-            format!("{base}/trajectory").as_str(),
-            &rerun::LineStrips3D::new([trail.iter().copied().collect::<Vec<_>>()])
-                .with_colors([box_color(r)])
-                .with_radii([rerun::Radius::new_ui_points(1.0)]),
-        )?;
-        if let (Some(depth), Some(sigma), Some(s)) = (r.depth_m, r.sigma_depth_m, scene)
-            && depth > 0.0
-            && sigma.is_finite()
-        {
-            let c = s.world_from_camera.translation_m;
-            let along = |k: f64| vec3::add(c, vec3::scale(vec3::sub(p, c), k));
-            let (near, far) = (
-                along(1.0 - 2.0 * sigma / depth),
-                along(1.0 + 2.0 * sigma / depth),
-            );
-            rec.log(
-                format!("{base}/uncertainty").as_str(),
-                &rerun::LineStrips3D::new([[f32x3(near), f32x3(far)]])
-                    .with_colors([rerun::Color::from_unmultiplied_rgba(255, 255, 255, 160)])
-                    .with_radii([rerun::Radius::new_ui_points(2.0)]),
-            )?;
-        }
-        if let Some(depth) = r.depth_m {
-            rec.log(
-                format!("plots/depth_m/{id}").as_str(),
-                &rerun::Scalars::new([depth]),
-            )?;
-        }
-    }
-    rec.log(
-        "world/objects/untracked",
-        &rerun::Points3D::new(untracked)
-            .with_radii([rerun::Radius::new_scene_units(0.012)])
-            .with_labels(untracked_labels),
-    )?;
-    for gone in tracks.seen_last_frame.difference(&seen) {
-        rec.log(
-            format!("world/objects/{gone}").as_str(),
-            &rerun::Clear::recursive(),
-        )?;
-        tracks.trajectories.remove(gone);
-    }
-    tracks.seen_last_frame = seen;
-    Ok(())
-}
-
-fn log_image(rec: &rerun::RecordingStream, img: &Frame, mode: ImageMode) -> Result<(), RerunError> {
     let wh = [img.width_px, img.height_px];
     match mode {
         ImageMode::Off => Ok(()),

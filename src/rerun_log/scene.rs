@@ -29,7 +29,7 @@ impl Scene {
     pub fn from_calibration(calibration: &Calibration) -> Self {
         let world_from_camera = *calibration.world_from_camera();
         let intrinsics = calibration.intrinsics().copied();
-        let ends = calibration.marker().ends_px;
+        let ends = calibration.marker().and_then(|m| m.ends_px);
         let marker_raw_px = match (ends, intrinsics) {
             (Some([a, b]), Some(k)) => Some([k.distort_pixel(a), k.distort_pixel(b)]),
             (Some(e), None) => Some(e),

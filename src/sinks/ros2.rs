@@ -380,10 +380,14 @@ impl RosMessage for TfMessage {
     }
 }
 
-/// A frame's capture time, seconds since the Unix epoch: offline, the detections line's `time_s`
-/// read as such (stamps increase with the input), else the frame number as seconds.
+/// A frame's capture time, seconds since the Unix epoch: its `capture_time_unix_s` when known,
+/// else (offline) the detections line's `time_s` read as such (stamps increase with the input),
+/// else the frame number as seconds.
 pub fn frame_stamp_s(record: &FrameRecord) -> f64 {
-    record.time_s.unwrap_or(record.frame as f64)
+    record
+        .capture_time_unix_s
+        .or(record.time_s)
+        .unwrap_or(record.frame as f64)
 }
 
 /// A unit-norm quaternion (x, y, z, w) from a rotation matrix (row-major), Shepperd's method.
@@ -454,7 +458,8 @@ impl CellGeometry {
             .iter()
             .filter(|r| r.status == Status::Ok)
             .filter_map(|r| {
-                let p = r.point_in_world_m?;
+                // With `--smooth`, the filtered point (and its σ) is what the robot should use.
+                let p = r.filtered_point_in_world_m.or(r.point_in_world_m)?;
                 let pose = Pose {
                     position: p.into(),
                     orientation: Quaternion::default(),
@@ -492,34 +497,33 @@ impl CellGeometry {
                 *v = -1.0;
             }
         }
+        // A filtered point: its σ along its largest axis, on every axis (conservative).
+        if let (Some(_), Some(sigma)) = (r.filtered_point_in_world_m, r.sigma_filtered_m) {
+            for k in 0..3 {
+                if let Some(v) = c.get_mut(k * 6 + k) {
+                    *v = sigma * sigma;
+                }
+            }
+            return c;
+        }
         let (Some(p_cam), Some(depth), Some(sigma)) =
             (r.point_in_camera_m, r.depth_m, r.sigma_depth_m)
         else {
             return c;
         };
-        if !(depth > 0.0) {
-            return c;
-        }
-        // d point / d depth in the camera frame, turned into the World frame.
-        let u_cam = [p_cam[0] / depth, p_cam[1] / depth, p_cam[2] / depth];
-        let m = self.world_from_camera_rotation;
-        let u = [0, 1, 2].map(|i| {
-            m.get(i).map_or(0.0, |row| {
-                row[0] * u_cam[0] + row[1] * u_cam[1] + row[2] * u_cam[2]
-            })
-        });
-        let range = (p_cam[0] * p_cam[0] + p_cam[1] * p_cam[1] + p_cam[2] * p_cam[2]).sqrt();
         let fx = self.camera.map_or(1000.0, |(k, _, _)| k[0]);
-        let sigma_lateral = range / fx * self.pixel_sigma_px;
-        let norm2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
-        for (i, ui) in u.iter().enumerate() {
-            for (j, uj) in u.iter().enumerate() {
-                let uu = ui * uj;
-                let along = sigma * sigma * uu;
-                let identity = if i == j { 1.0 } else { 0.0 };
-                let across = sigma_lateral * sigma_lateral * (identity - uu / norm2.max(1e-300));
-                if let Some(v) = c.get_mut(i * 6 + j) {
-                    *v = along + across;
+        let p = crate::solver::uncertainty::point_covariance_in_world_m2(
+            p_cam,
+            depth,
+            sigma,
+            &self.world_from_camera_rotation,
+            fx,
+            self.pixel_sigma_px,
+        );
+        for (i, row) in p.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                if let Some(slot) = c.get_mut(i * 6 + j) {
+                    *slot = *v;
                 }
             }
         }

@@ -12,16 +12,34 @@
 use crate::solver::camera::Intrinsics;
 use crate::solver::error::ProfileError;
 use crate::solver::profile::{
-    DistanceModel, PROFILE_SCHEMA, Profile, UncertaintySection, WorkspaceSection,
+    DistanceModel, MarkerSection, PROFILE_SCHEMA, Profile, UncertaintySection, WorkspaceSection,
 };
 use crate::solver::validate::{
-    finite, positive, validate_camera, validate_marker, validate_uncertainty,
-    validate_world_from_camera, workspace_from_sheet,
+    finite, positive, sheet_from_tag, validate_camera, validate_marker, validate_uncertainty,
+    validate_world_from_camera, workspace_from_sheet, workspace_from_world_from_camera,
 };
 
 // What a calibration holds, at the paths it has always had.
 pub use crate::solver::transform::RigidTransform;
 pub use crate::solver::validate::{MarkerReading, ROTATION_TOLERANCE};
+
+/// What the marker adds to a calibration: Eq. 7 and Eq. 13's inputs, and the health check's.
+/// Absent for a plane profile without a marker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct MarkerPart {
+    /// The marker as the solver uses it (undistorted).
+    pub(super) reading: MarkerReading,
+    /// W, metres.
+    pub(super) width_m: f64,
+    /// L′, metres.
+    pub(super) distance_m: f64,
+    /// L (Eq. 13), metres.
+    pub(super) l_m: f64,
+    /// `c = (W/H)·(fx/fy)/Δu_mark`, so that Eq. 7's `k = c·Δv_mo` (per pixel of Δv_mo).
+    pub(super) c_per_px: f64,
+    /// `1 / Δu_mark`.
+    pub(super) inv_width_px: f64,
+}
 
 /// A validated profile: every input checked, every derived quantity computed once.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,14 +47,10 @@ pub struct Calibration {
     pub(super) intrinsics: Option<Intrinsics>,
     pub(super) camera_height_m: f64,
     pub(super) tilt_rad: f64,
-    pub(super) marker_width_m: f64,
-    pub(super) marker_distance_m: f64,
     pub(super) camera_offset_m: f64,
-    pub(super) l_m: f64,
     pub(super) sec_tilt: f64,
     pub(super) tan_tilt: f64,
-    pub(super) aspect_fx_over_fy: f64,
-    pub(super) marker: MarkerReading,
+    pub(super) marker: Option<MarkerPart>,
     pub(super) world_from_camera: RigidTransform,
     pub(super) uncertainty: UncertaintySection,
     /// σ of θ, radians.
@@ -52,10 +66,6 @@ pub struct Calibration {
     pub(super) normal_in_camera: [f64; 3],
     pub(super) dnormal_dtilt: [f64; 3],
     pub(super) dnormal_droll: [f64; 3],
-    /// `c = (W/H)·(fx/fy)/Δu_mark`, so that Eq. 7's `k = c·Δv_mo` (per pixel of Δv_mo).
-    pub(super) c_per_px: f64,
-    /// `1 / Δu_mark`.
-    pub(super) inv_marker_width_px: f64,
     /// `1 / fx`, `1 / fy` (1 without intrinsics).
     pub(super) inv_focal_px: [f64; 2],
     /// σ² of L′ and X_camera together (they enter Eq. 13 with the same weight).
@@ -82,6 +92,99 @@ impl Profile {
     }
 }
 
+/// Where the table plane of a profile comes from, and the marker that goes with it.
+fn plane_source(
+    profile: &Profile,
+    intrinsics: Option<&Intrinsics>,
+    world_from_camera: Option<&RigidTransform>,
+    uncertainty: &mut UncertaintySection,
+) -> Result<(WorkspaceSection, Option<MarkerSection>), ProfileError> {
+    // A sheet or a tag gives H, θ, φ (and, where they are absent, the workspace and the marker:
+    // the near edge is a marker of known width at a known distance).
+    let sheet = match (&profile.sheet, &profile.tag) {
+        (Some(_), Some(_)) => {
+            return Err(ProfileError::invalid(
+                "tag",
+                "absent when [sheet] gives the table plane (give one of the two)",
+                "both [sheet] and [tag]",
+            ));
+        }
+        (Some(sheet), None) => Some((*sheet, "sheet")),
+        (None, Some(tag)) => Some((sheet_from_tag(tag, intrinsics)?, "tag")),
+        (None, None) => None,
+    };
+    if let Some((sheet, section)) = sheet {
+        let (w, m) = workspace_from_sheet(
+            &sheet,
+            section,
+            intrinsics,
+            profile.workspace.as_ref(),
+            profile.marker.as_ref(),
+            uncertainty,
+        )?;
+        return Ok((w, Some(m)));
+    }
+    match (&profile.workspace, world_from_camera) {
+        (Some(w), _) => Ok((*w, profile.marker)),
+        (None, Some(t)) => Ok((workspace_from_world_from_camera(t)?, profile.marker)),
+        (None, None) => Err(ProfileError::MissingSection("workspace")),
+    }
+}
+
+/// The marker's part, when the profile gives one; required by the marker model (Eq. 7).
+fn marker_part(
+    model: DistanceModel,
+    workspace: &WorkspaceSection,
+    marker: Option<&MarkerSection>,
+    intrinsics: Option<&Intrinsics>,
+    uncertainty: &UncertaintySection,
+) -> Result<Option<MarkerPart>, ProfileError> {
+    let (width_m, distance_m, marker) = match (
+        workspace.marker_width_m,
+        workspace.marker_distance_m,
+        marker,
+    ) {
+        (Some(w), Some(l), Some(m)) => (w, l, m),
+        (None, None, None) if model == DistanceModel::Plane => return Ok(None),
+        (None, ..) => return Err(missing_marker_field("workspace.marker_width_m", model)),
+        (_, None, _) => return Err(missing_marker_field("workspace.marker_distance_m", model)),
+        (_, _, None) => return Err(ProfileError::MissingSection("marker")),
+    };
+    let width_m = positive("workspace.marker_width_m", width_m)?;
+    let distance_m = finite("workspace.marker_distance_m", distance_m)?;
+    let h = workspace.camera_height_m;
+    // Eq. 13: L = L′ − (X_camera − H·tan θ)
+    let l_m =
+        distance_m - (workspace.camera_offset_m - h * workspace.camera_tilt_deg.to_radians().tan());
+    if !(l_m > 0.0) {
+        return Err(ProfileError::invalid(
+            "derived L = marker_distance_m − (camera_offset_m − camera_height_m·tan θ) (Eq. 13)",
+            "> 0: the marker must lie beyond where the camera plane meets the table",
+            l_m,
+        ));
+    }
+    let reading = validate_marker(marker, intrinsics, uncertainty.click_px)?;
+    let aspect = intrinsics.map_or(1.0, Intrinsics::aspect_fx_over_fy);
+    Ok(Some(MarkerPart {
+        reading,
+        width_m,
+        distance_m,
+        l_m,
+        c_per_px: width_m * aspect / (h * reading.width_px),
+        inv_width_px: 1.0 / reading.width_px,
+    }))
+}
+
+fn missing_marker_field(field: &'static str, model: DistanceModel) -> ProfileError {
+    let rule = match model {
+        DistanceModel::Marker => "given: the marker model (Eq. 7) needs W, L′ and [marker]",
+        DistanceModel::Plane => {
+            "given with the other marker inputs (W, L′ and [marker] come together, or none of them)"
+        }
+    };
+    ProfileError::invalid(field, rule, "nothing")
+}
+
 impl Calibration {
     /// Validate a profile. See [`Profile::validate`].
     ///
@@ -104,33 +207,25 @@ impl Calibration {
         }
         let intrinsics = profile.camera.as_ref().map(validate_camera).transpose()?;
         let mut uncertainty = validate_uncertainty(&profile.uncertainty.unwrap_or_default())?;
-        // A sheet gives H, θ, φ (and, where they are absent, the workspace and the marker: the
-        // sheet's near edge is a marker of known width at a known distance).
-        let from_sheet = match &profile.sheet {
-            Some(sheet) => Some(workspace_from_sheet(
-                sheet,
-                intrinsics.as_ref(),
-                profile.workspace.as_ref(),
-                profile.marker.as_ref(),
-                &mut uncertainty,
-            )?),
-            None => None,
-        };
-        let (workspace, marker) = match (&from_sheet, &profile.workspace, &profile.marker) {
-            (Some((w, m)), _, _) => (w, m),
-            (None, Some(w), Some(m)) => (w, m),
-            (None, None, _) => return Err(ProfileError::MissingSection("workspace")),
-            (None, _, None) => return Err(ProfileError::MissingSection("marker")),
-        };
+        let explicit_pose = profile
+            .world_from_camera
+            .as_ref()
+            .map(|s| validate_world_from_camera(&s.matrix))
+            .transpose()?;
+        let (workspace, marker_section) = plane_source(
+            profile,
+            intrinsics.as_ref(),
+            explicit_pose.as_ref(),
+            &mut uncertainty,
+        )?;
         let WorkspaceSection {
             camera_height_m,
             camera_tilt_deg,
-            marker_width_m,
-            marker_distance_m,
             camera_offset_m,
             camera_roll_deg,
             model,
-        } = *workspace;
+            ..
+        } = workspace;
         let roll_deg = match camera_roll_deg {
             None => 0.0,
             Some(r) => {
@@ -145,11 +240,17 @@ impl Calibration {
                 r
             }
         };
-        let model = model.unwrap_or(if camera_roll_deg.is_some() {
-            DistanceModel::Plane
-        } else {
-            DistanceModel::Marker
-        });
+        // Without any marker input, a camera with intrinsics means the plane model.
+        let no_marker = workspace.marker_width_m.is_none()
+            && workspace.marker_distance_m.is_none()
+            && marker_section.is_none();
+        let model = model.unwrap_or(
+            if camera_roll_deg.is_some() || (no_marker && intrinsics.is_some()) {
+                DistanceModel::Plane
+            } else {
+                DistanceModel::Marker
+            },
+        );
         if model == DistanceModel::Plane && intrinsics.is_none() {
             return Err(ProfileError::invalid(
                 "workspace.model",
@@ -166,47 +267,33 @@ impl Calibration {
                 camera_tilt_deg,
             ));
         }
-        let marker_width_m = positive("workspace.marker_width_m", marker_width_m)?;
-        let marker_distance_m = finite("workspace.marker_distance_m", marker_distance_m)?;
         let camera_offset_m = finite("workspace.camera_offset_m", camera_offset_m)?;
+        let marker = marker_part(
+            model,
+            &workspace,
+            marker_section.as_ref(),
+            intrinsics.as_ref(),
+            &uncertainty,
+        )?;
         let tilt_rad = camera_tilt_deg.to_radians();
-        let tan_tilt = tilt_rad.tan();
-        let sec_tilt = 1.0 / tilt_rad.cos();
-        // Eq. 13: L = L′ − (X_camera − H·tan θ)
-        let l_m = marker_distance_m - (camera_offset_m - camera_height_m * tan_tilt);
-        if !(l_m > 0.0) {
-            return Err(ProfileError::invalid(
-                "derived L = marker_distance_m − (camera_offset_m − camera_height_m·tan θ) (Eq. 13)",
-                "> 0: the marker must lie beyond where the camera plane meets the table",
-                l_m,
-            ));
-        }
-        let marker = validate_marker(marker, intrinsics.as_ref(), uncertainty.click_px)?;
         let roll_rad = roll_deg.to_radians();
-        let world_from_camera = match &profile.world_from_camera {
-            Some(section) => validate_world_from_camera(&section.matrix)?,
-            None => RigidTransform::default_world_from_rolled_camera(
+        let world_from_camera = explicit_pose.unwrap_or_else(|| {
+            RigidTransform::default_world_from_rolled_camera(
                 tilt_rad,
                 roll_rad,
                 camera_offset_m,
                 camera_height_m,
-            ),
-        };
+            )
+        });
         let (st, ct) = tilt_rad.sin_cos();
         let (sr, cr) = roll_rad.sin_cos();
         Ok(Self {
-            aspect_fx_over_fy: intrinsics
-                .as_ref()
-                .map_or(1.0, Intrinsics::aspect_fx_over_fy),
             intrinsics,
             camera_height_m,
             tilt_rad,
-            marker_width_m,
-            marker_distance_m,
             camera_offset_m,
-            l_m,
-            sec_tilt,
-            tan_tilt,
+            sec_tilt: 1.0 / ct,
+            tan_tilt: tilt_rad.tan(),
             marker,
             world_from_camera,
             sigma_tilt_rad: uncertainty.camera_tilt_deg.to_radians(),
@@ -216,12 +303,6 @@ impl Calibration {
             normal_in_camera: [-sr * ct, -cr * ct, -st],
             dnormal_dtilt: [sr * st, cr * st, -ct],
             dnormal_droll: [-cr * ct, sr * ct, 0.0],
-            c_per_px: marker_width_m
-                * intrinsics
-                    .as_ref()
-                    .map_or(1.0, Intrinsics::aspect_fx_over_fy)
-                / (camera_height_m * marker.width_px),
-            inv_marker_width_px: 1.0 / marker.width_px,
             inv_focal_px: intrinsics
                 .as_ref()
                 .map_or([1.0, 1.0], |k| [1.0 / k.fx_px, 1.0 / k.fy_px]),
@@ -261,14 +342,14 @@ impl Calibration {
         self.tilt_rad
     }
 
-    /// W, metres.
-    pub fn marker_width_m(&self) -> f64 {
-        self.marker_width_m
+    /// W, metres (`None`: a plane profile without a marker).
+    pub fn marker_width_m(&self) -> Option<f64> {
+        self.marker.map(|m| m.width_m)
     }
 
-    /// L′, metres.
-    pub fn marker_distance_m(&self) -> f64 {
-        self.marker_distance_m
+    /// L′, metres (`None`: a plane profile without a marker).
+    pub fn marker_distance_m(&self) -> Option<f64> {
+        self.marker.map(|m| m.distance_m)
     }
 
     /// X_camera, metres.
@@ -276,14 +357,14 @@ impl Calibration {
         self.camera_offset_m
     }
 
-    /// Eq. 13: `L = L′ − (X_camera − H·tan θ)`, metres.
-    pub fn l_m(&self) -> f64 {
-        self.l_m
+    /// Eq. 13: `L = L′ − (X_camera − H·tan θ)`, metres (`None` without a marker).
+    pub fn l_m(&self) -> Option<f64> {
+        self.marker.map(|m| m.l_m)
     }
 
-    /// The marker as the solver uses it (undistorted).
-    pub fn marker(&self) -> &MarkerReading {
-        &self.marker
+    /// The marker as the solver uses it (undistorted; `None`: a plane profile without one).
+    pub fn marker(&self) -> Option<&MarkerReading> {
+        self.marker.as_ref().map(|m| &m.reading)
     }
 
     /// The camera pose used for `point_in_world_m`.
@@ -314,9 +395,12 @@ pub(super) mod tests {
     fn eq13_and_the_marker_row_read_back_their_own_depth() {
         let cal = Calibration::from_profile(&profile("")).unwrap();
         let expected_l = 0.9 - (0.05 - 0.6 * 35.0_f64.to_radians().tan());
-        assert!((cal.l_m() - expected_l).abs() < 1e-15);
+        let l_m = cal.l_m().unwrap();
+        assert!((l_m - expected_l).abs() < 1e-15);
         // An object at the marker's own row is at the marker's depth L·cos θ.
-        let d = cal.depth_on_desk(cal.marker().bottom_v_px, 0.0).unwrap();
-        assert!((d.depth_m - cal.l_m() * cal.tilt_rad().cos()).abs() < 1e-12);
+        let d = cal
+            .depth_on_desk(cal.marker().unwrap().bottom_v_px, 0.0)
+            .unwrap();
+        assert!((d.depth_m - l_m * cal.tilt_rad().cos()).abs() < 1e-12);
     }
 }

@@ -91,6 +91,9 @@ pub enum DetectionError {
         /// Row of the raw pixel.
         v_px: f64,
     },
+    /// Eq. 7 was asked of a plane profile that has no marker (W, L′ and `[marker]` absent).
+    #[error("the marker model (Eq. 7) needs a marker, and this plane profile has none")]
+    NoMarker,
     /// A computed quantity was not finite (never printed; reported as this error instead).
     #[error("the {quantity} came out non-finite")]
     NonFinite {

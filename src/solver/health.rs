@@ -14,6 +14,9 @@ pub enum HealthError {
     /// No `[camera]`: the plane model needs K to intersect pixel rays with the table.
     #[error("the check needs [camera] intrinsics (the plane model intersects pixel rays)")]
     NoIntrinsics,
+    /// A plane profile without a marker: nothing to check the plane against.
+    #[error("the check needs a marker (W, L′ and [marker]); this plane profile has none")]
+    NoMarker,
     /// No `marker.left_px` / `marker.right_px`.
     #[error("the check needs the marker's two clicked ends (marker.left_px, marker.right_px)")]
     NoMarkerEnds,
@@ -22,13 +25,19 @@ pub enum HealthError {
 /// The marker as the plane model sees it: its undistorted clicked ends, W, L′ − X_camera and H.
 ///
 /// # Errors
-/// [`HealthError::NoMarkerEnds`] when the profile has no clicked ends.
+/// [`HealthError::NoMarker`] without a marker, [`HealthError::NoMarkerEnds`] when the profile
+/// has no clicked ends.
 pub fn marker_geometry(cal: &Calibration) -> Result<MarkerGeometry, HealthError> {
-    let ends_px = cal.marker().ends_px.ok_or(HealthError::NoMarkerEnds)?;
+    let (Some(marker), Some(width_m), Some(distance_m)) =
+        (cal.marker(), cal.marker_width_m(), cal.marker_distance_m())
+    else {
+        return Err(HealthError::NoMarker);
+    };
+    let ends_px = marker.ends_px.ok_or(HealthError::NoMarkerEnds)?;
     Ok(MarkerGeometry {
         ends_px,
-        width_m: cal.marker_width_m(),
-        forward_m: cal.marker_distance_m() - cal.camera_offset_m(),
+        width_m,
+        forward_m: distance_m - cal.camera_offset_m(),
         camera_height_m: cal.camera_height_m(),
     })
 }

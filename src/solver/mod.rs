@@ -19,6 +19,8 @@
 //! - [`paper`]: the named paper sizes for sheet calibration and the parser of a typed size.
 //! - [`health`]: the health check of a calibration (the marker against the typed θ, φ, and the
 //!   estimate from the marker).
+//! - [`smooth`]: a constant-velocity Kalman filter per track in the World frame (`--smooth`), and
+//!   [`motion_end`]: where and when a moving object's current reach will end (minimum jerk).
 //! - [`track`]: the per-track desk/air state and the stateful [`track::Solver`] that turns one
 //!   detection box into one result.
 
@@ -26,10 +28,12 @@ pub mod calibration;
 pub mod camera;
 pub mod error;
 pub mod health;
+pub mod motion_end;
 pub mod paper;
 pub mod plane;
 pub mod profile;
 pub mod sheet;
+pub mod smooth;
 pub mod track;
 pub mod transform;
 pub mod uncertainty;

@@ -111,6 +111,31 @@ pub fn parse_paper_size(text: &str) -> Result<(f64, f64), PaperSizeError> {
     Ok((side(w)?, side(d)?))
 }
 
+/// Read a length typed as `0.58`, `0.58 m`, `58 cm` or `580 mm` (metres without a unit).
+///
+/// # Errors
+/// A message saying what was expected.
+pub fn parse_length_m(text: &str) -> Result<f64, String> {
+    let t = text.trim().to_ascii_lowercase();
+    let (number, scale) = if let Some(n) = t.strip_suffix("mm") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix("cm") {
+        (n, 1e-2)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 1.0)
+    } else {
+        (t.as_str(), 1.0)
+    };
+    let number = number.trim().replace(',', ".");
+    match number.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v * scale),
+        _ => Err(format!(
+            "cannot read \"{}\" as a length: type e.g. 0.58 m, 58 cm or 580 mm",
+            text.trim()
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

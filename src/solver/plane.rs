@@ -166,16 +166,19 @@ impl Calibration {
     /// contact row's variance, the marker clicks and the `[uncertainty]` of H, θ, W, L′, X_camera.
     ///
     /// # Errors
-    /// [`DetectionError::AboveHorizon`] when the denominator is ≤ 0.
+    /// [`DetectionError::AboveHorizon`] when the denominator is ≤ 0; [`DetectionError::NoMarker`]
+    /// for a plane profile without a marker.
     #[inline]
     pub fn depth_on_desk(
         &self,
         contact_v_px: f64,
         var_contact_v_px2: f64,
     ) -> Result<DepthReading, DetectionError> {
-        let m = &self.marker;
-        let dv = m.bottom_v_px - contact_v_px;
-        let c = self.c_per_px;
+        let Some(mp) = &self.marker else {
+            return Err(DetectionError::NoMarker);
+        };
+        let dv = mp.reading.bottom_v_px - contact_v_px;
+        let c = mp.c_per_px;
         let k = c * dv;
         let den = self.sec_tilt - k;
         // At or above the horizon: within HORIZON_MARGIN_PX of its row counts as on it (one pixel
@@ -186,11 +189,11 @@ impl Calibration {
             });
         }
         let inv_den = 1.0 / den;
-        let depth_m = self.l_m * inv_den;
+        let depth_m = mp.l_m * inv_den;
         if !depth_m.is_finite() {
             return Err(DetectionError::NonFinite { quantity: "depth" });
         }
-        let var = self.var_depth_on_desk(depth_m, inv_den, k, var_contact_v_px2);
+        let var = self.var_depth_on_desk(mp, depth_m, inv_den, k, var_contact_v_px2);
         DepthReading::from_variance(depth_m, var)
     }
 

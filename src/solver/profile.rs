@@ -42,6 +42,26 @@ pub struct Profile {
     /// (and the plane model); `[workspace]` and `[marker]` are then optional.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sheet: Option<SheetSection>,
+    /// A printed AprilTag lying flat on the table: with `[camera]`, its four detected corners give
+    /// H, θ, φ exactly as `[sheet]` does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tag: Option<TagSection>,
+}
+
+/// `[tag]`: a printed AprilTag lying flat on the table and its four detected corners.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TagSection {
+    /// The AprilTag 3 family, e.g. `tag36h11`.
+    pub family: String,
+    /// The tag's id (absent: the first tag of the family found).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<u32>,
+    /// The side of the black square, metres (AprilTag's convention), not the white margin.
+    pub size_m: f64,
+    /// Raw pixels, as detected, in the tag's own corner order (AprilTag: bottom-left,
+    /// bottom-right, top-right, top-left of the printed tag; counter-clockwise on screen).
+    pub corners_px: [[f64; 2]; 4],
 }
 
 /// `[sheet]`: a rectangle lying flat on the table and its four clicked corners.
@@ -75,6 +95,30 @@ pub struct CameraSection {
     /// `k1 k2 p1 p2 k3` (OpenCV order); 4 values mean `k3 = 0`. Absent: no distortion.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub distortion: Option<DistortionList>,
+    /// How these intrinsics were measured (`deskrange calibrate intrinsics`), when they were.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CameraCalibrationSection>,
+}
+
+/// `[camera.calibration]`: the board calibration the intrinsics came from (informative; the
+/// solver does not read it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraCalibrationSection {
+    /// RMS reprojection error over all views, pixels.
+    pub rms_px: f64,
+    /// Views used.
+    pub views: u32,
+    /// The board: `chessboard COLSxROWS` (inner corners).
+    pub board: String,
+    /// Side of one square, metres.
+    pub square_m: f64,
+    /// 1σ of `fx_px fy_px cx_px cy_px`, pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_px: Option<[f64; 4]>,
+    /// 1σ of `k1 k2 p1 p2 k3`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_distortion: Option<[f64; 5]>,
 }
 
 /// The distortion list as written in the file (4 or 5 values are valid).
@@ -88,10 +132,13 @@ pub struct WorkspaceSection {
     pub camera_height_m: f64,
     /// θ: tilt of the optical axis below horizontal, degrees, in (0°, 90°).
     pub camera_tilt_deg: f64,
-    /// W: true width of the marker's bottom edge, metres.
-    pub marker_width_m: f64,
-    /// L′: horizontal distance from the world Y-O-Z plane to the marker's bottom edge, metres.
-    pub marker_distance_m: f64,
+    /// W: true width of the marker's bottom edge, metres (optional with `model = "plane"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_width_m: Option<f64>,
+    /// L′: horizontal distance from the world Y-O-Z plane to the marker's bottom edge, metres
+    /// (optional with `model = "plane"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_distance_m: Option<f64>,
     /// X_camera: horizontal distance from the world Y-O-Z plane to the camera centre, metres.
     #[serde(default)]
     pub camera_offset_m: f64,

@@ -21,7 +21,8 @@ use std::hash::{BuildHasherDefault, Hasher};
 use crate::solver::calibration::Calibration;
 use crate::solver::error::DetectionError;
 use crate::solver::plane::Position;
-use crate::solver::uncertainty::DepthReading;
+use crate::solver::smooth::{Filtered, SmoothConfig, SmoothError, Smoother};
+use crate::solver::uncertainty::{DepthReading, point_covariance_in_world_m2};
 
 /// Relative disagreement between the Eq. 7 and Eq. 11 readings above which a track is in the air.
 pub const AIR_THRESHOLD_REL: f64 = 0.03;
@@ -143,6 +144,8 @@ impl Hasher for TrackIdHasher {
 pub struct Solver {
     calibration: Calibration,
     references: HashMap<u64, DeskReference, BuildHasherDefault<TrackIdHasher>>,
+    /// `--smooth`: the tracks' filters, and the frame period used where a frame has no time.
+    smoothing: Option<(Smoother, f64)>,
 }
 
 impl Solver {
@@ -151,7 +154,63 @@ impl Solver {
         Self {
             calibration,
             references: HashMap::default(),
+            smoothing: None,
         }
+    }
+
+    /// The same solver with a Kalman filter per track (`--smooth`); `frame_rate_hz` turns frame
+    /// numbers into times where a frame has no `time_s`.
+    pub fn with_smoothing(mut self, config: SmoothConfig, frame_rate_hz: f64) -> Self {
+        let period_s = if frame_rate_hz > 0.0 {
+            1.0 / frame_rate_hz
+        } else {
+            1.0 / 30.0
+        };
+        self.smoothing = Some((Smoother::new(config), period_s));
+        self
+    }
+
+    /// Whether tracks are smoothed.
+    pub fn smoothing(&self) -> bool {
+        self.smoothing.is_some()
+    }
+
+    /// Feed a solved detection of track `track_id` to its filter (when smoothing, and when the
+    /// solution has a 3D point): the filtered point, velocity, σ and the predicted end of motion.
+    /// The time is `time_s`, else `frame` × the frame period.
+    ///
+    /// # Errors
+    /// A [`SmoothError`] (time not after the track's last, a non-finite input); the track is
+    /// left as it was.
+    pub fn smooth(
+        &mut self,
+        track_id: u64,
+        frame: u64,
+        time_s: Option<f64>,
+        solution: &Solution,
+    ) -> Option<Result<Filtered, SmoothError>> {
+        let (smoother, period_s) = self.smoothing.as_mut()?;
+        let position = solution.position.as_ref()?;
+        let k = self.calibration.intrinsics()?;
+        let t_s = time_s.unwrap_or(frame as f64 * *period_s);
+        let covariance_m2 = point_covariance_in_world_m2(
+            position.point_in_camera_m,
+            solution.depth.depth_m,
+            solution.depth.sigma_depth_m,
+            &self.calibration.world_from_camera().rotation,
+            k.fx_px,
+            self.calibration.uncertainty().box_edge_px,
+        );
+        // Tracks unseen for long are dropped (a track back after its memory restarts anyway).
+        let memory_s = smoother.config().memory_s;
+        smoother.forget_older_than(t_s - 10.0 * memory_s);
+        Some(smoother.update(
+            track_id,
+            t_s,
+            position.point_in_world_m,
+            covariance_m2,
+            solution.support == Support::Air,
+        ))
     }
 
     /// The calibration in use.
@@ -167,6 +226,9 @@ impl Solver {
     /// Forget every track (a new sequence starts).
     pub fn reset(&mut self) {
         self.references.clear();
+        if let Some((smoother, _)) = self.smoothing.as_mut() {
+            smoother.reset();
+        }
     }
 
     /// Solve one detection, updating its track's desk reference when it is on the desk.

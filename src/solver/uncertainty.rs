@@ -9,7 +9,7 @@
 //! [`plane`]: crate::solver::plane
 //! [`validate`]: crate::solver::validate
 
-use crate::solver::calibration::Calibration;
+use crate::solver::calibration::{Calibration, MarkerPart};
 use crate::solver::error::DetectionError;
 
 /// A depth with its first-order standard deviation.
@@ -111,24 +111,25 @@ impl Calibration {
     /// row's variance, the marker clicks and the `[uncertainty]` of H, θ, W, L′, X_camera, m².
     pub(super) fn var_depth_on_desk(
         &self,
+        mp: &MarkerPart,
         depth_m: f64,
         inv_den: f64,
         k: f64,
         var_contact_v_px2: f64,
     ) -> f64 {
-        let m = &self.marker;
-        let c = self.c_per_px;
+        let m = &mp.reading;
+        let c = mp.c_per_px;
         // Partial derivatives of D (q = D/den): one division per detection.
         let q = depth_m * inv_den;
         let qk = q * k;
         let g_v_mark = q * c; // ∂D/∂v_mark = −∂D/∂v_obj
-        let g_width = -qk * self.inv_marker_width_px; // ∂D/∂Δu_mark
+        let g_width = -qk * mp.inv_width_px; // ∂D/∂Δu_mark
         let u = &self.uncertainty;
         let mut var = g_v_mark * g_v_mark * (var_contact_v_px2 + m.var_bottom_v_px2)
             + g_width * g_width * m.var_width_px2
             + 2.0 * g_v_mark * g_width * m.cov_v_width_px2;
         if self.has_operator_uncertainty() {
-            let g_w = qk / self.marker_width_m; // ∂D/∂W
+            let g_w = qk / mp.width_m; // ∂D/∂W
             // ∂D/∂H (L depends on H through Eq. 13)
             let g_h = (self.tan_tilt - depth_m * k / self.camera_height_m) * inv_den;
             let g_tilt = (self.camera_height_m * self.sec_tilt * self.sec_tilt
@@ -170,6 +171,40 @@ impl Calibration {
     }
 }
 
+/// The 3×3 covariance of a solved point in the World frame, m²: σ_depth along the pixel ray (the
+/// distance's uncertainty moves the point along it) and `pixel_sigma_px` of box-edge noise across
+/// it (`range / fx` per pixel).
+pub fn point_covariance_in_world_m2(
+    point_in_camera_m: [f64; 3],
+    depth_m: f64,
+    sigma_depth_m: f64,
+    world_from_camera_rotation: &[[f64; 3]; 3],
+    fx_px: f64,
+    pixel_sigma_px: f64,
+) -> [[f64; 3]; 3] {
+    let mut c = [[0.0; 3]; 3];
+    if !(depth_m > 0.0 && fx_px > 0.0) {
+        return c;
+    }
+    // d point / d depth in the camera frame, turned into the World frame.
+    let u_cam = point_in_camera_m.map(|v| v / depth_m);
+    let m = world_from_camera_rotation;
+    let u = m.map(|row| row[0] * u_cam[0] + row[1] * u_cam[1] + row[2] * u_cam[2]);
+    let [x, y, z] = point_in_camera_m;
+    let range_m = (x * x + y * y + z * z).sqrt();
+    let sigma_lateral_m = range_m / fx_px * pixel_sigma_px;
+    let norm2 = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).max(1e-300);
+    for (i, (row, ui)) in c.iter_mut().zip(u).enumerate() {
+        for (j, (v, uj)) in row.iter_mut().zip(u).enumerate() {
+            let uu = ui * uj;
+            let identity = if i == j { 1.0 } else { 0.0 };
+            *v = sigma_depth_m * sigma_depth_m * uu
+                + sigma_lateral_m * sigma_lateral_m * (identity - uu / norm2);
+        }
+    }
+    c
+}
+
 #[cfg(test)]
 mod tests {
     use crate::solver::calibration::Calibration;
@@ -207,8 +242,8 @@ mod tests {
                 match key {
                     "camera_height_m" => ws.camera_height_m = v,
                     "camera_tilt_deg" => ws.camera_tilt_deg = v,
-                    "marker_width_m" => ws.marker_width_m = v,
-                    "marker_distance_m" => ws.marker_distance_m = v,
+                    "marker_width_m" => ws.marker_width_m = Some(v),
+                    "marker_distance_m" => ws.marker_distance_m = Some(v),
                     _ => ws.camera_offset_m = v,
                 }
                 Calibration::from_profile(&p)

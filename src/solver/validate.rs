@@ -5,7 +5,8 @@
 use crate::solver::camera::{Distortion, Intrinsics, UndistortedPixel};
 use crate::solver::error::ProfileError;
 use crate::solver::profile::{
-    CameraSection, DistanceModel, MarkerSection, SheetSection, UncertaintySection, WorkspaceSection,
+    CameraSection, DistanceModel, MarkerSection, SheetSection, TagSection, UncertaintySection,
+    WorkspaceSection,
 };
 use crate::solver::transform::RigidTransform;
 
@@ -242,8 +243,108 @@ pub(super) fn validate_uncertainty(
 /// plane model; W, L′ and the marker from the profile where given, else the sheet's near edge
 /// (width `width_m`, its midpoint's forward distance from the camera's foot, its two corners).
 /// The σ of H, θ, φ come from the corner clicks (`uncertainty.click_px`).
+/// The AprilTag 3 families a `[tag]` may name.
+pub const TAG_FAMILIES: [&str; 8] = [
+    "tag36h11",
+    "tag25h9",
+    "tag16h5",
+    "tagCircle21h7",
+    "tagCircle49h12",
+    "tagCustom48h12",
+    "tagStandard41h12",
+    "tagStandard52h13",
+];
+
+/// A `[tag]` as the square sheet it is: its corners turned so that the near edge (the one lowest
+/// in the image) comes first, as near-left, near-right, far-right, far-left.
+pub(super) fn sheet_from_tag(
+    tag: &TagSection,
+    intrinsics: Option<&Intrinsics>,
+) -> Result<SheetSection, ProfileError> {
+    if !TAG_FAMILIES.contains(&tag.family.as_str()) {
+        return Err(ProfileError::invalid(
+            "tag.family",
+            format!(
+                "one of the AprilTag 3 families ({})",
+                TAG_FAMILIES.join(", ")
+            ),
+            format!("\"{}\"", tag.family),
+        ));
+    }
+    let size_m = positive("tag.size_m", tag.size_m)?;
+    for (i, c) in tag.corners_px.iter().enumerate() {
+        finite(&format!("tag.corners_px[{i}][0]"), c[0])?;
+        finite(&format!("tag.corners_px[{i}][1]"), c[1])?;
+    }
+    if intrinsics.is_none() {
+        return Err(ProfileError::invalid(
+            "tag",
+            "given with [camera] intrinsics (the tag's pose comes from K)",
+            "no [camera]",
+        ));
+    }
+    // AprilTag's order (bottom-left, bottom-right, top-right, top-left of the printed tag) runs
+    // counter-clockwise on screen, as near-left, near-right, far-right, far-left does: the near
+    // edge is the one whose midpoint is lowest in the image.
+    let c = tag.corners_px;
+    let mut next = c;
+    next.rotate_left(1);
+    let near = c
+        .iter()
+        .zip(&next)
+        .enumerate()
+        .max_by(|(_, (a1, b1)), (_, (a2, b2))| (a1[1] + b1[1]).total_cmp(&(a2[1] + b2[1])))
+        .map_or(0, |(i, _)| i);
+    let mut corners_px = c;
+    corners_px.rotate_left(near);
+    Ok(SheetSection {
+        width_m: size_m,
+        depth_m: size_m,
+        corners_px,
+    })
+}
+
+/// H, θ, φ of a camera given by its pose in a world whose z = 0 plane is the table (a robot's
+/// hand-eye calibration): the plane model, no marker.
+pub(super) fn workspace_from_world_from_camera(
+    world_from_camera: &RigidTransform,
+) -> Result<WorkspaceSection, ProfileError> {
+    const FIELD: &str = "world_from_camera.matrix";
+    let height_m = world_from_camera.translation_m[2];
+    if !(height_m > 0.0) {
+        return Err(ProfileError::invalid(
+            format!("{FIELD}[11] (the camera's height above the table, z = 0)"),
+            "> 0",
+            height_m,
+        ));
+    }
+    // The world's up axis in camera coordinates: the rotation's third row.
+    let normal_in_camera = world_from_camera.rotation[2];
+    let (tilt_rad, roll_rad) = crate::solver::sheet::tilt_roll_from_normal(normal_in_camera);
+    let tilt_deg = tilt_rad.to_degrees();
+    if !(tilt_deg > 0.0 && tilt_deg < 90.0) {
+        return Err(ProfileError::invalid(
+            FIELD,
+            "a camera looking down at the table (tilt in (0°, 90°))",
+            format!("tilt {tilt_deg:.2}°"),
+        ));
+    }
+    Ok(WorkspaceSection {
+        camera_height_m: height_m,
+        camera_tilt_deg: tilt_deg,
+        marker_width_m: None,
+        marker_distance_m: None,
+        camera_offset_m: 0.0,
+        camera_roll_deg: Some(roll_rad.to_degrees()),
+        model: Some(DistanceModel::Plane),
+    })
+}
+
+/// H, θ, φ (and, without `[workspace]`/`[marker]`, an automatic marker: the near edge) from a
+/// rectangle lying on the table; `section` names it in errors (`sheet` or `tag`).
 pub(super) fn workspace_from_sheet(
     sheet: &SheetSection,
+    section: &str,
     intrinsics: Option<&Intrinsics>,
     workspace: Option<&WorkspaceSection>,
     marker: Option<&MarkerSection>,
@@ -252,20 +353,20 @@ pub(super) fn workspace_from_sheet(
     use crate::solver::sheet;
     let Some(k) = intrinsics else {
         return Err(ProfileError::invalid(
-            "sheet",
-            "needs [camera] intrinsics (the sheet's pose comes from K)",
+            section,
+            format!("needs [camera] intrinsics (the {section}'s pose comes from K)"),
             "no [camera]",
         ));
     };
     for (i, c) in sheet.corners_px.iter().enumerate() {
-        finite(&format!("sheet.corners_px[{i}][0]"), c[0])?;
-        finite(&format!("sheet.corners_px[{i}][1]"), c[1])?;
+        finite(&format!("{section}.corners_px[{i}][0]"), c[0])?;
+        finite(&format!("{section}.corners_px[{i}][1]"), c[1])?;
     }
     let plane = sheet::plane_from_sheet(k, sheet.corners_px, sheet.width_m, sheet.depth_m)
         .map_err(|e| {
             let field = match e {
-                sheet::PlaneError::Size(f) => f.to_owned(),
-                _ => "sheet.corners_px".to_owned(),
+                sheet::PlaneError::Size(f) => f.replace("sheet", section),
+                _ => format!("{section}.corners_px"),
             };
             ProfileError::invalid(
                 field,
@@ -279,13 +380,9 @@ pub(super) fn workspace_from_sheet(
     uncertainty.camera_height_m = plane.sigma_per_px[0] * click;
     uncertainty.camera_tilt_deg = plane.sigma_per_px[1].to_degrees() * click;
     uncertainty.camera_roll_deg = plane.sigma_per_px[2].to_degrees() * click;
-    let (w, l, offset, m) = match (workspace, marker) {
-        (Some(ws), Some(m)) => (
-            ws.marker_width_m,
-            ws.marker_distance_m,
-            ws.camera_offset_m,
-            *m,
-        ),
+    let given = workspace.and_then(|ws| Some((ws.marker_width_m?, ws.marker_distance_m?, ws)));
+    let (w, l, offset, m) = match (given, marker) {
+        (Some((w, l, ws)), Some(m)) => (w, l, ws.camera_offset_m, *m),
         _ => {
             // The near edge on the plane: its midpoint's forward distance from the foot.
             let n = plane.normal_in_camera;
@@ -298,7 +395,7 @@ pub(super) fn workspace_from_sheet(
             };
             let (Some(a), Some(b)) = (hit(sheet.corners_px[0]), hit(sheet.corners_px[1])) else {
                 return Err(ProfileError::invalid(
-                    "sheet.corners_px",
+                    format!("{section}.corners_px"),
                     "near corners below the horizon",
                     "above it",
                 ));
@@ -322,8 +419,8 @@ pub(super) fn workspace_from_sheet(
         WorkspaceSection {
             camera_height_m: plane.camera_height_m,
             camera_tilt_deg: tilt_deg,
-            marker_width_m: w,
-            marker_distance_m: l,
+            marker_width_m: Some(w),
+            marker_distance_m: Some(l),
             camera_offset_m: offset,
             camera_roll_deg: Some(roll_deg),
             model: Some(DistanceModel::Plane),

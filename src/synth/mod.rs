@@ -421,8 +421,8 @@ impl Scene {
             workspace: Some(WorkspaceSection {
                 camera_height_m: self.workspace.camera_height_m,
                 camera_tilt_deg: self.workspace.camera_tilt_deg,
-                marker_width_m: self.marker.width_m,
-                marker_distance_m: self.marker.distance_m,
+                marker_width_m: Some(self.marker.width_m),
+                marker_distance_m: Some(self.marker.distance_m),
                 camera_offset_m: self.workspace.camera_offset_m,
                 camera_roll_deg: (self.workspace.camera_roll_deg != 0.0)
                     .then_some(self.workspace.camera_roll_deg),
@@ -432,6 +432,7 @@ impl Scene {
             world_from_camera: None,
             uncertainty: None,
             sheet: None,
+            tag: None,
         }
     }
 
@@ -509,6 +510,7 @@ impl Scene {
             let mut record = FrameRecord {
                 frame: frame as u64,
                 time_s: Some(frame as f64 / self.frame_rate_hz),
+                capture_time_unix_s: None,
                 detections: Vec::new(),
             };
             for (index, object) in self.objects.iter().enumerate() {

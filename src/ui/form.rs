@@ -13,30 +13,7 @@ pub struct FieldError {
     pub message: String,
 }
 
-/// Read a length typed as `0.58`, `0.58 m`, `58 cm` or `580 mm` (metres without a unit).
-///
-/// # Errors
-/// A message saying what was expected.
-pub fn parse_length_m(text: &str) -> Result<f64, String> {
-    let t = text.trim().to_ascii_lowercase();
-    let (number, scale) = if let Some(n) = t.strip_suffix("mm") {
-        (n, 1e-3)
-    } else if let Some(n) = t.strip_suffix("cm") {
-        (n, 1e-2)
-    } else if let Some(n) = t.strip_suffix('m') {
-        (n, 1.0)
-    } else {
-        (t.as_str(), 1.0)
-    };
-    let number = number.trim().replace(',', ".");
-    match number.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v * scale),
-        _ => Err(format!(
-            "cannot read \"{}\" as a length: type e.g. 0.58 m, 58 cm or 580 mm",
-            text.trim()
-        )),
-    }
-}
+pub use crate::solver::paper::parse_length_m;
 
 /// Read an angle in degrees typed as `35`, `35°` or `35 deg`.
 ///
@@ -160,6 +137,9 @@ impl ProfileForm {
                 world_from_camera: p.world_from_camera.clone(),
                 uncertainty: p.uncertainty,
                 sheet: p.sheet,
+                tag: p.tag.clone(),
+                // Kept for its `[camera.calibration]`, which the form does not edit.
+                camera: p.camera.clone(),
                 ..Profile::default()
             },
             ..Self::default()
@@ -180,8 +160,8 @@ impl ProfileForm {
         if let Some(w) = &p.workspace {
             form.camera_height = format_length_m(w.camera_height_m);
             form.camera_tilt = w.camera_tilt_deg.to_string();
-            form.marker_width = format_length_m(w.marker_width_m);
-            form.marker_distance = format_length_m(w.marker_distance_m);
+            form.marker_width = w.marker_width_m.map(format_length_m).unwrap_or_default();
+            form.marker_distance = w.marker_distance_m.map(format_length_m).unwrap_or_default();
             form.camera_offset = format_length_m(w.camera_offset_m);
             form.camera_roll = w.camera_roll_deg.map(|r| r.to_string()).unwrap_or_default();
             form.model = w.model;
@@ -233,6 +213,11 @@ impl ProfileForm {
             cx_px: num("cx_px", &c.cx_px)?,
             cy_px: num("cy_px", &c.cy_px)?,
             distortion: Some(distortion),
+            calibration: self
+                .passthrough
+                .camera
+                .as_ref()
+                .and_then(|c| c.calibration.clone()),
         }))
     }
 
@@ -246,6 +231,17 @@ impl ProfileForm {
                 });
             }
             parse_length_m(text).map_err(|message| FieldError { field, message })
+        };
+        // W and L′ may stay blank with the plane model (a plane needs no marker).
+        let optional_length = |model: Option<crate::solver::DistanceModel>,
+                               field: &str,
+                               what: &str,
+                               text: &str|
+         -> Result<Option<f64>, FieldError> {
+            if text.trim().is_empty() && model == Some(crate::solver::DistanceModel::Plane) {
+                return Ok(None);
+            }
+            length(field, what, text).map(Some)
         };
         let tilt = if self.camera_tilt.trim().is_empty() {
             Err(FieldError {
@@ -261,8 +257,15 @@ impl ProfileForm {
         Ok(WorkspaceSection {
             camera_height_m: length("camera_height_m", "camera height H", &self.camera_height)?,
             camera_tilt_deg: tilt?,
-            marker_width_m: length("marker_width_m", "marker width W", &self.marker_width)?,
-            marker_distance_m: length(
+            // Blank with the plane model: a plane needs no marker.
+            marker_width_m: optional_length(
+                self.model,
+                "marker_width_m",
+                "marker width W",
+                &self.marker_width,
+            )?,
+            marker_distance_m: optional_length(
+                self.model,
                 "marker_distance_m",
                 "marker distance L'",
                 &self.marker_distance,
@@ -315,9 +318,11 @@ impl ProfileForm {
             world_from_camera: self.passthrough.world_from_camera.clone(),
             uncertainty: self.passthrough.uncertainty,
             sheet: self.passthrough.sheet,
+            tag: self.passthrough.tag.clone(),
         };
-        // A profile calibrated by its `[sheet]` alone needs no workspace or marker typed in.
-        let sheet_only = self.passthrough.sheet.is_some()
+        // A profile calibrated by its `[sheet]` or `[tag]` alone needs no workspace or marker
+        // typed in.
+        let sheet_only = (self.passthrough.sheet.is_some() || self.passthrough.tag.is_some())
             && [
                 &self.camera_height,
                 &self.camera_tilt,

@@ -297,6 +297,7 @@ fn empty_record(frame: &LiveFrame) -> FrameRecord {
     FrameRecord {
         frame: frame.seq,
         time_s: Some(frame.time_s),
+        capture_time_unix_s: None,
         detections: Vec::new(),
     }
 }

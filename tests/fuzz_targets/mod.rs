@@ -53,7 +53,7 @@ fn profile(bytes: &[u8]) -> Result<(), String> {
     match deskrange::solver::Profile::load_str(&text(bytes)) {
         Ok((_, cal)) => {
             // A profile that loads gives a usable calibration: finite derived values.
-            if !(cal.l_m().is_finite() && cal.camera_height_m().is_finite()) {
+            if !(cal.l_m().is_none_or(f64::is_finite) && cal.camera_height_m().is_finite()) {
                 return Err(format!(
                     "{VIOLATION}a loaded profile has a non-finite L or H"
                 ));
@@ -87,6 +87,7 @@ fn yolo_txt(bytes: &[u8]) -> Result<(), String> {
         &[deskrange::formats::FrameRecord {
             frame: 0,
             time_s: None,
+            capture_time_unix_s: None,
             detections: d,
         }],
         "the YOLO txt reader",

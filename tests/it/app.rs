@@ -119,7 +119,7 @@ fn the_demo_is_calibrated_by_hand_and_distances_appear() {
         );
     }
     let cal = app.work.eval.calibration.as_ref().expect("calibrated");
-    let m = cal.marker();
+    let m = cal.marker().expect("a marker");
     assert!(
         (m.width_px - (r[0] - l[0])).abs() < 0.02,
         "Δu_mark {}",

@@ -205,6 +205,20 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     assert_eq!(boxes.len(), 12);
     let first = boxes.iter().find(|(f, _)| *f == Some(0)).unwrap();
     assert_eq!(first.1.len(), 4);
+    // Short labels in the view, the full text as the boxes' description (hover, selection).
+    assert!(
+        first
+            .1
+            .iter()
+            .any(|t| t.as_str().starts_with("#3 ") && t.as_str().ends_with(" m")),
+        "{:?}",
+        first.1
+    );
+    let described = rows::<rerun::components::Text>(&chunks, "description".into());
+    let first = described["world/camera/image/detections"]
+        .iter()
+        .find(|(f, _)| *f == Some(0))
+        .unwrap();
     assert!(
         first
             .1
@@ -416,4 +430,114 @@ fn live_replay_logs_to_rerun_without_blocking() {
         stderr.contains(&format!("{logged} frames logged")),
         "{stderr}"
     );
+}
+
+/// The class identifiers of the views in the blueprint stores of an `.rrd` file (`3D`, `2D`,
+/// `TimeSeries`, `TextLog`, …), read back by Rerun's own decoder.
+fn blueprint_views(path: &Path) -> Vec<String> {
+    use rerun::blueprint::components::ViewClass;
+    let file = std::fs::File::open(path).unwrap();
+    let decoder = re_log_encoding::DecoderApp::decode_eager(BufReader::new(file)).unwrap();
+    let mut views = Vec::new();
+    for msg in decoder {
+        let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() else {
+            continue;
+        };
+        if store.kind() != rerun::StoreKind::Blueprint {
+            continue;
+        }
+        let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+        for batch in chunk.iter_component::<ViewClass>("ViewBlueprint:class_identifier".into()) {
+            views.extend(batch.iter().map(|v| v.0.to_string()));
+        }
+    }
+    views
+}
+
+/// Every recording starts with deskrange's layout: one 3D view, one 2D view, exactly one
+/// time-series view (and the event log), with events and short labels in the data.
+#[test]
+fn recordings_carry_the_cell_layout_and_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("solve.rrd");
+    run_logging(
+        &rrd,
+        &[
+            "solve",
+            "--profile",
+            &demo("profile.toml"),
+            "--detections",
+            &demo("detections.jsonl"),
+            "--output",
+            &dir.path().join("results.jsonl").display().to_string(),
+        ],
+    );
+    let mut views = blueprint_views(&rrd);
+    views.sort();
+    assert_eq!(views, ["2D", "3D", "TextLog", "TimeSeries"], "{views:?}");
+    let chunks = chunks(&rrd);
+    let events = rows::<rerun::components::Text>(&chunks, "TextLog:text".into());
+    let texts: Vec<String> = events
+        .get("events")
+        .into_iter()
+        .flatten()
+        .flat_map(|(_, v)| v.iter().map(|t| t.0.to_string()))
+        .collect();
+    assert!(
+        texts.iter().any(|t| t.contains("appeared")),
+        "no track events: {texts:?}"
+    );
+    let labels = rows::<rerun::components::Text>(&chunks, "Boxes2D:labels".into());
+    let boxes = labels.get("world/camera/image/detections").unwrap();
+    let (_, first) = boxes.iter().find(|(_, v)| !v.is_empty()).unwrap();
+    let label = first[0].0.to_string();
+    assert!(label.starts_with('#') && label.ends_with(" m"), "{label}");
+    let described = rows::<rerun::components::Text>(&chunks, "description".into());
+    assert!(described.contains_key("world/camera/image/detections"));
+}
+
+/// `--rerun-blueprint` sends the user's own layout instead.
+#[test]
+fn a_users_blueprint_replaces_the_default() {
+    let dir = tempfile::tempdir().unwrap();
+    // A blueprint file of the user's: here, made with the SDK as the viewer saves one.
+    let rbl = dir.path().join("mine.rbl");
+    let rec = rerun::RecordingStreamBuilder::new("deskrange")
+        .save(&rbl)
+        .unwrap();
+    rerun::blueprint::Blueprint::new(rerun::blueprint::Spatial2DView::new("only the image"))
+        .send(&rec, rerun::blueprint::BlueprintActivation::default())
+        .unwrap();
+    rec.flush_blocking().unwrap();
+    drop(rec);
+    let rrd = dir.path().join("solve.rrd");
+    run_logging(
+        &rrd,
+        &[
+            "solve",
+            "--profile",
+            &demo("profile.toml"),
+            "--detections",
+            &demo("detections.jsonl"),
+            "--output",
+            &dir.path().join("results.jsonl").display().to_string(),
+            "--rerun-blueprint",
+            &rbl.display().to_string(),
+        ],
+    );
+    assert_eq!(blueprint_views(&rrd), ["2D"]);
+    // A file that is not a blueprint is named.
+    std::fs::write(dir.path().join("bad.rbl"), b"not a blueprint").unwrap();
+    let out = bin()
+        .args(["solve", "--profile", &demo("profile.toml"), "--detections"])
+        .arg(demo("detections.jsonl"))
+        .arg("--rerun")
+        .arg(format!("save={}", dir.path().join("x.rrd").display()))
+        .arg("--rerun-blueprint")
+        .arg(dir.path().join("bad.rbl"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("bad.rbl"), "{stderr}");
 }

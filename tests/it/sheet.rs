@@ -305,10 +305,10 @@ fn a_profile_with_a_sheet_needs_no_workspace_and_no_marker() {
     assert!(cal.roll_rad().abs() < 1e-9);
     assert_eq!(cal.model(), deskrange::solver::DistanceModel::Plane);
     // The near edge stands in for the marker: W = 0.297 m at 0.80 m.
-    assert!((cal.marker_width_m() - 0.297).abs() < 1e-12);
+    assert!((cal.marker_width_m().unwrap() - 0.297).abs() < 1e-12);
     assert!(
-        (cal.marker_distance_m() - 0.80).abs() < 1e-9,
-        "{}",
+        (cal.marker_distance_m().unwrap() - 0.80).abs() < 1e-9,
+        "{:?}",
         cal.marker_distance_m()
     );
     // The demo's detections solved with it: the truth, to 1e-9.

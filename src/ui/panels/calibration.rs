@@ -45,8 +45,9 @@ fn marker_summary_ui(ui: &mut Ui, app: &App) {
         (r[0] - l[0]).abs(),
         0.5 * (l[1] + r[1])
     ));
-    if let Ok(cal) = &app.work.eval.calibration {
-        let m = cal.marker();
+    if let Ok(cal) = &app.work.eval.calibration
+        && let Some(m) = cal.marker()
+    {
         ui.monospace(format!(
             "Δu_mark {:.3} px, v_mark {:.3} px (undistorted)",
             m.width_px, m.bottom_v_px
@@ -154,11 +155,18 @@ pub(super) fn workspace_section_ui(ui: &mut Ui, app: &mut App) {
     text_field_ui(ui, "Camera roll φ", &mut f.camera_roll, "none (0°)", err(5));
     match &app.work.eval.calibration {
         Ok(cal) => {
-            ui.monospace(format!("L (Eq. 13) = {:.4} m", cal.l_m()));
-            ui.monospace(format!(
-                "marker depth L·cos θ = {:.4} m",
-                cal.l_m() * cal.tilt_rad().cos()
-            ));
+            match cal.l_m() {
+                Some(l_m) => {
+                    ui.monospace(format!("L (Eq. 13) = {l_m:.4} m"));
+                    ui.monospace(format!(
+                        "marker depth L·cos θ = {:.4} m",
+                        l_m * cal.tilt_rad().cos()
+                    ));
+                }
+                None => {
+                    ui.monospace("no marker: the table plane alone gives the distances");
+                }
+            }
             ui.colored_label(theme::DESK, "Calibrated: distances are live.");
         }
         Err(e) => {
