@@ -28,6 +28,27 @@ pub enum EvalCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// The workspace detector on real table textures: objects cut out of real RGB-D frames by
+    /// their height above the table, laid with a contact shadow on bare table of other frames
+    /// (whose own image is the empty workspace); the default settings (or `--detect-settings`'
+    /// `[workspace]`) against the legacy detector in the same run.
+    RealTexture {
+        /// A folder of frame folders (`<frame>/{color.png, depth.png, camera.json}`).
+        dir: PathBuf,
+        /// Scenes to build.
+        #[arg(long, default_value_t = 48)]
+        scenes: usize,
+        /// Seed of the placements.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// A detect.toml whose `[workspace]` options are scored (default: the built-in ones).
+        #[arg(long)]
+        detect_settings: Option<PathBuf>,
+        /// Write `real-texture.md`, `real-texture.json` and each scene's background and frame
+        /// (PNG) here (created).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Every method's error on `deskrange synth` scenes against H, θ, roll, click noise and lens
     /// distortion, and the in-air method against lift height (1 px box noise).
     Synth {
@@ -61,6 +82,13 @@ pub(super) fn run(cmd: EvalCommand) -> Result<()> {
             draws,
             seed,
         } => synth(scene.as_deref(), out.as_deref(), draws, seed),
+        EvalCommand::RealTexture {
+            dir,
+            scenes,
+            seed,
+            detect_settings,
+            out,
+        } => real_texture(&dir, scenes, seed, detect_settings.as_deref(), out.as_deref()),
     }
 }
 
@@ -89,6 +117,71 @@ fn synth(scene: Option<&Path>, out: Option<&Path>, draws: usize, seed: u64) -> R
         session::write_atomic(
             &out.join("synth-report.json"),
             serde_json::to_string_pretty(&report)?.as_bytes(),
+        )?;
+    }
+    write_text(None, &md)
+}
+
+/// `deskrange eval real-texture`.
+fn real_texture(
+    dir: &Path,
+    scenes: usize,
+    seed: u64,
+    detect_settings: Option<&Path>,
+    out: Option<&Path>,
+) -> Result<()> {
+    use crate::detect::workspace::WorkspaceOptions;
+    use crate::eval;
+    if scenes == 0 {
+        bail!("--scenes must be at least 1");
+    }
+    let options = match detect_settings {
+        Some(p) => crate::detect::DetectSettings::load(p)?.workspace.options,
+        None => WorkspaceOptions::default(),
+    };
+    let mut frames = Vec::new();
+    for (i, f) in eval::find_frames(dir)?.iter().enumerate() {
+        let name = f.strip_prefix(dir).unwrap_or(f).display().to_string();
+        match eval::load_real_frame(f, &name, seed.wrapping_add(i as u64)) {
+            Ok(frame) => frames.push(frame),
+            Err(e) => eprintln!("skipping {name}: {e:#}"),
+        }
+    }
+    let cutouts: usize = frames.iter().map(|f| f.cutouts.len()).sum();
+    let built = eval::build_scenes(
+        &frames,
+        &eval::SceneOptions {
+            scenes,
+            seed,
+            ..eval::SceneOptions::default()
+        },
+    );
+    if built.is_empty() {
+        bail!("no scene could be built from {} ({cutouts} cut-outs)", dir.display());
+    }
+    let figures = [
+        eval::eval_real_texture(&built, &options, "this build"),
+        eval::eval_real_texture(&built, &WorkspaceOptions::legacy(), "legacy"),
+    ];
+    let md = format!(
+        "{} frames, {cutouts} cut-outs, seed {seed}\n\n{}",
+        frames.len(),
+        eval::real_texture_markdown(&figures)
+    );
+    if let Some(out) = out {
+        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        for (i, s) in built.iter().enumerate() {
+            for (what, image) in [("background", &s.background), ("frame", &s.frame)] {
+                let path = out.join(format!("scene-{i:03}-{what}.png"));
+                image
+                    .save(&path)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+        }
+        session::write_atomic(&out.join("real-texture.md"), md.as_bytes())?;
+        session::write_atomic(
+            &out.join("real-texture.json"),
+            serde_json::to_string_pretty(&figures)?.as_bytes(),
         )?;
     }
     write_text(None, &md)

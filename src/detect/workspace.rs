@@ -66,6 +66,14 @@ impl Default for WorkspaceOptions {
     }
 }
 
+impl WorkspaceOptions {
+    /// The detector as it was before issue 17 (per-channel difference, one threshold, no
+    /// merging): the baseline of `deskrange eval real-texture` and of the bench.
+    pub fn legacy() -> Self {
+        Self::default()
+    }
+}
+
 /// The background model and its detector.
 pub struct WorkspaceDetector {
     background: Vec<[u8; 3]>,

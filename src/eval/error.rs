@@ -48,6 +48,14 @@ pub enum EvalError {
         /// What the image decoder said.
         cause: image::ImageError,
     },
+    /// A frame's `color.png` could not be read or decoded.
+    #[error("reading {}/color.png: {}", .dir.display(), causes(.cause))]
+    Color {
+        /// The frame's folder.
+        dir: PathBuf,
+        /// What the image decoder said.
+        cause: image::ImageError,
+    },
     /// `depth.png` and `camera.json` disagree on the image size.
     #[error(
         "{}: depth.png is {}×{}, camera.json says {}×{}",

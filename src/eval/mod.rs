@@ -11,11 +11,17 @@
 //!
 //! `deskrange eval synth` runs the same methods in the synthetic workspace ([`eval_synth`]).
 //!
+//! `deskrange eval real-texture` scores the workspace detector on real table textures: objects cut
+//! out of the real frames by their height above the table, laid on bare table of other frames
+//! ([`build_scenes`], [`eval_real_texture`]).
+//!
 //! Here: the entry points and the per-frame evaluation. Beside it: `rgbd` (the table's plane and
 //! surface in the sensor's points), `stats` (percentiles, per-method summaries), `report`
 //! (Markdown and plots), `synth` (the synthetic sweeps) and `error` ([`EvalError`]).
 
 mod error;
+mod real_texture;
+mod real_texture_eval;
 mod report;
 mod rgbd;
 mod stats;
@@ -36,6 +42,13 @@ use crate::solver::{Calibration, DistanceModel, PROFILE_SCHEMA, Profile};
 use crate::synth::rng::Rng;
 
 pub use error::EvalError;
+pub use real_texture::{
+    Cutout, PastedObject, RealFrame, RealScene, SceneOptions, build_scenes, load_real_frame,
+};
+pub use real_texture_eval::{
+    ObjectScore, RealTextureFigure, WHOLE_BOTTOM_MAX_PX, WHOLE_IOU_MIN, eval_real_texture,
+    real_texture_markdown, score_scene,
+};
 pub use report::{markdown, synth_markdown, write_plots};
 pub use rgbd::{Plane, find_table, table_region};
 pub use stats::MethodStats;
