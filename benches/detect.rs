@@ -1,5 +1,5 @@
 //! Detector speed on this machine's CPU: the workspace background model on a 1280×800 frame
-//! (goal ≤ 10 ms), the palm detector, a YOLOv8n-size model at 640×640 through ONNX Runtime
+//! (goal ≤ 12 ms, beside the legacy options as baseline), the palm detector, a YOLOv8n-size model at 640×640 through ONNX Runtime
 //! (goal ≤ 83 ms, the paper's GPU figure) and tract, tracking, and the letterbox alone.
 //!
 //! The YOLOv8n-size model is not committed (12 MB of random weights): make it with
@@ -45,6 +45,12 @@ fn workspace(c: &mut Criterion) {
     let rgba = image::DynamicImage::ImageRgb8(frame.clone()).to_rgba8();
     c.bench_function("workspace detector 1280x800 rgb", |b| {
         b.iter(|| d.detect(0, &PixelsRef::rgb(&frame)).unwrap());
+    });
+    // The baseline in the same run: the options of the detector before issue 17.
+    let mut legacy =
+        WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::legacy()).unwrap();
+    c.bench_function("workspace detector 1280x800 rgb legacy", |b| {
+        b.iter(|| legacy.detect(0, &PixelsRef::rgb(&frame)).unwrap());
     });
     c.bench_function("workspace detector 1280x800 rgba", |b| {
         b.iter(|| {

@@ -88,7 +88,13 @@ pub(super) fn run(cmd: EvalCommand) -> Result<()> {
             seed,
             detect_settings,
             out,
-        } => real_texture(&dir, scenes, seed, detect_settings.as_deref(), out.as_deref()),
+        } => real_texture(
+            &dir,
+            scenes,
+            seed,
+            detect_settings.as_deref(),
+            out.as_deref(),
+        ),
     }
 }
 
@@ -157,7 +163,10 @@ fn real_texture(
         },
     );
     if built.is_empty() {
-        bail!("no scene could be built from {} ({cutouts} cut-outs)", dir.display());
+        bail!(
+            "no scene could be built from {} ({cutouts} cut-outs)",
+            dir.display()
+        );
     }
     let figures = [
         eval::eval_real_texture(&built, &options, "this build"),

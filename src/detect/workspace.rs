@@ -36,8 +36,11 @@ pub enum WorkspaceError {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorkspaceOptions {
-    /// A pixel is foreground when a channel differs from the background by more than this.
+    /// A pixel is strong foreground when a channel differs from the background by more than this.
     pub diff_min: u8,
+    /// Hysteresis: a pixel differing by more than this (and at most `diff_min`) is weak
+    /// foreground, kept only where it joins strong foreground (0: no weak foreground).
+    pub diff_low: u8,
     /// Shadows: a pixel darker than the background by a factor in [`shadow_ratio_min`, 1) with
     /// the same chromaticity (within `shadow_chroma_max`) is background.
     ///
@@ -47,6 +50,22 @@ pub struct WorkspaceOptions {
     pub shadow_chroma_max: f64,
     /// Opening radius, pixels (0: none).
     pub open_radius_px: usize,
+    /// Fragments closer than this (Chebyshev distance between their pixels) are one object,
+    /// pixels (0: no merging).
+    pub merge_gap_px: usize,
+    /// A component needs at least this many strong pixels (hysteresis seeds).
+    pub seed_min_px: usize,
+    /// Colour change counted beside brightness change: the distance of a pixel's colour from
+    /// the line through the background's (what a shadow or an exposure change keeps), times this,
+    /// is compared with the thresholds too (0: per-channel difference only).
+    pub chroma_gain: f64,
+    /// Fragments (20 px or more) whose boxes, grown by this, overlap are one object, pixels (0:
+    /// none; applied after `merge_gap_px`).
+    pub merge_box_gap_px: usize,
+    /// The contact row: the lowest row of an object holding at least this fraction of its widest
+    /// row's pixels (a shadow's or a reflection's thin tail below it is cut off the box; 0: the
+    /// mask's lowest row).
+    pub contact_row_fraction: f64,
     /// Smallest component kept, pixels.
     pub min_area_px: usize,
     /// Label of the boxes.
@@ -57,9 +76,15 @@ impl Default for WorkspaceOptions {
     fn default() -> Self {
         Self {
             diff_min: 28,
+            diff_low: 14,
             shadow_ratio_min: 0.4,
             shadow_chroma_max: 0.03,
             open_radius_px: 1,
+            merge_gap_px: 6,
+            seed_min_px: 20,
+            chroma_gain: 0.0,
+            merge_box_gap_px: 0,
+            contact_row_fraction: 0.0,
             min_area_px: 120,
             label: "object".to_owned(),
         }
@@ -70,7 +95,12 @@ impl WorkspaceOptions {
     /// The detector as it was before issue 17 (per-channel difference, one threshold, no
     /// merging): the baseline of `deskrange eval real-texture` and of the bench.
     pub fn legacy() -> Self {
-        Self::default()
+        Self {
+            diff_low: 0,
+            merge_gap_px: 0,
+            seed_min_px: 0,
+            ..Self::default()
+        }
     }
 }
 
@@ -85,6 +115,10 @@ pub struct WorkspaceDetector {
     hands: Option<Box<dyn Detector>>,
     // Scratch buffers reused over frames.
     mask: Vec<u8>,
+    /// 1 where the difference is strong (a hysteresis seed).
+    strong: Vec<u8>,
+    /// The mask grown by half the merge gap (what fragments are connected through).
+    grown: Vec<u8>,
     scratch: Vec<u8>,
     labels: Vec<u32>,
 }
@@ -129,6 +163,8 @@ impl WorkspaceDetector {
             options,
             hands: None,
             mask: vec![0; n],
+            strong: vec![0; n],
+            grown: vec![0; n],
             scratch: vec![0; n],
             labels: vec![0; n],
         })
@@ -147,19 +183,44 @@ impl WorkspaceDetector {
         &self.options
     }
 
-    /// The foreground mask of the last frame (1 = foreground), row-major.
+    /// The foreground mask of the last frame (1 = foreground, strong or weak), row-major.
     pub fn mask(&self) -> &[u8] {
         &self.mask
     }
 
+    /// The strong foreground of the last frame (1 = differs by more than `diff_min`; the
+    /// hysteresis seeds), row-major.
+    pub fn strong_mask(&self) -> &[u8] {
+        &self.strong
+    }
+
+    /// The fragments of the last frame's mask before merging (4-connected, 20 px or more), as
+    /// pixel-centre boxes. Relabels the last frame: call it after [`Detector::detect`].
+    pub fn fragments(&mut self) -> Vec<[f64; 4]> {
+        self.components(false)
+            .iter()
+            .filter(|c| c.area_px >= 20)
+            .map(Component::bbox)
+            .collect()
+    }
+
+    /// The strong and the weak foreground (`strong`, `mask`): pixels differing from the background
+    /// by more than `diff_min` (strong) or `diff_low` (weak), less shadows.
     fn foreground(&mut self, frame: &PixelsRef<'_>) {
         let diff_min = i16::from(self.options.diff_min);
+        let diff_low = if self.options.diff_low == 0 {
+            diff_min
+        } else {
+            i16::from(self.options.diff_low.min(self.options.diff_min))
+        };
         let ratio_min = self.options.shadow_ratio_min as f32;
         let chroma_max = self.options.shadow_chroma_max as f32;
+        let chroma_gain = self.options.chroma_gain as f32;
         let c = frame.channels;
-        for (i, ((m, bg), chroma)) in self
+        for (i, (((m, s), bg), chroma)) in self
             .mask
             .iter_mut()
+            .zip(self.strong.iter_mut())
             .zip(&self.background)
             .zip(&self.background_chroma)
             .enumerate()
@@ -174,7 +235,19 @@ impl WorkspaceDetector {
                 .map(|(&a, &b)| (i16::from(a) - i16::from(b)).abs())
                 .max()
                 .unwrap_or(0);
-            *m = u8::from(d > diff_min);
+            let d = if chroma_gain > 0.0 {
+                // |p − (p·b̂) b̂|: the colour change a brightness change cannot explain.
+                let (pf, bf) = (p.map(f32::from), bg.map(f32::from));
+                let bb = (bf[0] * bf[0] + bf[1] * bf[1] + bf[2] * bf[2]).max(1.0);
+                let t = (pf[0] * bf[0] + pf[1] * bf[1] + pf[2] * bf[2]) / bb;
+                let o = [pf[0] - t * bf[0], pf[1] - t * bf[1], pf[2] - t * bf[2]];
+                let orth = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+                d.max((chroma_gain * orth).min(255.0) as i16)
+            } else {
+                d
+            };
+            *m = u8::from(d > diff_low);
+            *s = u8::from(d > diff_min);
             if *m == 1 {
                 let sum = f32::from(p[0]) + f32::from(p[1]) + f32::from(p[2]);
                 let (bsum, br, bgc) = *chroma;
@@ -183,7 +256,41 @@ impl WorkspaceDetector {
                     let (r, g) = (f32::from(p[0]) / sum, f32::from(p[1]) / sum);
                     if (r - br).abs() <= chroma_max && (g - bgc).abs() <= chroma_max {
                         *m = 0;
+                        *s = 0;
                     }
+                }
+            }
+        }
+    }
+
+    /// `grown` = `mask` dilated by a square of radius `r` (rows into `scratch`, then columns).
+    fn grow(&mut self, r: usize) {
+        let (w, h) = (self.width_px as usize, self.height_px as usize);
+        if r == 0 {
+            self.grown.copy_from_slice(&self.mask);
+            return;
+        }
+        for y in 0..h {
+            let (Some(src), Some(dst)) = (
+                self.mask.get(y * w..(y + 1) * w),
+                self.scratch.get_mut(y * w..(y + 1) * w),
+            ) else {
+                continue;
+            };
+            sweep(src, dst, r, false);
+        }
+        for y in 0..h {
+            let lo = y.saturating_sub(r);
+            let hi = (y + r).min(h - 1);
+            let Some(dst) = self.grown.get_mut(y * w..(y + 1) * w) else {
+                continue;
+            };
+            if let Some(first) = self.scratch.get(lo * w..(lo + 1) * w) {
+                dst.copy_from_slice(first);
+            }
+            for yy in lo + 1..=hi {
+                if let Some(src) = self.scratch.get(yy * w..(yy + 1) * w) {
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d |= *s);
                 }
             }
         }
@@ -232,9 +339,10 @@ impl WorkspaceDetector {
         }
     }
 
-    /// Connected components (4-neighbour, union–find over the previous row): boxes in the
-    /// pixel-centre convention and areas.
-    fn components(&mut self) -> Vec<Component> {
+    /// Connected components (4-neighbour, union–find over the previous row) of `grown` when
+    /// `merged` (fragments within the merge gap joined), else of `mask`: boxes in the pixel-centre
+    /// convention, areas and strong pixels, over the pixels of `mask` only.
+    fn components(&mut self, merged: bool) -> Vec<Component> {
         let (w, h) = (self.width_px as usize, self.height_px as usize);
         let mut parent: Vec<u32> = vec![0];
         fn find(parent: &mut [u32], mut a: u32) -> u32 {
@@ -253,7 +361,8 @@ impl WorkspaceDetector {
         for y in 0..h {
             for x in 0..w {
                 let i = y * w + x;
-                if self.mask.get(i) != Some(&1) {
+                let connect = if merged { &self.grown } else { &self.mask };
+                if connect.get(i) != Some(&1) {
                     if let Some(l) = self.labels.get_mut(i) {
                         *l = 0;
                     }
@@ -306,24 +415,64 @@ impl WorkspaceDetector {
                 if l == 0 {
                     continue;
                 }
-                let root = roots.get(l as usize).copied().unwrap_or(l);
+                let in_mask = self.mask.get(i) == Some(&1);
+                let root = if in_mask {
+                    roots.get(l as usize).copied().unwrap_or(l)
+                } else {
+                    0
+                };
                 if let Some(slot) = self.labels.get_mut(i) {
                     *slot = root;
                 }
+                if !in_mask {
+                    continue;
+                }
+                let strong = usize::from(self.strong.get(i) == Some(&1));
                 if let Some(c) = comps.get_mut(root as usize) {
                     let c = c.get_or_insert(Component {
                         label: root,
                         min: [x, y],
                         max: [x, y],
                         area_px: 0,
+                        strong_px: 0,
+                        members: Vec::new(),
                     });
                     c.min = [c.min[0].min(x), c.min[1].min(y)];
                     c.max = [c.max[0].max(x), c.max[1].max(y)];
                     c.area_px += 1;
+                    c.strong_px += strong;
                 }
             }
         }
         comps.into_iter().flatten().collect()
+    }
+
+    /// Cut a thin tail (a shadow's or a reflection's edge) off the bottom of `comp`'s box: its
+    /// bottom becomes the lowest row holding `contact_row_fraction` of its widest row's pixels.
+    fn trim_to_contact(&self, comp: &mut Component) {
+        let fraction = self.options.contact_row_fraction;
+        if fraction <= 0.0 {
+            return;
+        }
+        let w = self.width_px as usize;
+        let rows: Vec<usize> = (comp.min[1]..=comp.max[1])
+            .map(|y| {
+                (comp.min[0]..=comp.max[0])
+                    .filter(|&x| {
+                        self.labels
+                            .get(y * w + x)
+                            .is_some_and(|&l| l == comp.label || comp.members.contains(&l))
+                    })
+                    .count()
+            })
+            .collect();
+        let widest = rows.iter().copied().max().unwrap_or(0) as f64;
+        if let Some(last) = rows
+            .iter()
+            .rposition(|&n| n as f64 >= fraction * widest && n >= 2)
+        {
+            comp.max[1] = comp.min[1] + last;
+        }
     }
 
     /// The box of the pixels of `comp` outside `hole` (pixel-centre box), if any remain.
@@ -332,7 +481,11 @@ impl WorkspaceDetector {
         let mut out: Option<Component> = None;
         for y in comp.min[1]..=comp.max[1] {
             for x in comp.min[0]..=comp.max[0] {
-                if self.labels.get(y * w + x) != Some(&comp.label) {
+                if !self
+                    .labels
+                    .get(y * w + x)
+                    .is_some_and(|&l| l == comp.label || comp.members.contains(&l))
+                {
                     continue;
                 }
                 let (fx, fy) = (x as f64, y as f64);
@@ -341,25 +494,78 @@ impl WorkspaceDetector {
                 }
                 let c = out.get_or_insert(Component {
                     label: comp.label,
+                    members: comp.members.clone(),
                     min: [x, y],
                     max: [x, y],
                     area_px: 0,
+                    strong_px: 0,
                 });
                 c.min = [c.min[0].min(x), c.min[1].min(y)];
                 c.max = [c.max[0].max(x), c.max[1].max(y)];
                 c.area_px += 1;
+                c.strong_px += usize::from(self.strong.get(y * w + x) == Some(&1));
             }
         }
         out
     }
 }
 
-#[derive(Debug, Clone, Copy)]
+/// Components (20 px or more) whose boxes grown by `gap` overlap, joined (their boxes and counts;
+/// the pixels keep their own labels, listed in `members`).
+fn merge_boxes(comps: Vec<Component>, gap: usize) -> Vec<Component> {
+    if gap == 0 {
+        return comps;
+    }
+    let (mut big, small): (Vec<Component>, Vec<Component>) =
+        comps.into_iter().partition(|c| c.area_px >= 20);
+    loop {
+        let mut joined = false;
+        let mut i = 0;
+        while i < big.len() {
+            let mut j = i + 1;
+            while j < big.len() {
+                let (Some(a), Some(b)) = (big.get(i), big.get(j)) else {
+                    break;
+                };
+                let near = a.min[0] <= b.max[0] + gap
+                    && b.min[0] <= a.max[0] + gap
+                    && a.min[1] <= b.max[1] + gap
+                    && b.min[1] <= a.max[1] + gap;
+                if near {
+                    let b = big.swap_remove(j);
+                    if let Some(a) = big.get_mut(i) {
+                        a.min = [a.min[0].min(b.min[0]), a.min[1].min(b.min[1])];
+                        a.max = [a.max[0].max(b.max[0]), a.max[1].max(b.max[1])];
+                        a.area_px += b.area_px;
+                        a.strong_px += b.strong_px;
+                        a.members.push(b.label);
+                        a.members.extend(b.members);
+                    }
+                    joined = true;
+                } else {
+                    j += 1;
+                }
+            }
+            i += 1;
+        }
+        if !joined {
+            break;
+        }
+    }
+    big.extend(small);
+    big
+}
+
+#[derive(Debug, Clone)]
 struct Component {
     label: u32,
     min: [usize; 2],
     max: [usize; 2],
     area_px: usize,
+    /// Pixels of the strong foreground.
+    strong_px: usize,
+    /// Labels of the fragments merged into it by their boxes.
+    members: Vec<u32>,
 }
 
 impl Component {
@@ -424,29 +630,40 @@ impl Detector for WorkspaceDetector {
         };
         self.foreground(image);
         self.open();
-        let comps = self.components();
+        let merged = self.options.merge_gap_px > 0;
+        if merged {
+            self.grow(self.options.merge_gap_px.div_ceil(2));
+        }
+        let comps = self.components(merged);
+        let comps = merge_boxes(comps, self.options.merge_box_gap_px);
         let mut out = hands.clone();
         for comp in comps {
             let mut part = Some(comp);
             for hand in &hands {
-                let Some(p) = part else { break };
+                let Some(p) = &part else { break };
                 let b = p.bbox();
                 let overlaps = b[0] < hand.bbox_xyxy_px[2]
                     && hand.bbox_xyxy_px[0] < b[2]
                     && b[1] < hand.bbox_xyxy_px[3]
                     && hand.bbox_xyxy_px[1] < b[3];
                 if overlaps {
-                    part = self.remainder(&p, &hand.bbox_xyxy_px);
+                    part = self.remainder(p, &hand.bbox_xyxy_px);
                 }
             }
-            let Some(part) = part else { continue };
-            if part.area_px < self.options.min_area_px {
+            let Some(mut part) = part else { continue };
+            self.trim_to_contact(&mut part);
+            if part.area_px < self.options.min_area_px || part.strong_px < self.options.seed_min_px
+            {
                 continue;
             }
             let box_area = (part.max[0] + 1 - part.min[0]) * (part.max[1] + 1 - part.min[1]);
+            // The fill of the box, lowered where the object stands out only weakly (an object the
+            // colour of the table is reported, with a low score, rather than invented or lost).
+            let fill = part.area_px as f64 / box_area.max(1) as f64;
+            let strong = part.strong_px as f64 / part.area_px.max(1) as f64;
             out.push(BoxDetection {
                 label: self.options.label.clone(),
-                score: part.area_px as f64 / box_area.max(1) as f64,
+                score: fill * strong.sqrt(),
                 bbox_xyxy_px: part.bbox(),
             });
         }

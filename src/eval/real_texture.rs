@@ -19,9 +19,9 @@ use std::path::Path;
 
 use image::RgbImage;
 
+use super::FrameCamera;
 use super::error::EvalError;
 use super::rgbd::find_table;
-use super::FrameCamera;
 use crate::solver::vec3::dot;
 use crate::synth::rng::Rng;
 
@@ -182,11 +182,10 @@ pub fn load_real_frame(dir: &Path, name: &str, seed: u64) -> Result<RealFrame, E
         grid_pixel.push((u as usize, v as usize));
     }
     let mut rng = Rng::new(seed);
-    let (plane, region) = find_table(&points, &cells, grid_w, &mut rng).ok_or_else(|| {
-        EvalError::NoTable {
+    let (plane, region) =
+        find_table(&points, &cells, grid_w, &mut rng).ok_or_else(|| EvalError::NoTable {
             dir: dir.to_path_buf(),
-        }
-    })?;
+        })?;
     // The table's surface at full resolution (each grid cell covers 2 × 2 pixels), closed over
     // the sensor's scattered holes.
     let mut table = vec![false; wu * hu];
@@ -259,6 +258,40 @@ pub fn load_real_frame(dir: &Path, name: &str, seed: u64) -> Result<RealFrame, E
         if below.0 == 0 || (below.1 as f64) < 0.5 * below.0 as f64 {
             continue;
         }
+        // An object rather than a sliver of a depth edge: it stands 25 mm or more above the table,
+        // fills a quarter of its box or more, is 12 px or more each way, and is mostly ringed by
+        // table.
+        let tallest = comp
+            .pixels
+            .iter()
+            .filter_map(|&i| height.get(i).copied().flatten())
+            .fold(0.0, f64::max);
+        let (bw, bh) = (x1 + 1 - x0, y1 + 1 - y0);
+        if tallest < 0.025 || comp.pixels.len() * 4 < bw * bh || bw < 12 || bh < 12 {
+            continue;
+        }
+        let (mut ring, mut ring_table) = (0usize, 0usize);
+        let mut ring_rgb: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        for y in y0.saturating_sub(6)..(y1 + 7).min(hu) {
+            for x in x0.saturating_sub(6)..(x1 + 7).min(wu) {
+                let i = y * wu + x;
+                if closed.get(i).copied().unwrap_or(true) || !near_comp(&comp, i, wu, 6) {
+                    continue;
+                }
+                ring += 1;
+                if table_near.get(i).copied().unwrap_or(false) {
+                    ring_table += 1;
+                    if let Some(p) = image.get_pixel_checked(x as u32, y as u32) {
+                        for (k, v) in ring_rgb.iter_mut().enumerate() {
+                            v.push(p.0.get(k).copied().unwrap_or(0));
+                        }
+                    }
+                }
+            }
+        }
+        if ring == 0 || (ring_table as f64) < 0.5 * ring as f64 {
+            continue;
+        }
         let (cw, ch) = (x1 + 1 - x0, y1 + 1 - y0);
         let mut mask = vec![false; cw * ch];
         for &i in &comp.pixels {
@@ -270,14 +303,53 @@ pub fn load_real_frame(dir: &Path, name: &str, seed: u64) -> Result<RealFrame, E
         let outside = reach_from_border(&mask, cw, ch);
         for (j, m) in mask.iter_mut().enumerate() {
             let i = (y0 + j / cw) * wu + x0 + j % cw;
-            let unknown_or_up = height
-                .get(i)
-                .copied()
-                .flatten()
-                .is_none_or(|h| h > 0.005);
+            let unknown_or_up = height.get(i).copied().flatten().is_none_or(|h| h > 0.005);
             if !*m && !outside.get(j).copied().unwrap_or(true) && unknown_or_up {
                 *m = true;
             }
+        }
+        // The depth's silhouette overshoots the colour's at depth edges (flying pixels, and the
+        // two sensors' offset): peel up to 6 layers of border pixels the colour of the table
+        // around the object, so that the cut-out holds the object, not a fringe of its table.
+        let table_rgb = ring_rgb.map(|mut v| {
+            v.sort_unstable();
+            v.get(v.len() / 2).copied().unwrap_or(0)
+        });
+        for _ in 0..6 {
+            let peel: Vec<usize> = (0..cw * ch)
+                .filter(|&j| {
+                    let (x, y) = (j % cw, j / cw);
+                    let on = |j: usize| mask.get(j).copied().unwrap_or(false);
+                    let border = on(j)
+                        && (x == 0
+                            || y == 0
+                            || x + 1 == cw
+                            || y + 1 == ch
+                            || !on(j - 1)
+                            || !on(j + 1)
+                            || !on(j - cw)
+                            || !on(j + cw));
+                    let p = image
+                        .get_pixel_checked((x0 + x) as u32, (y0 + y) as u32)
+                        .map_or([0; 3], |p| p.0);
+                    let like_table = p
+                        .iter()
+                        .zip(&table_rgb)
+                        .all(|(&a, &b)| (i16::from(a) - i16::from(b)).abs() < 20);
+                    border && like_table
+                })
+                .collect();
+            if peel.is_empty() {
+                break;
+            }
+            for j in peel {
+                if let Some(m) = mask.get_mut(j) {
+                    *m = false;
+                }
+            }
+        }
+        if mask.iter().filter(|&&m| m).count() < 300 {
+            continue;
         }
         let rgb = (0..cw * ch)
             .map(|j| {
@@ -306,6 +378,16 @@ pub fn load_real_frame(dir: &Path, name: &str, seed: u64) -> Result<RealFrame, E
 struct Region {
     pixels: Vec<usize>,
     bbox: [usize; 4],
+}
+
+/// Whether pixel `i` lies within `r` pixels (Chebyshev) of the region's box and its bottom half
+/// rows' span (a cheap ring test: the box grown by `r`, less the box itself).
+fn near_comp(region: &Region, i: usize, w: usize, r: usize) -> bool {
+    let (x, y) = (i % w, i / w);
+    let [x0, y0, x1, y1] = region.bbox;
+    let in_grown = x + r >= x0 && x <= x1 + r && y + r >= y0 && y <= y1 + r;
+    let in_box = x >= x0 && x <= x1 && y >= y0 && y <= y1;
+    in_grown && !in_box
 }
 
 /// The 4-connected regions of `mask`.
@@ -501,7 +583,11 @@ fn build_scene(
             break;
         }
         let pick = cutouts.get((rng.next_u64() % cutouts.len() as u64) as usize)?;
-        let c = resample(pick, resolution * rng.range(0.85, 1.15), rng.uniform() < 0.5);
+        let c = resample(
+            pick,
+            resolution * rng.range(0.85, 1.15),
+            rng.uniform() < 0.5,
+        );
         let (cw, ch) = (c.width_px as usize, c.height_px as usize);
         if cw + 8 >= w || ch + 8 >= h {
             continue;
@@ -617,10 +703,13 @@ fn lay(
         }
         let sx = x as f64 + pad as f64 + shift_x;
         let sy = y as f64 + pad as f64 + shift_y;
-        if sx >= 0.0 && sy >= 0.0 && (sx as usize) < pw && (sy as usize) < ph {
-            if let Some(s) = source.get_mut(sy as usize * pw + sx as usize) {
-                *s = true;
-            }
+        if sx >= 0.0
+            && sy >= 0.0
+            && (sx as usize) < pw
+            && (sy as usize) < ph
+            && let Some(s) = source.get_mut(sy as usize * pw + sx as usize)
+        {
+            *s = true;
         }
     }
     let grown = dilate(&source, pw, ph, rng.range(3.0, 8.0) as usize);
@@ -671,7 +760,9 @@ fn lay(
         };
         let o = c.rgb.get(j).copied().unwrap_or([0; 3]);
         p.0 = if border {
-            [0, 1, 2].map(|k| ((u16::from(o[k]) + u16::from(p.0[k])) / 2) as u8)
+            let q = p.0;
+            let half = |a: u8, b: u8| ((u16::from(a) + u16::from(b)) / 2) as u8;
+            [half(o[0], q[0]), half(o[1], q[1]), half(o[2], q[2])]
         } else {
             o
         };
@@ -689,7 +780,9 @@ fn box_blur(src: &[f64], w: usize, h: usize, r: usize) -> Vec<f64> {
             for k in 0..len {
                 let lo = k.saturating_sub(r);
                 let hi = (k + r).min(len - 1);
-                let sum: f64 = (lo..=hi).map(|kk| src.get(at(kk)).copied().unwrap_or(0.0)).sum();
+                let sum: f64 = (lo..=hi)
+                    .map(|kk| src.get(at(kk)).copied().unwrap_or(0.0))
+                    .sum();
                 if let Some(o) = out.get_mut(at(k)) {
                     *o = sum / (2 * r + 1) as f64;
                 }

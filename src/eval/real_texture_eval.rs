@@ -86,9 +86,9 @@ pub fn score_scene(scene: &RealScene, boxes: &[BoxDetection]) -> (Vec<ObjectScor
         .iter()
         .map(|o| {
             let truth = o.bbox_xyxy_px;
-            let best = boxes
-                .iter()
-                .max_by(|a, b| iou(&a.bbox_xyxy_px, &truth).total_cmp(&iou(&b.bbox_xyxy_px, &truth)));
+            let best = boxes.iter().max_by(|a, b| {
+                iou(&a.bbox_xyxy_px, &truth).total_cmp(&iou(&b.bbox_xyxy_px, &truth))
+            });
             let (overlap, bottom) = best.map_or((0.0, f64::INFINITY), |b| {
                 (
                     iou(&b.bbox_xyxy_px, &truth),

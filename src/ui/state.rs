@@ -22,6 +22,9 @@ pub struct Overlay {
     pub marker: bool,
     /// The pixel grid when zoomed in.
     pub grid: bool,
+    /// The workspace detector's difference mask and merged fragments.
+    #[serde(default)]
+    pub mask: bool,
 }
 
 impl Default for Overlay {
@@ -33,6 +36,7 @@ impl Default for Overlay {
             errors: true,
             marker: true,
             grid: true,
+            mask: false,
         }
     }
 }

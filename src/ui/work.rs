@@ -194,6 +194,8 @@ pub struct DetectorRun {
     pub(super) merged_at: Option<Instant>,
     /// The next merge replaces the loaded detections instead of adding to them.
     pub(super) fresh: bool,
+    /// The difference mask overlay (View › Difference mask).
+    pub mask_view: super::panels::MaskView,
 }
 
 /// The path dialog, the unsaved-changes question and the re-marking comparison.

@@ -23,6 +23,7 @@ mod live;
 mod mcap;
 mod plane_model;
 mod profile_errors;
+mod real_texture;
 mod rerun;
 mod sheet;
 mod solver_geometry;

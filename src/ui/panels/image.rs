@@ -153,6 +153,9 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
         if let Some((record, outcomes)) = app.current_detections() {
             overlay_ui(&painter, app, record, outcomes);
         }
+        if app.state.overlay.mask {
+            super::mask::mask_overlay_ui(&painter, app);
+        }
         if app.state.overlay.marker {
             marker_overlay_ui(&painter, app);
         }

@@ -120,6 +120,7 @@ pub fn top_bar_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
                 ui.checkbox(&mut o.errors, "Failed detections");
                 ui.checkbox(&mut o.marker, "Marker");
                 ui.checkbox(&mut o.grid, "Pixel grid");
+                ui.checkbox(&mut o.mask, "Difference mask (workspace detector)");
                 ui.checkbox(&mut app.state.show_table, "Results table");
                 if ui.button("Zoom to fit (F)").clicked() {
                     commands.push(Command::ZoomFit);

@@ -11,6 +11,7 @@ mod detector;
 mod dialogs;
 mod image;
 mod intrinsics;
+mod mask;
 mod menu;
 mod results;
 mod status;
@@ -19,6 +20,7 @@ use egui::Ui;
 
 pub use dialogs::{dialogs_ui, profile_diff};
 pub use image::image_panel_ui;
+pub use mask::MaskView;
 pub use menu::{dropped_files, shortcuts, top_bar_ui};
 pub use results::results_panel_ui;
 pub use status::status_bar_ui;
