@@ -88,35 +88,42 @@ fn a_low_contrast_object_is_found_whole_from_its_label() {
     );
 }
 
-/// Fragments of one object split by a band the colour of the table are one box.
+/// Fragments of one object split by a 4-row band the colour of the table (under the merge gap)
+/// are one box.
 #[test]
 fn fragments_split_by_a_table_coloured_band_are_merged() {
-    // A body that stands out (+60) cut across by a band equal to the table.
-    let (background, frame, truth) = painted([60, 40, 10], [0, 0, 0], [300, 420, 380, 600]);
+    let (background, mut frame, truth) = painted([60, 40, 10], [60, 40, 10], [300, 420, 380, 600]);
+    for y in 500..504 {
+        for x in 300..=380 {
+            frame.put_pixel(x, y, *background.get_pixel(x, y));
+        }
+    }
     let mut d =
         WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
     let boxes = d.detect(0, &PixelsRef::rgb(&frame)).unwrap();
     assert_eq!(boxes.len(), 1, "{boxes:?}");
     assert!(iou(&boxes[0].bbox_xyxy_px, &truth) > 0.95, "{boxes:?}");
     assert!(d.fragments().len() >= 2, "two fragments merged");
+    let mut legacy =
+        WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::legacy()).unwrap();
+    assert_eq!(legacy.detect(0, &PixelsRef::rgb(&frame)).unwrap().len(), 2);
 }
 
-/// An object the colour of the table but for a small label is reported (the label) with a low
-/// score; one exactly the table's colour is not invented.
+/// An object barely off the table's colour is reported whole with a low score (its pixels mostly
+/// weak); one exactly the table's colour is not invented.
 #[test]
 fn an_object_the_colour_of_the_table_is_reported_with_a_low_score_or_not_at_all() {
-    let (background, frame, _) = painted([4, 4, 4], [-90, -60, -20], [560, 480, 660, 620]);
+    let (background, frame, _) = painted([18, 18, 18], [-90, -60, -20], [560, 480, 660, 620]);
     let mut d =
         WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
     let boxes = d.detect(0, &PixelsRef::rgb(&frame)).unwrap();
-    assert!(boxes.len() <= 1, "{boxes:?}");
-    let (bright, frame_bright, _) = painted([18, 18, 18], [-90, -60, -20], [560, 480, 660, 620]);
+    assert_eq!(boxes.len(), 1, "{boxes:?}");
+    assert!(boxes[0].score < 0.6, "{boxes:?}");
+    let (background, frame, _) = painted([60, 40, 10], [60, 40, 10], [560, 480, 660, 620]);
     let mut d =
-        WorkspaceDetector::new(&PixelsRef::rgb(&bright), WorkspaceOptions::default()).unwrap();
-    let whole = d.detect(0, &PixelsRef::rgb(&frame_bright)).unwrap();
-    if let (Some(b), Some(w)) = (boxes.first(), whole.first()) {
-        assert!(b.score < 0.5 * w.score, "{b:?} vs {w:?}");
-    }
+        WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
+    let clear = d.detect(0, &PixelsRef::rgb(&frame)).unwrap();
+    assert!(clear.len() == 1 && clear[0].score > 0.9, "{clear:?}");
     let (background, frame, _) = painted([0, 0, 0], [0, 0, 0], [560, 480, 660, 620]);
     let mut d =
         WorkspaceDetector::new(&PixelsRef::rgb(&background), WorkspaceOptions::default()).unwrap();
