@@ -24,6 +24,7 @@ mod mcap;
 mod plane_model;
 mod plane_sources;
 mod profile_errors;
+mod real_texture;
 mod rerun;
 mod sheet;
 mod smooth;
