@@ -11,16 +11,18 @@
 //! | outputs | `sinks` | results JSONL, robots' JSON lines, Rerun, MCAP; `sinks::ros2` the ROS 2 messages |
 //! | | `rerun_log` | every call to the Rerun SDK (its own thread, bounded queue) |
 //! | inputs | `source`, `live` | frame sources (files, videos, MJPEG, FFmpeg cameras, replay); `live::robot` the TCP/UDP servers |
+//! | set-up | [`calib`] | PURE: chessboard corners and the intrinsics calibration (Zhang + Levenberg–Marquardt) |
 //! | vision | `detect` | detectors (YOLO ONNX, palm, workspace background model, external boxes), false-hit filter, tracker |
 //! | evaluation | `eval`, `synth`, `plot` | accuracy on real RGB-D frames and synthetic sweeps, the synthetic workspace, PNG plots |
 //! | files | `formats`, `session`, `intrinsics_io` | detections in / results out, profiles and sessions on disk (atomic), ROS / OpenCV intrinsics |
 //! | core | [`solver`] | PURE: geometry (Eq. 7, 11, 12, 13), the plane model, undistortion, profiles and their validation, uncertainty, desk/air state |
 //!
-//! Everything but `solver` is behind the `cli` feature (`ui` behind `gui`, the default), so
+//! Everything but `solver` and `calib` is behind the `cli` feature (`ui` behind `gui`, the default), so
 //! `cargo build --no-default-features --lib` builds the solver alone.
 
 pub mod solver;
 
+pub mod calib;
 #[cfg(feature = "cli")]
 pub mod cli;
 #[cfg(feature = "cli")]

@@ -12,6 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::session;
 
 mod args;
+mod calibrate;
 mod demo;
 mod detect;
 mod eval;
@@ -24,6 +25,7 @@ mod rerun_args;
 mod solve;
 mod synth;
 
+pub use calibrate::CalibrateCommand;
 pub use demo::{DEMO_DETECTIONS, DEMO_PROFILE, DEMO_TRUTH};
 pub use detect::DetectArgs;
 pub use eval::EvalCommand;
@@ -59,6 +61,9 @@ pub enum Command {
     /// Check, convert and export profiles.
     #[command(subcommand)]
     Profile(ProfileCommand),
+    /// Set a cell up: the camera's intrinsics from views of a chessboard.
+    #[command(subcommand)]
+    Calibrate(CalibrateCommand),
     /// Render a synthetic workspace: PNG frames, profile, detections and ground truth.
     Synth(SynthArgs),
     /// Find boxes in images (YOLO ONNX, palm detector, workspace background model, or boxes from
@@ -89,6 +94,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Gui(args) => gui::run(args),
         Command::Solve(args) => solve::run(&args),
         Command::Profile(cmd) => profile::run(cmd),
+        Command::Calibrate(cmd) => calibrate::run(&cmd),
         Command::Synth(args) => synth::run(&args),
         Command::Detect(args) => detect::run(&args),
         Command::Eval(cmd) => eval::run(cmd),

@@ -13,6 +13,7 @@ mod fuzz_targets;
 
 #[cfg(feature = "gui")]
 mod app;
+mod calibrate;
 mod cli;
 mod crash_safe;
 mod detect;

@@ -1,0 +1,237 @@
+//! `deskrange calibrate intrinsics`: a chessboard's views → the profile's `[camera]` and
+//! `[camera.calibration]`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context as _, Result, bail};
+use clap::{Args, Subcommand};
+
+use super::progress_bar;
+use crate::calib::chessboard::{GrayView, find_chessboard};
+use crate::calib::intrinsics::{Board, IntrinsicsFit, calibrate};
+use crate::session;
+use crate::solver::paper::parse_length_m;
+use crate::solver::profile::{CameraCalibrationSection, CameraSection};
+use crate::solver::{PROFILE_SCHEMA, Profile};
+
+/// `deskrange calibrate …`.
+#[derive(Debug, Subcommand)]
+pub enum CalibrateCommand {
+    /// The camera's intrinsics (K and the lens distortion) from views of a chessboard.
+    Intrinsics(IntrinsicsArgs),
+}
+
+/// `deskrange calibrate intrinsics`.
+#[derive(Debug, Args)]
+pub struct IntrinsicsArgs {
+    /// The views: image files (a glob such as `board/*.png`, or a folder).
+    #[arg(long, required_unless_present = "video", conflicts_with = "video")]
+    pub images: Option<String>,
+    /// The views: every `--every`-th frame of a video file.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// With `--video`: use every this many frames.
+    #[arg(long, default_value_t = 15)]
+    pub every: usize,
+    /// Inner corners of the board, `COLSxROWS` (e.g. `9x6`).
+    #[arg(long, value_parser = parse_board)]
+    pub chessboard: [usize; 2],
+    /// Side of one square, with its unit (`25mm`, `2.5cm`, `0.025m`).
+    #[arg(long, value_parser = parse_positive_length)]
+    pub square: f64,
+    /// The profile to write: its `[camera]` is replaced (the rest kept) or a new profile made.
+    #[arg(long)]
+    pub output: PathBuf,
+}
+
+fn parse_board(text: &str) -> Result<[usize; 2], String> {
+    let (c, r) = text
+        .split_once(['x', 'X', '×'])
+        .ok_or_else(|| format!("\"{text}\": give the inner corners as COLSxROWS, e.g. 9x6"))?;
+    let n = |s: &str| s.trim().parse::<usize>().ok().filter(|v| *v >= 2);
+    match (n(c), n(r)) {
+        (Some(c), Some(r)) => Ok([c, r]),
+        _ => Err(format!(
+            "\"{text}\": both counts must be whole numbers ≥ 2 (inner corners, e.g. 9x6)"
+        )),
+    }
+}
+
+fn parse_positive_length(text: &str) -> Result<f64, String> {
+    match parse_length_m(text)? {
+        v if v > 0.0 => Ok(v),
+        v => Err(format!("must be > 0, got {v} m")),
+    }
+}
+
+/// Run a `calibrate` subcommand.
+///
+/// # Errors
+/// Unreadable inputs, no board found, a calibration that fails, an output that cannot be
+/// written — each named.
+pub(super) fn run(command: &CalibrateCommand) -> Result<()> {
+    match command {
+        CalibrateCommand::Intrinsics(args) => intrinsics(args),
+    }
+}
+
+/// An RGBA frame as 8-bit luma (BT.601).
+pub fn gray_of(frame: &crate::source::Frame) -> Vec<u8> {
+    frame
+        .rgba
+        .chunks_exact(4)
+        .map(|p| match p {
+            &[r, g, b, _] => {
+                let [r, g, b] = [r, g, b].map(f32::from);
+                (0.299 * r + 0.587 * g + 0.114 * b)
+                    .round()
+                    .clamp(0.0, 255.0) as u8
+            }
+            _ => 0,
+        })
+        .collect()
+}
+
+fn intrinsics(args: &IntrinsicsArgs) -> Result<()> {
+    let [cols, rows] = args.chessboard;
+    let (spec, step) = match (&args.images, &args.video) {
+        (Some(glob), _) => (glob.clone(), 1),
+        (None, Some(video)) => (video.display().to_string(), args.every.max(1)),
+        (None, None) => bail!("give --images GLOB or --video FILE"),
+    };
+    let mut source = crate::source::video::open_frames(&spec)
+        .with_context(|| format!("opening the views {spec}"))?;
+    let count = source.frame_count().unwrap_or(0);
+    let bar = progress_bar(count as u64, "finding the board");
+    let mut views = Vec::new();
+    let mut names = Vec::new();
+    let mut size: Option<[u32; 2]> = None;
+    let mut missed = Vec::new();
+    for index in (0..count).step_by(step) {
+        bar.set_position(index as u64);
+        let name = source
+            .locator(index)
+            .unwrap_or_else(|| format!("frame {index}"));
+        let frame = match source.read(index) {
+            Ok(f) => f,
+            Err(e) => {
+                eprintln!("skipped {name}: {e}");
+                missed.push(name);
+                continue;
+            }
+        };
+        let wh = [frame.width_px, frame.height_px];
+        if let Some(first) = size
+            && first != wh
+        {
+            bail!(
+                "{name} is {}×{} px, the first view {}×{}: all views must come from the same camera mode",
+                wh[0],
+                wh[1],
+                first[0],
+                first[1]
+            );
+        }
+        size = Some(wh);
+        let gray = gray_of(&frame);
+        let view = GrayView::new(wh[0] as usize, wh[1] as usize, &gray)
+            .with_context(|| format!("{name}: the decoded frame"))?;
+        match find_chessboard(view, cols, rows) {
+            Ok(corners) => {
+                views.push(corners);
+                names.push(name);
+            }
+            Err(e) => {
+                bar.suspend(|| eprintln!("{name}: board not used: {e}"));
+                missed.push(name);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let Some([width_px, height_px]) = size else {
+        bail!("{spec}: no views could be read");
+    };
+    eprintln!(
+        "board {cols}x{rows} found in {} of {} views",
+        views.len(),
+        views.len() + missed.len()
+    );
+    let board = Board {
+        cols,
+        rows,
+        square_m: args.square,
+    };
+    let fit = calibrate(&board, &views, width_px, height_px)
+        .with_context(|| format!("calibrating from {} views", views.len()))?;
+    print_fit(&fit, &names);
+    let mut profile = if args.output.exists() {
+        session::read_profile(&args.output)?
+    } else {
+        Profile {
+            schema: Some(PROFILE_SCHEMA.to_owned()),
+            ..Profile::default()
+        }
+    };
+    profile.camera = Some(camera_section(
+        &fit,
+        &board,
+        width_px,
+        height_px,
+        views.len(),
+    ));
+    session::save_profile(&args.output, &profile)?;
+    eprintln!("wrote [camera] to {}", args.output.display());
+    Ok(())
+}
+
+fn camera_section(
+    fit: &IntrinsicsFit,
+    board: &Board,
+    width_px: u32,
+    height_px: u32,
+    views: usize,
+) -> CameraSection {
+    let s = &fit.sigma;
+    CameraSection {
+        width_px,
+        height_px,
+        fx_px: fit.fx_px,
+        fy_px: fit.fy_px,
+        cx_px: fit.cx_px,
+        cy_px: fit.cy_px,
+        distortion: Some(fit.distortion.to_vec()),
+        calibration: Some(CameraCalibrationSection {
+            rms_px: fit.rms_px,
+            views: u32::try_from(views).unwrap_or(u32::MAX),
+            board: format!("chessboard {}x{}", board.cols, board.rows),
+            square_m: board.square_m,
+            sigma_px: Some([s.fx_px, s.fy_px, s.cx_px, s.cy_px]),
+            sigma_distortion: Some(s.distortion),
+        }),
+    }
+}
+
+fn print_fit(fit: &IntrinsicsFit, names: &[String]) {
+    let s = &fit.sigma;
+    eprintln!(
+        "fx {:.2} ± {:.2} px, fy {:.2} ± {:.2} px, cx {:.2} ± {:.2} px, cy {:.2} ± {:.2} px",
+        fit.fx_px, s.fx_px, fit.fy_px, s.fy_px, fit.cx_px, s.cx_px, fit.cy_px, s.cy_px
+    );
+    eprintln!(
+        "distortion k1 k2 p1 p2 k3 = {:?}",
+        fit.distortion.map(|d| (d * 1e6).round() / 1e6)
+    );
+    eprintln!(
+        "RMS reprojection error {:.3} px over {} views",
+        fit.rms_px,
+        names.len()
+    );
+    for (name, rms) in names.iter().zip(&fit.per_view_rms_px) {
+        eprintln!("  {rms:.3} px  {name}");
+    }
+    for &i in &fit.outlier_views {
+        if let Some(name) = names.get(i) {
+            eprintln!("outlier view: {name} (drop it and calibrate again)");
+        }
+    }
+}
