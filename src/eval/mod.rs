@@ -211,19 +211,15 @@ pub type FrameSamples = (Vec<Vec<f64>>, Vec<Vec<[f64; 4]>>);
 /// Plot samples kept per method and frame.
 const PLOT_SAMPLES: usize = 3000;
 
-/// Evaluate one frame folder.
+/// A depth image, 16-bit millimetres.
+pub(crate) type DepthImage = image::ImageBuffer<image::Luma<u16>, Vec<u16>>;
+
+/// A frame folder's `camera.json` and `depth.png` (16-bit millimetres), each error naming the
+/// folder and the file.
 ///
 /// # Errors
-/// An unreadable or invalid `camera.json` or `depth.png` ([`EvalError::Read`],
-/// [`EvalError::Camera`], [`EvalError::Depth`], [`EvalError::SizeMismatch`]), no table plane
-/// ([`EvalError::NoTable`]), or no room for the virtual marker ([`EvalError::NoMarkerSpot`],
-/// [`EvalError::MarkerOutside`]).
-pub fn eval_frame(
-    dir: &Path,
-    name: &str,
-    draws: usize,
-    seed: u64,
-) -> Result<(FrameReport, FrameSamples), EvalError> {
+/// [`EvalError::Read`], [`EvalError::Camera`], [`EvalError::Depth`].
+pub(crate) fn read_camera_and_depth(dir: &Path) -> Result<(FrameCamera, DepthImage), EvalError> {
     let camera_text =
         std::fs::read_to_string(dir.join("camera.json")).map_err(|cause| EvalError::Read {
             dir: dir.to_path_buf(),
@@ -241,6 +237,23 @@ pub fn eval_frame(
             cause,
         })?
         .to_luma16();
+    Ok((camera, depth))
+}
+
+/// Evaluate one frame folder.
+///
+/// # Errors
+/// An unreadable or invalid `camera.json` or `depth.png` ([`EvalError::Read`],
+/// [`EvalError::Camera`], [`EvalError::Depth`], [`EvalError::SizeMismatch`]), no table plane
+/// ([`EvalError::NoTable`]), or no room for the virtual marker ([`EvalError::NoMarkerSpot`],
+/// [`EvalError::MarkerOutside`]).
+pub fn eval_frame(
+    dir: &Path,
+    name: &str,
+    draws: usize,
+    seed: u64,
+) -> Result<(FrameReport, FrameSamples), EvalError> {
+    let (camera, depth) = read_camera_and_depth(dir)?;
     if (depth.width(), depth.height()) != (camera.width_px, camera.height_px) {
         return Err(EvalError::SizeMismatch {
             dir: dir.to_path_buf(),

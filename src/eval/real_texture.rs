@@ -19,8 +19,8 @@ use std::path::Path;
 
 use image::RgbImage;
 
-use super::FrameCamera;
 use super::error::EvalError;
+use super::read_camera_and_depth;
 use super::rgbd::find_table;
 use crate::solver::vec3::dot;
 use crate::synth::rng::Rng;
@@ -122,23 +122,7 @@ const OBJECT_MAX_M: f64 = 0.45;
 /// [`EvalError::Color`]), sizes that disagree ([`EvalError::SizeMismatch`]), no table
 /// ([`EvalError::NoTable`]).
 pub fn load_real_frame(dir: &Path, name: &str, seed: u64) -> Result<RealFrame, EvalError> {
-    let camera_text =
-        std::fs::read_to_string(dir.join("camera.json")).map_err(|cause| EvalError::Read {
-            dir: dir.to_path_buf(),
-            file: "camera.json",
-            cause,
-        })?;
-    let camera: FrameCamera =
-        serde_json::from_str(&camera_text).map_err(|cause| EvalError::Camera {
-            dir: dir.to_path_buf(),
-            cause,
-        })?;
-    let depth = image::open(dir.join("depth.png"))
-        .map_err(|cause| EvalError::Depth {
-            dir: dir.to_path_buf(),
-            cause,
-        })?
-        .to_luma16();
+    let (camera, depth) = read_camera_and_depth(dir)?;
     let image = image::open(dir.join("color.png"))
         .map_err(|cause| EvalError::Color {
             dir: dir.to_path_buf(),
