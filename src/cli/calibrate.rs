@@ -19,6 +19,8 @@ use crate::solver::{PROFILE_SCHEMA, Profile};
 pub enum CalibrateCommand {
     /// The camera's intrinsics (K and the lens distortion) from views of a chessboard.
     Intrinsics(IntrinsicsArgs),
+    /// The table plane from one printed AprilTag lying flat on it (`[tag]`).
+    Tag(super::calibrate_tag::TagArgs),
 }
 
 /// `deskrange calibrate intrinsics`.
@@ -57,7 +59,7 @@ fn parse_board(text: &str) -> Result<[usize; 2], String> {
     }
 }
 
-fn parse_positive_length(text: &str) -> Result<f64, String> {
+pub(super) fn parse_positive_length(text: &str) -> Result<f64, String> {
     match parse_length_m(text)? {
         v if v > 0.0 => Ok(v),
         v => Err(format!("must be > 0, got {v} m")),
@@ -72,6 +74,7 @@ fn parse_positive_length(text: &str) -> Result<f64, String> {
 pub(super) fn run(command: &CalibrateCommand) -> Result<()> {
     match command {
         CalibrateCommand::Intrinsics(args) => intrinsics(args),
+        CalibrateCommand::Tag(args) => super::calibrate_tag::run(args),
     }
 }
 

@@ -13,6 +13,7 @@ use crate::session;
 
 mod args;
 mod calibrate;
+mod calibrate_tag;
 mod demo;
 mod detect;
 mod eval;

@@ -114,14 +114,21 @@ fn plane_source(
         (None, None) => None,
     };
     if let Some((sheet, section)) = sheet {
-        let (w, m) = workspace_from_sheet(
+        // A detected tag's corners carry the detector's σ rather than a click's.
+        let click_px = uncertainty.click_px;
+        if let Some(sigma) = profile.tag.as_ref().and_then(|t| t.corner_sigma_px) {
+            uncertainty.click_px = super::validate::non_negative("tag.corner_sigma_px", sigma)?;
+        }
+        let found = workspace_from_sheet(
             &sheet,
             section,
             intrinsics,
             profile.workspace.as_ref(),
             profile.marker.as_ref(),
             uncertainty,
-        )?;
+        );
+        uncertainty.click_px = click_px;
+        let (w, m) = found?;
         return Ok((w, Some(m)));
     }
     match (&profile.workspace, world_from_camera) {

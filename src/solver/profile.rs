@@ -62,6 +62,10 @@ pub struct TagSection {
     /// Raw pixels, as detected, in the tag's own corner order (AprilTag: bottom-left,
     /// bottom-right, top-right, top-left of the printed tag; counter-clockwise on screen).
     pub corners_px: [[f64; 2]; 4],
+    /// The corners' σ, pixels, as the detector measured it (absent: `uncertainty.click_px`);
+    /// the σ of H, θ, φ follow from it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corner_sigma_px: Option<f64>,
 }
 
 /// `[sheet]`: a rectangle lying flat on the table and its four clicked corners.
@@ -98,6 +102,16 @@ pub struct CameraSection {
     /// How these intrinsics were measured (`deskrange calibrate intrinsics`), when they were.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CameraCalibrationSection>,
+}
+
+impl CameraSection {
+    /// The intrinsics these fields give, checked as a profile's are.
+    ///
+    /// # Errors
+    /// The first field out of range, named (`camera.fx_px`, …).
+    pub fn intrinsics(&self) -> Result<crate::solver::Intrinsics, ProfileError> {
+        crate::solver::validate::validate_camera(self)
+    }
 }
 
 /// `[camera.calibration]`: the board calibration the intrinsics came from (informative; the

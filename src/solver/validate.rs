@@ -49,7 +49,7 @@ pub(super) fn positive(field: &str, value: f64) -> Result<f64, ProfileError> {
     }
 }
 
-fn non_negative(field: &str, value: f64) -> Result<f64, ProfileError> {
+pub(super) fn non_negative(field: &str, value: f64) -> Result<f64, ProfileError> {
     let value = finite(field, value)?;
     if value >= 0.0 {
         Ok(value)

@@ -31,5 +31,6 @@ mod sheet;
 mod smooth;
 mod solver_geometry;
 mod synth;
+mod tag;
 mod uncertainty;
 mod video;

@@ -1,0 +1,228 @@
+//! `deskrange calibrate tag`: one printed AprilTag on the table → the profile's `[tag]` and the
+//! plane it implies.
+
+use std::path::PathBuf;
+
+use anyhow::{Context as _, Result, bail};
+use clap::Args;
+
+use super::calibrate::{gray_of, parse_positive_length};
+use crate::calib::apriltag::{GrayView, TagDetection, TagFamily, TagOptions, detect_tags};
+use crate::session;
+use crate::solver::profile::{TagSection, WorkspaceSection};
+use crate::solver::validate::TAG_FAMILIES;
+use crate::solver::{Calibration, DistanceModel};
+
+/// Smallest width (longest side) of the black square trusted for a plane, pixels.
+pub const MIN_TRUSTED_WIDTH_PX: f64 = 24.0;
+/// Smallest shortest/longest side ratio trusted (about 78° between the tag's normal and the
+/// line of sight).
+pub const MIN_TRUSTED_FORESHORTENING: f64 = 0.2;
+/// Floor of the corners' σ, pixels (the detector's own figure can be optimistic on clean images).
+const MIN_CORNER_SIGMA_PX: f64 = 0.05;
+
+/// `deskrange calibrate tag`.
+#[derive(Debug, Args)]
+pub struct TagArgs {
+    /// The image with the tag lying flat on the table (the camera's raw frame, same size as its
+    /// `[camera]`).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// The profile with the camera's `[camera]` (from `calibrate intrinsics` or imported).
+    #[arg(long)]
+    pub profile: PathBuf,
+    /// The tag's AprilTag 3 family.
+    #[arg(long, default_value = "tag36h11")]
+    pub family: String,
+    /// Side of the tag's black square, with its unit (`10cm`, `100mm`), not the white margin.
+    #[arg(long, value_parser = parse_positive_length)]
+    pub size: f64,
+    /// The tag's id (default: the best tag of the family found).
+    #[arg(long)]
+    pub id: Option<u32>,
+    /// The profile to write (may be `--profile` itself; written atomically).
+    #[arg(long)]
+    pub output: PathBuf,
+}
+
+/// The tag to use among those found, or why none can be.
+///
+/// # Errors
+/// No tag, not the one asked for, too small or too oblique to trust — each said with what was
+/// seen.
+pub fn choose_tag(
+    found: &[TagDetection],
+    family: TagFamily,
+    id: Option<u32>,
+    image: &str,
+) -> Result<TagDetection> {
+    let Some(first) = found.first() else {
+        bail!(
+            "no {family} tag found in {image}: the whole tag and its white margin must be in view, \
+             its black square at least {MIN_TRUSTED_WIDTH_PX} px wide, and the family right"
+        );
+    };
+    let tag = match id {
+        Some(want) => found.iter().find(|d| d.id == want).with_context(|| {
+            let ids: Vec<String> = found.iter().map(|d| d.id.to_string()).collect();
+            format!(
+                "{family} id {want} not found in {image}; found id {}",
+                ids.join(", ")
+            )
+        })?,
+        None => first,
+    };
+    if tag.max_side_px < MIN_TRUSTED_WIDTH_PX {
+        bail!(
+            "{family} id {} in {image} is {:.1} px wide: too small to trust (at least \
+             {MIN_TRUSTED_WIDTH_PX} px; print it larger or bring the camera closer)",
+            tag.id,
+            tag.max_side_px
+        );
+    }
+    let ratio = tag.min_side_px / tag.max_side_px;
+    if ratio < MIN_TRUSTED_FORESHORTENING {
+        bail!(
+            "{family} id {} in {image} is seen too obliquely to trust (sides {:.1} and {:.1} px, \
+             about {:.0}° from face-on; at most {:.0}°): move it nearer the camera",
+            tag.id,
+            tag.min_side_px,
+            tag.max_side_px,
+            ratio.acos().to_degrees(),
+            MIN_TRUSTED_FORESHORTENING.acos().to_degrees()
+        );
+    }
+    Ok(tag.clone())
+}
+
+/// The corners' σ from the edges' scatter: each corner is where two fitted lines meet.
+pub fn corner_sigma_px(tag: &TagDetection) -> f64 {
+    let per_edge = (0.76 * tag.min_side_px).max(8.0);
+    (2.0 * tag.edge_rms_px / per_edge.sqrt()).max(MIN_CORNER_SIGMA_PX)
+}
+
+pub(super) fn run(args: &TagArgs) -> Result<()> {
+    let family = TagFamily::from_name(&args.family).with_context(|| {
+        let known: Vec<&str> = TagFamily::ALL.iter().map(|f| f.name()).collect();
+        if TAG_FAMILIES.contains(&args.family.as_str()) {
+            format!(
+                "--family {}: deskrange's detector reads {}; a {} tag's corners from another \
+                 detector can still be written into [tag] by hand",
+                args.family,
+                known.join(", "),
+                args.family
+            )
+        } else {
+            format!(
+                "--family {}: not an AprilTag 3 family deskrange reads ({})",
+                args.family,
+                known.join(", ")
+            )
+        }
+    })?;
+    let mut profile = session::read_profile(&args.profile)?;
+    let before = profile.validate().ok();
+    let camera = profile.camera.clone().with_context(|| {
+        format!(
+            "{} has no [camera]: the tag's pose needs the intrinsics (run `deskrange calibrate \
+             intrinsics` first)",
+            args.profile.display()
+        )
+    })?;
+    let lens = camera
+        .intrinsics()
+        .with_context(|| format!("{}: [camera]", args.profile.display()))?;
+    let name = args.image.display().to_string();
+    let mut source =
+        crate::source::video::open_frames(&name).with_context(|| format!("opening {name}"))?;
+    let frame = source.read(0).with_context(|| format!("reading {name}"))?;
+    if [frame.width_px, frame.height_px] != [camera.width_px, camera.height_px] {
+        bail!(
+            "{name} is {}×{} px but the profile's [camera] is {}×{}: use a frame of the calibrated mode",
+            frame.width_px,
+            frame.height_px,
+            camera.width_px,
+            camera.height_px
+        );
+    }
+    let gray = gray_of(&frame);
+    let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
+        .with_context(|| format!("{name}: the decoded frame"))?;
+    let found = detect_tags(view, family, &TagOptions::default(), Some(&lens));
+    let tag = choose_tag(&found, family, args.id, &name)?;
+    let sigma_px = corner_sigma_px(&tag);
+    eprintln!(
+        "{family} id {} found: {:.1}–{:.1} px wide, {} bit(s) corrected, corners ± {sigma_px:.3} px",
+        tag.id, tag.min_side_px, tag.max_side_px, tag.hamming
+    );
+    profile.tag = Some(TagSection {
+        family: family.name().to_owned(),
+        id: Some(tag.id),
+        size_m: args.size,
+        corners_px: tag.corners_px,
+        corner_sigma_px: Some(sigma_px),
+    });
+    // The tag is the plane now: a sheet would conflict, and old marker clicks belong to the
+    // camera's former pose (the tag's near edge becomes the marker).
+    profile.sheet = None;
+    profile.marker = None;
+    let offset_m = profile
+        .workspace
+        .as_ref()
+        .map_or(0.0, |w| w.camera_offset_m);
+    profile.workspace = None;
+    let after = profile
+        .validate()
+        .with_context(|| format!("the plane of {family} id {} in {name}", tag.id))?;
+    // Written for reading: with a [tag] the plane comes from the tag.
+    profile.workspace = Some(WorkspaceSection {
+        camera_height_m: after.camera_height_m(),
+        camera_tilt_deg: after.tilt_rad().to_degrees(),
+        marker_width_m: after.marker_width_m(),
+        marker_distance_m: after.marker_distance_m(),
+        camera_offset_m: offset_m,
+        camera_roll_deg: Some(after.roll_rad().to_degrees()),
+        model: Some(DistanceModel::Plane),
+    });
+    profile
+        .validate()
+        .with_context(|| format!("the profile written from {family} id {}", tag.id))?;
+    print_plane(before.as_ref(), &after);
+    session::save_profile(&args.output, &profile)?;
+    eprintln!(
+        "wrote [tag] and the table plane to {}",
+        args.output.display()
+    );
+    Ok(())
+}
+
+fn print_plane(before: Option<&Calibration>, after: &Calibration) {
+    let u = after.uncertainty();
+    let line = |what: &str, unit: &str, new: f64, sigma: f64, old: Option<f64>| {
+        let change = old.map_or(String::new(), |o| {
+            format!("   (was {o:.4}, change {:+.4})", new - o)
+        });
+        eprintln!("{what} = {new:.4} ± {sigma:.4} {unit}{change}");
+    };
+    line(
+        "H (camera height)",
+        "m",
+        after.camera_height_m(),
+        u.camera_height_m,
+        before.map(Calibration::camera_height_m),
+    );
+    line(
+        "θ (tilt)",
+        "°",
+        after.tilt_rad().to_degrees(),
+        u.camera_tilt_deg,
+        before.map(|b| b.tilt_rad().to_degrees()),
+    );
+    line(
+        "φ (roll)",
+        "°",
+        after.roll_rad().to_degrees(),
+        u.camera_roll_deg,
+        before.map(|b| b.roll_rad().to_degrees()),
+    );
+}
