@@ -8,10 +8,10 @@
 //! |---|---|---|
 //! | front ends | `cli`, `ui` | the command line (one file per subcommand) and the desktop app |
 //! | pipeline | [`pipeline`] | frame → detector → filter → tracker → solver → sinks, driven by both |
-//! | outputs | `sinks` | results JSONL, robots' JSON lines, Rerun, MCAP; `sinks::ros2` the ROS 2 messages |
+//! | outputs | `sinks` | results JSONL, robots' JSON lines, Rerun, MCAP, ROS 2 over Zenoh (`zenoh_sink`); `sinks::ros2` the ROS 2 messages |
 //! | | `rerun_log` | every call to the Rerun SDK (its own thread, bounded queue) |
 //! | inputs | `source`, `live` | frame sources (files, videos, MJPEG, FFmpeg cameras, replay); `live::robot` the TCP/UDP servers |
-//! | set-up | [`calib`] | PURE: chessboard corners and the intrinsics calibration (Zhang + Levenberg–Marquardt) |
+//! | set-up | [`calib`] | PURE: chessboard corners, the intrinsics calibration (Zhang + Levenberg–Marquardt), AprilTag detection |
 //! | vision | `detect` | detectors (YOLO ONNX, palm, workspace background model, external boxes), false-hit filter, tracker |
 //! | evaluation | `eval`, `synth`, `plot` | accuracy on real RGB-D frames and synthetic sweeps, the synthetic workspace, PNG plots |
 //! | files | `formats`, `session`, `intrinsics_io` | detections in / results out, profiles and sessions on disk (atomic), ROS / OpenCV intrinsics |

@@ -14,7 +14,7 @@ use crate::solver::validate::TAG_FAMILIES;
 use crate::solver::{Calibration, DistanceModel};
 
 /// Smallest width (longest side) of the black square trusted for a plane, pixels.
-pub const MIN_TRUSTED_WIDTH_PX: f64 = 24.0;
+pub const MIN_TRUSTED_WIDTH_PX: f64 = 20.0;
 /// Smallest shortest/longest side ratio trusted (about 78° between the tag's normal and the
 /// line of sight).
 pub const MIN_TRUSTED_FORESHORTENING: f64 = 0.2;

@@ -71,6 +71,9 @@ pub struct LiveArgs {
     /// MCAP recording (a chunk finished at least every second).
     #[command(flatten)]
     pub mcap: McapArgs,
+    /// ROS 2 over Zenoh.
+    #[command(flatten)]
+    pub zenoh: super::zenoh_args::ZenohArgs,
     /// Smooth each track with a Kalman filter and predict where a moving object will stop (the
     /// results and the robot outputs carry the filtered point).
     #[arg(long)]
@@ -141,6 +144,9 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         }
         Some(p) => pipeline.add_sink(Box::new(JsonlSink::new(open_output(Some(p))?))),
         None => {}
+    }
+    if let Some(sink) = args.zenoh.start(&args.mcap.cell, geometry.clone())? {
+        pipeline.add_sink(Box::new(sink));
     }
     if let Some(sink) = args.mcap.start(Some(geometry), true)? {
         pipeline.add_sink(Box::new(sink));

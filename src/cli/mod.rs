@@ -25,6 +25,7 @@ mod profile;
 mod rerun_args;
 mod solve;
 mod synth;
+mod zenoh_args;
 
 pub use calibrate::CalibrateCommand;
 pub use demo::{DEMO_DETECTIONS, DEMO_PROFILE, DEMO_TRUTH};

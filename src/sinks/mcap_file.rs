@@ -63,6 +63,8 @@ pub struct Topics {
     pub camera_info: String,
     /// `/tf_static`.
     pub tf_static: String,
+    /// `/<cell>/motion_end` (PointStamped, with `--smooth`).
+    pub motion_end: String,
 }
 
 impl Topics {
@@ -72,11 +74,13 @@ impl Topics {
             detections: format!("/{cell}/detections"),
             camera_info: format!("/{cell}/camera_info"),
             tf_static: "/tf_static".to_owned(),
+            motion_end: format!("/{cell}/motion_end"),
         }
     }
 }
 
 struct Channels {
+    motion_end: u16,
     detections: u16,
     camera_info: u16,
     tf_static: u16,
@@ -157,6 +161,11 @@ impl McapSink {
                 crate::sinks::ros2::TfMessage::TYPE_NAME,
                 crate::sinks::ros2::TfMessage::schema(),
             )?,
+            motion_end: channel(
+                &topics.motion_end,
+                crate::sinks::ros2::PointStamped::TYPE_NAME,
+                crate::sinks::ros2::PointStamped::schema(),
+            )?,
         };
         Ok(Self {
             path: path.to_owned(),
@@ -230,6 +239,10 @@ impl McapSink {
             },
         };
         self.write(self.channels.detections, stamp_s, &array)?;
+        for end in crate::sinks::ros2::motion_ends(stamp_s, &out.results) {
+            let t = end.header.stamp.as_unix_s();
+            self.write(self.channels.motion_end, t, &end)?;
+        }
         self.frames += 1;
         if let Some(every) = self.flush_every
             && self.last_flush.elapsed() >= every

@@ -310,6 +310,7 @@ const TRANSFORM: &str = "Vector3 translation\nQuaternion rotation\n";
 const TRANSFORM_STAMPED: &str =
     "std_msgs/Header header\nstring child_frame_id\nTransform transform\n";
 const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
+const POINT_STAMPED: &str = "std_msgs/Header header\nPoint point\n";
 
 /// The top-level definition, then `=`×80 and `MSG: pkg/Type` before each dependency.
 fn schema_text(top: &str, deps: &[(&str, &str)]) -> String {
@@ -347,6 +348,67 @@ impl RosMessage for Detection3DArray {
             ],
         )
     }
+}
+
+/// `geometry_msgs/msg/PointStamped`: on `/<cell>/motion_end`, where a moving track is predicted
+/// to stop, stamped with the predicted time.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct PointStamped {
+    /// The predicted end time and the World frame.
+    pub header: Header,
+    /// The predicted end point, metres.
+    pub point: Xyz,
+}
+
+impl RosMessage for PointStamped {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/PointStamped";
+    fn schema() -> String {
+        schema_text(
+            POINT_STAMPED,
+            &[
+                ("std_msgs/Header", HEADER),
+                ("builtin_interfaces/Time", TIME),
+                ("geometry_msgs/Point", XYZ),
+            ],
+        )
+    }
+}
+
+/// `/<cell>/motion_end`: one message per `ok` row with a predicted motion end (`--smooth`), in
+/// input order; the stamp is the frame's `stamp_s` moved on by the time left to the end
+/// (`motion_end_time_s − time_s`), so it is the predicted end on the capture clock.
+pub fn motion_ends(stamp_s: f64, results: &[ResultRecord]) -> Vec<PointStamped> {
+    results
+        .iter()
+        .filter(|r| r.status == Status::Ok)
+        .filter_map(|r| {
+            let point = r.motion_end_in_world_m?;
+            let left_s = match (r.motion_end_time_s, r.time_s) {
+                (Some(end), Some(now)) if end.is_finite() && now.is_finite() => {
+                    (end - now).max(0.0)
+                }
+                _ => 0.0,
+            };
+            // Added in nanoseconds: stamp_s + left_s in f64 would lose ~0.1 µs near 2^31 s.
+            let base = Time::from_unix_s(stamp_s);
+            let left = Time::from_unix_s(left_s);
+            let nanosec = base.nanosec + left.nanosec;
+            let stamp = Time {
+                sec: base
+                    .sec
+                    .saturating_add(left.sec)
+                    .saturating_add(i32::from(nanosec >= 1_000_000_000)),
+                nanosec: nanosec % 1_000_000_000,
+            };
+            Some(PointStamped {
+                header: Header {
+                    stamp,
+                    frame_id: WORLD_FRAME_ID.to_owned(),
+                },
+                point: point.into(),
+            })
+        })
+        .collect()
 }
 
 impl RosMessage for CameraInfo {
@@ -573,6 +635,46 @@ impl CellGeometry {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::float_cmp)]
     use super::*;
+
+    #[test]
+    fn motion_ends_are_stamped_at_the_predicted_end() {
+        let row = |end: Option<([f64; 3], f64)>, status: Status| ResultRecord {
+            frame: 3,
+            time_s: Some(10.0),
+            track_id: Some(2),
+            label: None,
+            score: None,
+            status,
+            support: None,
+            depth_m: None,
+            range_m: None,
+            point_in_camera_m: None,
+            point_in_world_m: Some([0.5, 0.0, 0.0]),
+            sigma_depth_m: None,
+            capture_time_unix_s: None,
+            filtered_point_in_world_m: None,
+            velocity_in_world_m_s: None,
+            sigma_filtered_m: None,
+            motion_end_in_world_m: end.map(|e| e.0),
+            motion_end_time_s: end.map(|e| e.1),
+            error: None,
+        };
+        let rows = [
+            row(Some(([0.7, 0.1, 0.2], 10.4)), Status::Ok),
+            row(None, Status::Ok),
+            row(Some(([1.0, 1.0, 1.0], 11.0)), Status::Error),
+        ];
+        let ends = motion_ends(1_765_000_000.0, &rows);
+        assert_eq!(ends.len(), 1, "only ok rows with a predicted end");
+        let e = &ends[0];
+        assert_eq!(e.header.frame_id, WORLD_FRAME_ID);
+        assert_eq!(
+            (e.header.stamp.sec, e.header.stamp.nanosec),
+            (1_765_000_000, 400_000_000)
+        );
+        assert_eq!((e.point.x, e.point.y, e.point.z), (0.7, 0.1, 0.2));
+        assert!(PointStamped::schema().contains("MSG: geometry_msgs/Point"));
+    }
 
     #[test]
     fn time_splits_seconds_and_nanoseconds() {

@@ -1,5 +1,7 @@
 //! Beyond the paper in the app: the marker-against-plane health check with the tilt (and roll)
-//! estimate, and sheet calibration by clicking a sheet's four corners.
+//! estimate, sheet calibration by clicking a sheet's four corners, and *Find the tag*: a printed
+//! AprilTag found in the frame on screen, its corners fed to the same sheet machinery (a tag is
+//! a square sheet).
 
 use egui::{Color32, Ui};
 
@@ -22,6 +24,10 @@ pub struct SheetState {
     pub size_m: Option<(f64, f64)>,
     /// Custom size as typed ("0.30 x 0.20").
     pub custom: String,
+    /// The tag's black square as typed ("10cm"; empty: 10 cm).
+    pub tag_size: String,
+    /// What the last *Find the tag* found.
+    pub tag_message: Option<Result<String, String>>,
 }
 
 impl SheetState {
@@ -60,8 +66,11 @@ pub fn accuracy_section_ui(ui: &mut Ui, app: &mut super::App) {
     ui.separator();
     egui::CollapsingHeader::new("Check: the marker against the plane")
         .show(ui, |ui| check_ui(ui, app));
-    egui::CollapsingHeader::new("Sheet calibration (no tape measure)")
-        .show(ui, |ui| sheet_ui(ui, app));
+    egui::CollapsingHeader::new("Sheet calibration (no tape measure)").show(ui, |ui| {
+        tag_ui(ui, app);
+        ui.separator();
+        sheet_ui(ui, app);
+    });
 }
 
 fn check_ui(ui: &mut Ui, app: &mut super::App) {
@@ -139,6 +148,99 @@ fn check_ui(ui: &mut Ui, app: &mut super::App) {
             app.work.form.camera_roll = format!("{r:.4}");
         }
     }
+}
+
+/// *Find the tag*: a tag36h11 tag in the frame on screen becomes a square sheet of its size, its
+/// near edge first; the sheet's H, θ, φ ± σ and *Apply* below then take it to the profile.
+fn tag_ui(ui: &mut Ui, app: &mut super::App) {
+    ui.horizontal(|ui| {
+        ui.label("printed AprilTag (tag36h11), black square");
+        ui.add(
+            egui::TextEdit::singleline(&mut app.work.sheet.tag_size)
+                .hint_text("10cm")
+                .desired_width(60.0),
+        );
+        if ui.button("Find the tag").clicked() {
+            app.work.sheet.tag_message = Some(find_tag(app));
+        }
+    });
+    match &app.work.sheet.tag_message {
+        Some(Ok(m)) => {
+            ui.label(m);
+        }
+        Some(Err(e)) => {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        None => {}
+    }
+}
+
+fn find_tag(app: &mut super::App) -> Result<String, String> {
+    use crate::calib::apriltag::{GrayView, TagFamily, TagOptions, detect_tags};
+    let text = app.work.sheet.tag_size.trim();
+    let size_m = crate::solver::paper::parse_length_m(if text.is_empty() { "10cm" } else { text })
+        .map_err(|e| format!("tag size: {e}"))?;
+    if !(size_m > 0.0) {
+        return Err(format!("tag size must be > 0, got {size_m} m"));
+    }
+    let frame = app
+        .work
+        .playback
+        .shown
+        .clone()
+        .ok_or("open a frame with the tag first")?;
+    let lens = match &app.work.eval.calibration {
+        Ok(cal) => cal.intrinsics().copied(),
+        Err(_) => None,
+    };
+    let gray: Vec<u8> = frame
+        .rgba
+        .chunks_exact(4)
+        .map(|p| match p {
+            &[r, g, b, _] => {
+                ((299 * u32::from(r) + 587 * u32::from(g) + 114 * u32::from(b)) / 1000) as u8
+            }
+            _ => 0,
+        })
+        .collect();
+    let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
+        .map_err(|e| e.to_string())?;
+    let found = detect_tags(
+        view,
+        TagFamily::Tag36h11,
+        &TagOptions::default(),
+        lens.as_ref(),
+    );
+    let tag = found.first().ok_or(
+        "no tag36h11 tag found in this frame (the whole tag and its white margin must show)",
+    )?;
+    // AprilTag's order runs counter-clockwise on screen, as near-left, near-right, far-right,
+    // far-left does: start at the edge lowest in the image.
+    let c = tag.corners_px;
+    let mut next = c;
+    next.rotate_left(1);
+    let near = c
+        .iter()
+        .zip(&next)
+        .enumerate()
+        .max_by(|(_, (a1, b1)), (_, (a2, b2))| (a1[1] + b1[1]).total_cmp(&(a2[1] + b2[1])))
+        .map_or(0, |(i, _)| i);
+    let mut corners = c;
+    corners.rotate_left(near);
+    let sheet = &mut app.work.sheet;
+    sheet.corners_px = corners.to_vec();
+    sheet.picking = false;
+    sheet.size_m = Some((size_m, size_m));
+    Ok(format!(
+        "tag id {} found, {:.0} px wide{}: its plane is below",
+        tag.id,
+        tag.max_side_px,
+        if lens.is_none() {
+            " (no intrinsics yet: complete [camera] for the plane)"
+        } else {
+            ""
+        }
+    ))
 }
 
 fn sheet_ui(ui: &mut Ui, app: &mut super::App) {

@@ -411,3 +411,113 @@ fn a_replay_loops_on_its_own_clock() {
     let e = deskrange::live::replay("/nonexistent/frames", 30.0).unwrap_err();
     assert!(format!("{e:#}").contains("/nonexistent/frames"), "{e:#}");
 }
+
+/// `deskrange live --zenoh-connect`: a real Zenoh router (in this process, as `rmw_zenohd` is
+/// one), a plain Zenoh subscriber of it, and the live run publishing one Detection3DArray per
+/// processed frame on rmw_zenoh's key for `/<cell>/detections`, plus the latched statics.
+#[test]
+fn cli_live_publishes_ros2_topics_over_zenoh() {
+    use zenoh::Wait as _;
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"router\"").unwrap();
+    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    let router = zenoh::open(c).wait().unwrap();
+    let received = std::sync::Arc::new(std::sync::Mutex::new(Vec::<(String, Vec<u8>)>::new()));
+    let sink = received.clone();
+    let _sub = router
+        .declare_subscriber("**")
+        .callback(move |s| {
+            sink.lock().unwrap().push((
+                s.key_expr().as_str().to_owned(),
+                s.payload().to_bytes().to_vec(),
+            ));
+        })
+        .wait()
+        .unwrap();
+
+    let (url, done) = serve(
+        demo_frames(),
+        vec![Plan::CorruptThenForever],
+        Duration::from_millis(30),
+    );
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["live", "--mjpeg", &url, "--profile"])
+        .arg(root.join("assets/demo/profile.toml"))
+        .args(["--backend", "workspace", "--no-hands", "--background"])
+        .arg(root.join("assets/demo/background/empty.png"))
+        .args([
+            "--frames",
+            "6",
+            "--cell",
+            "lab1",
+            "--zenoh-connect",
+            &endpoint,
+        ])
+        .output()
+        .unwrap();
+    done.store(true, Ordering::Relaxed);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("over Zenoh (router"), "{stderr}");
+    // Samples already sent may still be in flight when the process ends: wait for them (this
+    // fails only if they never come).
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let count = |what: &str| {
+        received
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(k, _)| k.contains(what))
+            .count()
+    };
+    while count("lab1/detections") < 6 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let got = received.lock().unwrap().clone();
+    let detections: Vec<&(String, Vec<u8>)> = got
+        .iter()
+        .filter(|(k, _)| k.contains("lab1/detections"))
+        .collect();
+    assert_eq!(
+        detections.len(),
+        6,
+        "{:?}",
+        got.iter().map(|g| &g.0).collect::<Vec<_>>()
+    );
+    let (key, bytes) = detections[0];
+    // rmw_zenoh: <domain>/<topic>/<type>/<hash>, the domain 0 by default.
+    assert!(
+        key.starts_with("0/lab1/detections/vision_msgs::msg::dds_::Detection3DArray_/RIHS01_"),
+        "{key}"
+    );
+    // CDR: 4-byte encapsulation, stamp (i32, u32), frame_id, then the detections' count.
+    let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+    assert_eq!(&bytes[..2], &[0, 1], "little-endian CDR");
+    let sec = u32_at(4);
+    assert!(
+        sec > 1_600_000_000,
+        "stamped with the capture time since the epoch: {sec}"
+    );
+    let len = u32_at(12) as usize;
+    assert_eq!(&bytes[16..16 + len - 1], b"deskrange_world");
+    let count_at = (16 + len).div_ceil(4) * 4;
+    assert_eq!(u32_at(count_at), 4, "the demo's four objects");
+    assert!(
+        got.iter().any(|(k, _)| k.contains("lab1/camera_info")),
+        "camera_info sent"
+    );
+    assert!(
+        got.iter().any(|(k, _)| k.contains("tf_static")),
+        "/tf_static sent"
+    );
+}

@@ -96,6 +96,7 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
         serde_json::json!([
             "/deskrange/camera_info",
             "/deskrange/detections",
+            "/deskrange/motion_end",
             "/tf_static"
         ])
     );
@@ -360,7 +361,12 @@ fn detect_with_a_profile_records_the_solved_boxes() {
     let (messages, summary) = read_back(&mcap, false);
     assert_eq!(
         summary["channels"],
-        serde_json::json!(["/bench2/camera_info", "/bench2/detections", "/tf_static"])
+        serde_json::json!([
+            "/bench2/camera_info",
+            "/bench2/detections",
+            "/bench2/motion_end",
+            "/tf_static"
+        ])
     );
     let arrays: Vec<&Value> = messages
         .iter()

@@ -3,7 +3,12 @@
 //! their corners to 0.05 px, and give the table plane; OpenCV's own drawing of a tag is read with
 //! the same id; `deskrange calibrate tag` end to end, and its refusals.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::cast_lossless
+)]
 
 use std::process::Command;
 
@@ -422,4 +427,53 @@ fn calibrate_tag_writes_the_plane_and_names_what_it_refuses() {
         !out.status.success() && stderr.contains("tag36h11, tag25h9, tag16h5"),
         "{stderr}"
     );
+}
+
+/// `tools/compare-opencv-tag.py`: a tag rendered onto every real RGB-D frame (10 cm and 5 cm,
+/// 23–123 px wide), the table measured from it by `calibrate tag` + `solve` and by OpenCV's
+/// detector + solvePnP(IPPE_SQUARE) + LM on the same image, both against the depth sensor.
+#[test]
+#[ignore = "needs ../shared/data/rgbd and OpenCV's Python package (DESKRANGE_CV_PYTHON; .ci/run installs it)"]
+fn on_real_frames_the_tag_gives_the_table_at_least_as_well_as_opencv() {
+    let python = std::env::var("DESKRANGE_CV_PYTHON").unwrap_or_else(|_| {
+        format!(
+            "{}/.cache/deskrange/py/cv/bin/python3",
+            std::env::var("HOME").unwrap()
+        )
+    });
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(python)
+        .arg(root.join("tools/compare-opencv-tag.py"))
+        .arg(env!("CARGO_BIN_EXE_deskrange"))
+        .arg(common::rgbd_dir())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let (summary, frames) = lines.split_last().unwrap();
+    assert!(frames.len() >= 28, "{stdout}");
+    for f in frames {
+        let ours = &f["deskrange"];
+        assert!(ours.is_object(), "not measured: {f}");
+        let median = ours["median_pct"].as_f64().unwrap();
+        assert!(median <= 0.5, "table depth median {median} % on {f}");
+    }
+    let s = &summary["summary"];
+    let (ours, theirs) = (
+        s["median_of_medians_pct"]["deskrange"].as_f64().unwrap(),
+        s["median_of_medians_pct"]["opencv"].as_f64().unwrap(),
+    );
+    assert!(
+        ours <= theirs + 0.05,
+        "deskrange {ours} % vs OpenCV {theirs} %"
+    );
+    assert_eq!(s["found_by_deskrange"], frames.len());
 }

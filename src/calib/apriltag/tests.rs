@@ -1,7 +1,12 @@
 //! Tags rendered through a homography (area-sampled, 16x16 per pixel) found with their id, and
 //! their corners to 0.05 px; mirrored, covered and absent tags not found.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::cast_lossless
+)]
 
 use super::*;
 use nalgebra::{Matrix3, Vector3};
@@ -81,9 +86,12 @@ fn render(
                     let cy = ((v + 1.0) / 2.0 * w).floor();
                     sum += if cx < -1.0 || cy < -1.0 || cx > w || cy > w {
                         TABLE
-                    } else if cx < 0.0 || cy < 0.0 || cx >= w || cy >= w {
-                        WHITE
-                    } else if grid[cy as usize][cx as usize] {
+                    } else if cx < 0.0
+                        || cy < 0.0
+                        || cx >= w
+                        || cy >= w
+                        || grid[cy as usize][cx as usize]
+                    {
                         WHITE
                     } else {
                         BLACK

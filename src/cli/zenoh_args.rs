@@ -1,0 +1,74 @@
+//! `--zenoh`, `--zenoh-connect`, `--ros-domain-id`, `--ros-distro` on `live`: the ROS 2 topics
+//! over Zenoh, as a node on `rmw_zenoh_cpp` publishes them.
+
+use anyhow::{Context as _, Result};
+use clap::{Args, ValueEnum};
+
+use crate::sinks::ZenohSink;
+use crate::sinks::rmw_zenoh::RosDistro;
+use crate::sinks::ros2::CellGeometry;
+use crate::sinks::zenoh_pub::ZenohConfig;
+use crate::sinks::zenoh_sink::default_node_name;
+
+/// The ROS 2 release the robot runs (rmw_zenoh's key expressions differ).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DistroArg {
+    /// Humble (no type hashes in the keys).
+    Humble,
+    /// Jazzy and later (RIHS01 type hashes).
+    Jazzy,
+}
+
+/// The Zenoh output's flags.
+#[derive(Debug, Args, Clone)]
+pub struct ZenohArgs {
+    /// Publish `/<cell>/detections`, `/<cell>/camera_info` and `/tf_static` over Zenoh as
+    /// rmw_zenoh does (peer mode with multicast scouting unless `--zenoh-connect` is given).
+    #[arg(long)]
+    pub zenoh: bool,
+    /// Join the Zenoh router here (e.g. `tcp/192.168.1.10:7447`, where `ros2 run rmw_zenoh_cpp
+    /// rmw_zenohd` listens); repeat for several. Implies `--zenoh`.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+    /// The robot's `ROS_DOMAIN_ID`.
+    #[arg(long, default_value_t = 0)]
+    pub ros_domain_id: u32,
+    /// The robot's ROS 2 release.
+    #[arg(long, value_enum, default_value_t = DistroArg::Jazzy)]
+    pub ros_distro: DistroArg,
+}
+
+impl ZenohArgs {
+    /// The Zenoh output of cell `cell`, when asked for.
+    ///
+    /// # Errors
+    /// A cell name that makes no ROS topic; a router that cannot be reached; a session Zenoh
+    /// refuses.
+    pub fn start(&self, cell: &str, geometry: CellGeometry) -> Result<Option<ZenohSink>> {
+        if !self.zenoh && self.zenoh_connect.is_empty() {
+            return Ok(None);
+        }
+        let mut config = ZenohConfig::new(&default_node_name(cell), self.zenoh_connect.clone());
+        config.domain_id = self.ros_domain_id;
+        config.distro = match self.ros_distro {
+            DistroArg::Humble => RosDistro::Humble,
+            DistroArg::Jazzy => RosDistro::Jazzy,
+        };
+        let sink = ZenohSink::open(config, cell, Some(geometry)).with_context(|| {
+            if self.zenoh_connect.is_empty() {
+                "joining Zenoh (peer mode)".to_owned()
+            } else {
+                format!("joining the Zenoh router {}", self.zenoh_connect.join(", "))
+            }
+        })?;
+        eprintln!(
+            "publishing /{cell}/detections, /{cell}/camera_info and /tf_static over Zenoh ({})",
+            if self.zenoh_connect.is_empty() {
+                "peer mode".to_owned()
+            } else {
+                format!("router {}", self.zenoh_connect.join(", "))
+            }
+        );
+        Ok(Some(sink))
+    }
+}
