@@ -1,9 +1,11 @@
 //! A small MJPEG-over-HTTP client (`multipart/x-mixed-replace`, as IP cameras, `mjpg-streamer` and
 //! robot camera nodes serve it): plain HTTP/1.1 over a `TcpStream`, the boundary from the
 //! response's `Content-Type`, each part's JPEG by its `Content-Length` or, without one, by the JPEG
-//! end marker. Reconnects with back-off through [`super::Live`].
+//! end marker. `http://user:pass@host/…` sends Basic credentials, `http://[::1]:8080/…` is an
+//! IPv6 literal, and a `Transfer-Encoding: chunked` response is decoded ([`super::http`]).
+//! Reconnects with back-off through [`super::Live`].
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, BufReader, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
@@ -35,6 +37,14 @@ pub enum MjpegError {
     NoHost {
         /// The URL.
         url: String,
+    },
+    /// A host or credentials that cannot be read.
+    #[error("{url}: {reason}")]
+    BadAuthority {
+        /// The URL.
+        url: String,
+        /// What is wrong.
+        reason: &'static str,
     },
     /// The host name cannot be resolved.
     #[error("resolving {host}")]
@@ -75,6 +85,12 @@ pub enum MjpegError {
         /// The status line.
         status: String,
     },
+    /// 401: credentials missing or refused.
+    #[error("the server answered 401 Unauthorized: {}", if *.sent { "the user:pass@ in the URL was refused" } else { "give them in the URL, http://user:pass@host/…" })]
+    Unauthorized {
+        /// Whether credentials were sent.
+        sent: bool,
+    },
     /// A response that is not `multipart/…`.
     #[error("not an MJPEG stream (Content-Type {content_type:?})")]
     NotMjpeg {
@@ -107,21 +123,52 @@ pub enum MjpegError {
     NoJpegEnd,
 }
 
-/// `http://host[:port]/path` split up.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// `http://[user:pass@]host[:port]/path` split up.
+#[derive(Clone, PartialEq, Eq)]
 pub struct HttpUrl {
-    /// Host name or address.
+    /// Host name or address (an IPv6 literal without its brackets).
     pub host: String,
     /// Port (80 by default).
     pub port: u16,
     /// Path with query, starting with `/`.
     pub path: String,
+    /// User name and password, percent-decoded (sent as HTTP Basic).
+    pub credentials: Option<(String, String)>,
+}
+
+impl std::fmt::Debug for HttpUrl {
+    // The password stays out of logs and error messages.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HttpUrl")
+            .field("host", &self.host)
+            .field("port", &self.port)
+            .field("path", &self.path)
+            .field("user", &self.credentials.as_ref().map(|c| &c.0))
+            .finish_non_exhaustive()
+    }
+}
+
+impl HttpUrl {
+    /// The `Host:` header's value (brackets round an IPv6 literal, the port when not 80).
+    pub fn host_header(&self) -> String {
+        let host = if self.host.contains(':') {
+            format!("[{}]", self.host)
+        } else {
+            self.host.clone()
+        };
+        if self.port == 80 {
+            host
+        } else {
+            format!("{host}:{}", self.port)
+        }
+    }
 }
 
 /// Parse an `http://` URL.
 ///
 /// # Errors
-/// Another scheme (`https` is not supported: put a local proxy in front), a bad port.
+/// Another scheme (`https` is not supported: put a local proxy in front), a bad port, an IPv6
+/// literal without its brackets, a broken `%` escape in the credentials.
 pub fn parse_url(url: &str) -> Result<HttpUrl, MjpegError> {
     let Some(rest) = url.strip_prefix("http://") else {
         return Err(MjpegError::Scheme {
@@ -132,16 +179,44 @@ pub fn parse_url(url: &str) -> Result<HttpUrl, MjpegError> {
         Some(i) => (rest.get(..i).unwrap_or(""), rest.get(i..).unwrap_or("/")),
         None => (rest, "/"),
     };
-    let (host, port) = match authority.rsplit_once(':') {
-        Some((h, p)) => (
-            h,
-            p.parse().map_err(|source| MjpegError::Port {
-                url: url.to_owned(),
-                port: p.to_owned(),
-                source,
-            })?,
-        ),
-        None => (authority, 80),
+    let bad = |reason| MjpegError::BadAuthority {
+        url: url.to_owned(),
+        reason,
+    };
+    let (credentials, hostport) = match authority.rsplit_once('@') {
+        Some((userinfo, hostport)) => {
+            let (user, pass) = userinfo.split_once(':').unwrap_or((userinfo, ""));
+            let decode = |t: &str| {
+                super::http::percent_decode(t).ok_or(bad("a broken %-escape in user:pass@"))
+            };
+            (Some((decode(user)?, decode(pass)?)), hostport)
+        }
+        None => (None, authority),
+    };
+    let port_of = |p: &str| {
+        p.parse().map_err(|source| MjpegError::Port {
+            url: url.to_owned(),
+            port: p.to_owned(),
+            source,
+        })
+    };
+    let (host, port) = if let Some(v6) = hostport.strip_prefix('[') {
+        let (host, after) = v6
+            .split_once(']')
+            .ok_or(bad("an IPv6 host without its closing ]"))?;
+        match after.strip_prefix(':') {
+            Some(p) => (host, port_of(p)?),
+            None if after.is_empty() => (host, 80),
+            None => return Err(bad("text after the IPv6 host's ]")),
+        }
+    } else {
+        match hostport.rsplit_once(':') {
+            Some((h, _)) if h.contains(':') => {
+                return Err(bad("an IPv6 host must be in brackets: http://[::1]:8080/"));
+            }
+            Some((h, p)) => (h, port_of(p)?),
+            None => (hostport, 80),
+        }
     };
     if host.is_empty() {
         return Err(MjpegError::NoHost {
@@ -152,6 +227,7 @@ pub fn parse_url(url: &str) -> Result<HttpUrl, MjpegError> {
         host: host.to_owned(),
         port,
         path: path.to_owned(),
+        credentials,
     })
 }
 
@@ -203,14 +279,29 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
     let mut stream = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
         .map_err(|source| MjpegError::Connect { addr, source })?;
     stream.set_read_timeout(Some(Duration::from_secs(5)))?;
+    let auth = url
+        .credentials
+        .as_ref()
+        .map_or_else(String::new, |(user, pass)| {
+            format!(
+                "Authorization: Basic {}\r\n",
+                super::http::base64(format!("{user}:{pass}").as_bytes())
+            )
+        });
     write!(
         stream,
-        "GET {} HTTP/1.1\r\nHost: {}\r\nUser-Agent: deskrange\r\nAccept: multipart/x-mixed-replace\r\nConnection: close\r\n\r\n",
-        url.path, url.host
+        "GET {} HTTP/1.1\r\nHost: {}\r\n{auth}User-Agent: deskrange\r\nAccept: multipart/x-mixed-replace\r\nConnection: close\r\n\r\n",
+        url.path,
+        url.host_header()
     )?;
     let mut r = BufReader::with_capacity(1 << 16, stream);
     let status = read_line(&mut r)?;
     let code = status.split_whitespace().nth(1).unwrap_or("");
+    if code == "401" {
+        return Err(MjpegError::Unauthorized {
+            sent: url.credentials.is_some(),
+        });
+    }
     if code != "200" {
         return Err(MjpegError::Status { status });
     }
@@ -227,11 +318,24 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
         .map(|b| b.trim_matches('"').trim_start_matches("--").to_owned())
         .ok_or(MjpegError::NoBoundary)?;
     let marker = format!("--{boundary}");
+    let chunked = header(&headers, "transfer-encoding")
+        .is_some_and(|t| t.to_ascii_lowercase().contains("chunked"));
+    if chunked {
+        let mut body = BufReader::with_capacity(1 << 16, super::http::ChunkedReader::new(r));
+        parts(&mut body, &marker, sink)
+    } else {
+        parts(&mut r, &marker, sink)
+    }
+}
+
+/// The multipart body's parts, each decoded and delivered, until an error or a stop.
+fn parts(r: &mut impl BufRead, marker: &str, sink: &Sink) -> Result<(), MjpegError> {
+    let marker = marker.to_owned();
     while !sink.stopped() {
         // Skip to the next boundary line.
         let mut guard = 0;
         loop {
-            let line = read_line(&mut r)?;
+            let line = read_line(r)?;
             if line.starts_with(&marker) {
                 if line.ends_with("--") {
                     return Err(MjpegError::Ended);
@@ -243,7 +347,7 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
                 return Err(MjpegError::BoundaryMissing { marker });
             }
         }
-        let part = read_headers(&mut r)?;
+        let part = read_headers(r)?;
         let jpeg = match header(&part, "content-length").and_then(|v| v.parse::<usize>().ok()) {
             Some(n) if n <= 64 << 20 => {
                 let mut buf = vec![0; n];
@@ -251,7 +355,7 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
                 buf
             }
             Some(n) => return Err(MjpegError::PartTooLarge { bytes: n }),
-            None => read_until_jpeg_end(&mut r)?,
+            None => read_until_jpeg_end(r)?,
         };
         match image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg) {
             Ok(img) => sink.deliver(Frame::from_image(0, &img)),
@@ -310,9 +414,26 @@ mod tests {
             Some(HttpUrl {
                 host: "127.0.0.1".into(),
                 port: 8080,
-                path: "/stream?x=1".into()
+                path: "/stream?x=1".into(),
+                credentials: None,
             })
         );
+        let u = parse_url("http://admin:p%40ss@[fe80::1]:8081/video").unwrap();
+        assert_eq!(
+            (u.host.as_str(), u.port, u.path.as_str()),
+            ("fe80::1", 8081, "/video")
+        );
+        assert_eq!(u.credentials, Some(("admin".into(), "p@ss".into())));
+        assert_eq!(u.host_header(), "[fe80::1]:8081");
+        assert!(!format!("{u:?}").contains("p@ss"), "no password in logs");
+        let u = parse_url("http://[::1]/").unwrap();
+        assert_eq!(
+            (u.host.as_str(), u.port, u.host_header()),
+            ("::1", 80, "[::1]".to_owned())
+        );
+        assert!(parse_url("http://::1:8080/").is_err());
+        assert!(parse_url("http://[::1/").is_err());
+        assert!(parse_url("http://u:%zz@cam/").is_err());
         assert_eq!(
             parse_url("http://cam").ok().map(|u| (u.port, u.path)),
             Some((80, "/".into()))

@@ -7,6 +7,7 @@
 //! - [`robot`]: results out to robot controllers, JSON lines over loopback TCP or UDP.
 
 pub mod ffmpeg;
+pub mod http;
 pub mod mjpeg;
 pub mod robot;
 

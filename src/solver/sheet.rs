@@ -23,6 +23,24 @@ use crate::solver::vec3::{V3, add, cross, dot, norm, ray_plane_scale, scale, sub
 /// of the marker's distance (1° of tilt error is about 4 % at the demo's geometry).
 pub const HEALTH_WARN_PERCENT: f64 = 1.5;
 
+/// A square's corners (e.g. a tag's, in AprilTag's order: bottom-left, bottom-right, top-right,
+/// top-left of the print), which run counter-clockwise on screen as near-left, near-right,
+/// far-right, far-left do, turned so that the near edge — the one whose midpoint is lowest in
+/// the image — comes first: the `[sheet]` order.
+pub fn near_edge_first(corners_px: [[f64; 2]; 4]) -> [[f64; 2]; 4] {
+    let mut next = corners_px;
+    next.rotate_left(1);
+    let near = corners_px
+        .iter()
+        .zip(&next)
+        .enumerate()
+        .max_by(|(_, (a1, b1)), (_, (a2, b2))| (a1[1] + b1[1]).total_cmp(&(a2[1] + b2[1])))
+        .map_or(0, |(i, _)| i);
+    let mut out = corners_px;
+    out.rotate_left(near);
+    out
+}
+
 /// The table's upward normal in camera coordinates for tilt θ and roll φ.
 pub fn normal_from_tilt_roll(tilt_rad: f64, roll_rad: f64) -> V3 {
     let (st, ct) = tilt_rad.sin_cos();

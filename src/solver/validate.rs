@@ -283,20 +283,7 @@ pub(super) fn sheet_from_tag(
             "no [camera]",
         ));
     }
-    // AprilTag's order (bottom-left, bottom-right, top-right, top-left of the printed tag) runs
-    // counter-clockwise on screen, as near-left, near-right, far-right, far-left does: the near
-    // edge is the one whose midpoint is lowest in the image.
-    let c = tag.corners_px;
-    let mut next = c;
-    next.rotate_left(1);
-    let near = c
-        .iter()
-        .zip(&next)
-        .enumerate()
-        .max_by(|(_, (a1, b1)), (_, (a2, b2))| (a1[1] + b1[1]).total_cmp(&(a2[1] + b2[1])))
-        .map_or(0, |(i, _)| i);
-    let mut corners_px = c;
-    corners_px.rotate_left(near);
+    let corners_px = crate::solver::sheet::near_edge_first(tag.corners_px);
     Ok(SheetSection {
         width_m: size_m,
         depth_m: size_m,

@@ -214,19 +214,7 @@ fn find_tag(app: &mut super::App) -> Result<String, String> {
     let tag = found.first().ok_or(
         "no tag36h11 tag found in this frame (the whole tag and its white margin must show)",
     )?;
-    // AprilTag's order runs counter-clockwise on screen, as near-left, near-right, far-right,
-    // far-left does: start at the edge lowest in the image.
-    let c = tag.corners_px;
-    let mut next = c;
-    next.rotate_left(1);
-    let near = c
-        .iter()
-        .zip(&next)
-        .enumerate()
-        .max_by(|(_, (a1, b1)), (_, (a2, b2))| (a1[1] + b1[1]).total_cmp(&(a2[1] + b2[1])))
-        .map_or(0, |(i, _)| i);
-    let mut corners = c;
-    corners.rotate_left(near);
+    let corners = crate::solver::sheet::near_edge_first(tag.corners_px);
     let sheet = &mut app.work.sheet;
     sheet.corners_px = corners.to_vec();
     sheet.picking = false;

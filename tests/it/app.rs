@@ -957,3 +957,99 @@ fn ctrl_o_and_ctrl_shift_s_open_the_path_dialogs() {
         assert_eq!(errors, errors_before, "{:?}", h.state().messages().last());
     }
 }
+
+/// *Find the tag*: a tag36h11 tag drawn onto the demo's table (lens distortion aside) is found
+/// on the frame on screen and calibrates H and θ through the sheet machinery.
+#[test]
+fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
+    use nalgebra::{SMatrix, SVector};
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 1500.0),
+    );
+    calibrate_demo(&mut h);
+    let scene = deskrange::synth::Scene::demo().unwrap();
+    let cam = scene.camera().unwrap();
+    // A 10 cm square whose near edge is 0.8 m out: AprilTag's bottom-left, bottom-right,
+    // top-right, top-left at its near-left, near-right, far-right, far-left.
+    let corners = cam.sheet_corners_px(0.80, 0.10, 0.10).unwrap();
+    let tag = [[-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]];
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for (k, (t, p)) in tag.iter().zip(corners).enumerate() {
+        let (x, y, u, v) = (t[0], t[1], p[0], p[1]);
+        a.row_mut(2 * k)
+            .copy_from_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]);
+        a.row_mut(2 * k + 1)
+            .copy_from_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]);
+        b[2 * k] = u;
+        b[2 * k + 1] = v;
+    }
+    let hv = a.lu().solve(&b).unwrap();
+    let hm = nalgebra::Matrix3::new(hv[0], hv[1], hv[2], hv[3], hv[4], hv[5], hv[6], hv[7], 1.0);
+    let inv = hm.try_inverse().unwrap();
+    let grid = deskrange::calib::apriltag::TagFamily::Tag36h11
+        .pattern(17)
+        .unwrap();
+    let mut frame = (**h.state().work.playback.shown.as_ref().unwrap()).clone();
+    let w = frame.width_px as usize;
+    for y in 0..frame.height_px as usize {
+        for x in 0..w {
+            let mut sum = 0.0;
+            let mut inside = false;
+            for k in 0..16 {
+                let p = inv
+                    * nalgebra::Vector3::new(
+                        x as f64 - 0.375 + 0.25 * f64::from(k % 4),
+                        y as f64 - 0.375 + 0.25 * f64::from(k / 4),
+                        1.0,
+                    );
+                let (u, v) = (p.x / p.z, p.y / p.z);
+                let (cx, cy) = (((u + 1.0) * 4.0).floor(), ((v + 1.0) * 4.0).floor());
+                if cx < -1.0 || cy < -1.0 || cx > 8.0 || cy > 8.0 {
+                    sum += f64::NAN;
+                    continue;
+                }
+                inside = true;
+                let white = cx < 0.0
+                    || cy < 0.0
+                    || cx >= 8.0
+                    || cy >= 8.0
+                    || grid[cy as usize][cx as usize];
+                sum += if white { 220.0 } else { 30.0 };
+            }
+            if inside && sum.is_finite() {
+                let v = (sum / 16.0) as u8;
+                frame.rgba[(y * w + x) * 4..(y * w + x) * 4 + 3].copy_from_slice(&[v, v, v]);
+            }
+        }
+    }
+    h.state_mut().work.playback.shown = Some(std::sync::Arc::new(frame));
+    h.run_steps(2);
+    h.get_by_label("Sheet calibration (no tape measure)")
+        .click();
+    h.run_steps(10);
+    h.get_by_label("Find the tag").click();
+    h.run_steps(5);
+    h.get_by_label_contains("tag id 17 found");
+    assert_eq!(h.state().work.sheet.corners_px.len(), 4);
+    assert_eq!(h.state().work.sheet.size_m, Some((0.1, 0.1)));
+    h.get_by_label_contains("H = 0.60");
+    h.get_by_label("Apply to the profile (plane model)").click();
+    h.run_steps(3);
+    let cal = h
+        .state()
+        .work
+        .eval
+        .calibration
+        .as_ref()
+        .expect("complete")
+        .clone();
+    assert!(
+        (cal.camera_height_m() - 0.6).abs() < 5e-3,
+        "{}",
+        cal.camera_height_m()
+    );
+    assert!((cal.tilt_rad().to_degrees() - 35.0).abs() < 0.3);
+}

@@ -128,6 +128,15 @@ impl TestCamera {
         )
     }
 
+    /// A profile with this camera's `[camera]` alone (no plane yet).
+    pub fn camera_toml(&self) -> String {
+        format!(
+            "schema = \"deskrange/profile@1\"\n[camera]\nwidth_px = {}\nheight_px = {}\nfx_px = {:?}\n\
+             fy_px = {:?}\ncx_px = {:?}\ncy_px = {:?}\ndistortion = {:?}\n",
+            self.width_px, self.height_px, self.fx, self.fy, self.cx, self.cy, self.dist
+        )
+    }
+
     /// Raw (distorted) pixel of a world point.
     pub fn project(&self, p_world: V3) -> [f64; 2] {
         let c = self.to_camera(p_world);

@@ -521,3 +521,92 @@ fn cli_live_publishes_ros2_topics_over_zenoh() {
         "/tf_static sent"
     );
 }
+
+/// An MJPEG camera that wants Basic credentials and sends its stream `chunked`: refused without
+/// them (401 named), then streamed with `http://user:pass@…`.
+#[test]
+fn mjpeg_with_credentials_and_chunked_transfer() {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let frames = demo_frames();
+    let done = Arc::new(AtomicBool::new(false));
+    let stop = done.clone();
+    std::thread::spawn(move || {
+        for conn in listener.incoming() {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let Ok(mut s) = conn else { continue };
+            let frames = frames.clone();
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut req = BufReader::new(s.try_clone().unwrap());
+                let (mut line, mut authorised) = (String::new(), false);
+                while req.read_line(&mut line).unwrap_or(0) > 2 {
+                    // "user:p@ss" in base64.
+                    authorised |= line.trim() == "Authorization: Basic dXNlcjpwQHNz";
+                    line.clear();
+                }
+                if !authorised {
+                    let _ = write!(
+                        s,
+                        "HTTP/1.1 401 Unauthorized\r\nWWW-Authenticate: Basic realm=\"cam\"\r\n\r\n"
+                    );
+                    return;
+                }
+                let _ = write!(
+                    s,
+                    "HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\nContent-Type: multipart/x-mixed-replace; boundary=b\r\n\r\n"
+                );
+                for k in 0.. {
+                    if stop.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let j = &frames[k % frames.len()];
+                    let mut part = format!(
+                        "--b\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\n\r\n",
+                        j.len()
+                    )
+                    .into_bytes();
+                    part.extend_from_slice(j);
+                    part.extend_from_slice(b"\r\n");
+                    // Each part in two chunks, split mid-JPEG.
+                    let half = part.len() / 2;
+                    for piece in [&part[..half], &part[half..]] {
+                        if write!(s, "{:x}\r\n", piece.len()).is_err()
+                            || s.write_all(piece).is_err()
+                            || s.write_all(b"\r\n").is_err()
+                        {
+                            return;
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            });
+        }
+    });
+    let live = mjpeg::open(&format!("http://127.0.0.1:{port}/")).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut refused = String::new();
+    while Instant::now() < deadline && refused.is_empty() {
+        if let LiveStatus::Retrying { error, .. } = live.status() {
+            refused = error;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    live.stop();
+    assert!(refused.contains("401 Unauthorized"), "{refused:?}");
+    let live = mjpeg::open(&format!("http://user:p%40ss@127.0.0.1:{port}/")).unwrap();
+    let mut got = 0;
+    while Instant::now() < deadline + Duration::from_secs(10) && got < 5 {
+        if let Some(f) = live.wait(Duration::from_millis(100)) {
+            assert_eq!((f.frame.width_px, f.frame.height_px), (1280, 800));
+            got += 1;
+        }
+    }
+    let corrupt = live.stats.corrupt.load(Ordering::Relaxed);
+    live.stop();
+    done.store(true, Ordering::Relaxed);
+    assert!(got >= 5, "frames through credentials and chunks: {got}");
+    assert_eq!(corrupt, 0);
+}

@@ -9,14 +9,6 @@ use crate::common;
 use common::{TestCamera, det, rel};
 use deskrange::solver::{DistanceModel, Profile, Solver, Support};
 
-fn camera_toml(cam: &TestCamera) -> String {
-    format!(
-        "schema = \"deskrange/profile@1\"\n[camera]\nwidth_px = {}\nheight_px = {}\nfx_px = {:?}\n\
-         fy_px = {:?}\ncx_px = {:?}\ncy_px = {:?}\ndistortion = {:?}\n",
-        cam.width_px, cam.height_px, cam.fx, cam.fy, cam.cx, cam.cy, cam.dist
-    )
-}
-
 /// The independent test camera, rolled, with or without lens distortion.
 fn camera(roll_deg: f64, distorted: bool) -> TestCamera {
     TestCamera::new(
@@ -73,7 +65,7 @@ fn h_theta_phi_alone_make_a_plane_profile() {
         let cam = camera(roll, false);
         let text = format!(
             "{}[workspace]\ncamera_height_m = {:?}\ncamera_tilt_deg = {:?}\ncamera_roll_deg = {:?}\nmodel = \"plane\"\n",
-            camera_toml(&cam),
+            cam.camera_toml(),
             cam.height_m,
             cam.tilt_deg,
             roll
@@ -95,7 +87,7 @@ fn world_from_camera_alone_makes_a_plane_profile() {
         .flat_map(|i| [columns[0][i], columns[1][i], columns[2][i], t[i]])
         .chain([0.0, 0.0, 0.0, 1.0])
         .collect();
-    let text = format!("{}[world_from_camera]\nmatrix = {m:?}\n", camera_toml(&cam));
+    let text = format!("{}[world_from_camera]\nmatrix = {m:?}\n", cam.camera_toml());
     assert_exact(&cam, &text);
     let (_, cal) = Profile::load_str(&text).unwrap();
     assert!((cal.camera_height_m() - cam.height_m).abs() < 1e-12);
@@ -138,7 +130,7 @@ fn a_tag_alone_gives_the_plane_exactly_and_an_automatic_marker() {
         let c = tag_corners(&cam, 0.8, 0.05, 0.1, yaw);
         let text = format!(
             "{}[tag]\nfamily = \"tag36h11\"\nid = 17\nsize_m = 0.1\ncorners_px = {c:?}\n",
-            camera_toml(&cam)
+            cam.camera_toml()
         );
         let (_, cal) = Profile::load_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert!(
@@ -157,7 +149,7 @@ fn a_tag_alone_gives_the_plane_exactly_and_an_automatic_marker() {
 fn tag_and_plane_refusals_name_the_field() {
     let cam = camera(0.0, true);
     let c = tag_corners(&cam, 0.8, 0.0, 0.1, 0.0);
-    let base = camera_toml(&cam);
+    let base = cam.camera_toml();
     let cases = [
         (
             format!("{base}[tag]\nfamily = \"tag99h1\"\nsize_m = 0.1\ncorners_px = {c:?}\n"),

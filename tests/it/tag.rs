@@ -38,16 +38,8 @@ fn camera(distorted: bool) -> TestCamera {
     )
 }
 
-fn camera_toml(cam: &TestCamera) -> String {
-    format!(
-        "schema = \"deskrange/profile@1\"\n[camera]\nwidth_px = {}\nheight_px = {}\nfx_px = {:?}\n\
-         fy_px = {:?}\ncx_px = {:?}\ncy_px = {:?}\ndistortion = {:?}\n",
-        cam.width_px, cam.height_px, cam.fx, cam.fy, cam.cx, cam.cy, cam.dist
-    )
-}
-
 fn lens(cam: &TestCamera) -> Intrinsics {
-    Profile::from_toml_str(&camera_toml(cam))
+    Profile::from_toml_str(&cam.camera_toml())
         .unwrap()
         .camera
         .unwrap()
@@ -236,7 +228,7 @@ fn tags_on_the_table_are_found_to_a_twentieth_of_a_pixel_and_give_the_plane() {
         // The plane from the detected corners.
         let text = format!(
             "{}[tag]\nfamily = \"tag36h11\"\nid = {}\nsize_m = {}\ncorners_px = {:?}\n",
-            camera_toml(&cam),
+            cam.camera_toml(),
             d.id,
             tag.size_m,
             d.corners_px
@@ -319,7 +311,7 @@ fn calibrate_tag_writes_the_plane_and_names_what_it_refuses() {
     let cam = camera(true);
     let dir = tempfile::tempdir().unwrap();
     let cam_toml = dir.path().join("cam.toml");
-    std::fs::write(&cam_toml, camera_toml(&cam)).unwrap();
+    std::fs::write(&cam_toml, cam.camera_toml()).unwrap();
     let tag = Placement {
         x_m: 0.8,
         y_m: 0.1,
