@@ -1,10 +1,12 @@
-//! Results out to robot controllers: one JSON line per detection per frame, the schema of
-//! `deskrange solve`'s results, over TCP (every connected client gets every line) or UDP (one
-//! datagram per line to a target address).
+//! Results out to robot controllers: one JSON line per frame ([`FrameLine`]: the frame, its
+//! capture time, the frame id and its results rows in `deskrange solve`'s schema — empty when
+//! nothing was seen), over TCP (every connected client gets every line, through its own writer
+//! thread and bounded queue) or UDP (one datagram per line to a target address).
 
 use std::io::Write as _;
 use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
@@ -42,6 +44,48 @@ pub enum OutputError {
     Serialize(#[from] serde_json::Error),
 }
 
+/// One frame's line: its results inside (empty when nothing was seen — a heartbeat, and a
+/// frame the robot knows was seen), the frame's index and capture time, the positions' frame id.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrameLine {
+    /// The frame's index in the stream.
+    pub frame: u64,
+    /// Seconds since the stream started.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// When the frame was taken, seconds since the Unix epoch (UTC), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture_time_unix_s: Option<f64>,
+    /// The frame the positions are in (`deskrange_world`, as the ROS 2 messages name it).
+    pub frame_id: String,
+    /// The frame's results rows (`deskrange solve`'s schema), in detection order.
+    pub detections: Vec<ResultRecord>,
+}
+
+impl FrameLine {
+    /// The line of one frame of the pipeline.
+    pub fn of(out: &crate::pipeline::FrameOut) -> Self {
+        Self {
+            frame: out.record.frame,
+            time_s: out.record.time_s,
+            capture_time_unix_s: out.capture_time_unix_s.or(out.record.capture_time_unix_s),
+            frame_id: crate::sinks::ros2::WORLD_FRAME_ID.to_owned(),
+            detections: out.results.clone(),
+        }
+    }
+}
+
+/// Lines waiting for one TCP client before it counts as too slow and is dropped.
+pub const CLIENT_QUEUE_LINES: usize = 64;
+
+/// One connected TCP client: its writer thread's queue.
+#[derive(Debug)]
+pub struct Client {
+    /// Who it is.
+    pub peer: Option<SocketAddr>,
+    queue: SyncSender<Arc<str>>,
+}
+
 /// Where results go.
 #[derive(Debug)]
 pub enum ResultOutput {
@@ -50,7 +94,7 @@ pub enum ResultOutput {
         /// The bound address.
         address: SocketAddr,
         /// Connected clients.
-        clients: Arc<Mutex<Vec<TcpStream>>>,
+        clients: Arc<Mutex<Vec<Client>>>,
     },
     /// UDP datagrams.
     Udp {
@@ -70,6 +114,21 @@ pub struct OutputStats {
     pub dropped_clients: AtomicU64,
 }
 
+/// A client's writer: lines from its queue to its socket until either end goes.
+fn spawn_writer(mut stream: TcpStream, lines: Receiver<Arc<str>>) -> std::io::Result<()> {
+    std::thread::Builder::new()
+        .name("deskrange-results-client".to_owned())
+        .spawn(move || {
+            for line in lines {
+                if stream.write_all(line.as_bytes()).is_err() {
+                    break;
+                }
+            }
+            let _ = stream.shutdown(std::net::Shutdown::Both);
+        })
+        .map(|_| ())
+}
+
 impl ResultOutput {
     /// Serve results on `addr` (e.g. `127.0.0.1:7000`; port 0 picks one).
     ///
@@ -81,20 +140,25 @@ impl ResultOutput {
         let address = listener
             .local_addr()
             .map_err(|source| OutputError::LocalAddr { addr, source })?;
-        let clients: Arc<Mutex<Vec<TcpStream>>> = Arc::default();
+        let clients: Arc<Mutex<Vec<Client>>> = Arc::default();
         let accepted = clients.clone();
         std::thread::Builder::new()
             .name("deskrange-results-tcp".to_owned())
             .spawn(move || {
                 for stream in listener.incoming().flatten() {
-                    // A client too slow to take a line within 200 ms is dropped, so it can
-                    // never stall the pipeline.
-                    let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
+                    // Each client has its own writer thread and a bounded queue: one that
+                    // falls CLIENT_QUEUE_LINES behind is dropped, and none can stall the
+                    // pipeline; a write blocked for 5 s ends its writer.
+                    let _ = stream.set_write_timeout(Some(Duration::from_secs(5)));
                     let _ = stream.set_nodelay(true);
-                    accepted
-                        .lock()
-                        .unwrap_or_else(PoisonError::into_inner)
-                        .push(stream);
+                    let peer = stream.peer_addr().ok();
+                    let (queue, lines) = sync_channel(CLIENT_QUEUE_LINES);
+                    if spawn_writer(stream, lines).is_ok() {
+                        accepted
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .push(Client { peer, queue });
+                    }
                 }
             })
             .map_err(OutputError::Thread)?;
@@ -125,34 +189,39 @@ impl ResultOutput {
         }
     }
 
-    /// Send one frame's results.
+    /// Send one frame's line (never blocks on a client).
     ///
     /// # Errors
     /// Serialisation (never for valid records).
-    pub fn send(&self, records: &[ResultRecord], stats: &OutputStats) -> Result<(), OutputError> {
-        for r in records {
-            let mut line = serde_json::to_string(r)?;
-            line.push('\n');
-            match self {
-                Self::Tcp { clients, .. } => {
-                    let mut clients = clients.lock().unwrap_or_else(PoisonError::into_inner);
-                    let before = clients.len();
-                    clients.retain_mut(|c| c.write_all(line.as_bytes()).is_ok());
-                    let gone = before - clients.len();
-                    stats
-                        .dropped_clients
-                        .fetch_add(gone as u64, Ordering::Relaxed);
-                    if !clients.is_empty() {
-                        stats.lines.fetch_add(1, Ordering::Relaxed);
-                    }
+    pub fn send_frame(&self, line: &FrameLine, stats: &OutputStats) -> Result<(), OutputError> {
+        let mut text = serde_json::to_string(line)?;
+        text.push('\n');
+        self.send_line(&text, stats);
+        Ok(())
+    }
+
+    /// Send one text line (ending in a newline) to every client, or as one datagram.
+    pub fn send_line(&self, line: &str, stats: &OutputStats) {
+        match self {
+            Self::Tcp { clients, .. } => {
+                let line: Arc<str> = Arc::from(line);
+                let mut clients = clients.lock().unwrap_or_else(PoisonError::into_inner);
+                let before = clients.len();
+                // Full (too slow) or disconnected (gone): dropped either way.
+                clients.retain(|c| c.queue.try_send(line.clone()).is_ok());
+                let gone = before - clients.len();
+                stats
+                    .dropped_clients
+                    .fetch_add(gone as u64, Ordering::Relaxed);
+                if !clients.is_empty() {
+                    stats.lines.fetch_add(1, Ordering::Relaxed);
                 }
-                Self::Udp { socket, target } => {
-                    if socket.send_to(line.as_bytes(), target).is_ok() {
-                        stats.lines.fetch_add(1, Ordering::Relaxed);
-                    }
+            }
+            Self::Udp { socket, target } => {
+                if socket.send_to(line.as_bytes(), target).is_ok() {
+                    stats.lines.fetch_add(1, Ordering::Relaxed);
                 }
             }
         }
-        Ok(())
     }
 }

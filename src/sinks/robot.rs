@@ -1,4 +1,4 @@
-//! Results to robots as JSON lines over TCP and UDP.
+//! Results to robots as JSON lines over TCP and UDP, one line per frame.
 
 use std::sync::Arc;
 
@@ -31,8 +31,9 @@ impl Sink for RobotSink {
         out: &FrameOut,
         _image: Option<&Arc<Frame>>,
     ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        let line = crate::live::robot::FrameLine::of(out);
         for o in &self.outputs {
-            o.send(&out.results, &self.stats)?;
+            o.send_frame(&line, &self.stats)?;
         }
         Ok(())
     }
@@ -40,7 +41,7 @@ impl Sink for RobotSink {
     fn finish(&mut self) -> Result<Option<String>, Box<dyn std::error::Error + Send + Sync>> {
         use std::sync::atomic::Ordering;
         Ok(Some(format!(
-            "{} result lines sent, {} slow or closed clients dropped",
+            "{} frame lines sent, {} slow or closed clients dropped",
             self.stats.lines.load(Ordering::Relaxed),
             self.stats.dropped_clients.load(Ordering::Relaxed)
         )))

@@ -209,8 +209,18 @@ fn sample_results() -> Vec<deskrange::formats::ResultRecord> {
         .collect()
 }
 
+fn frame_line(frame: u64, rows: &[deskrange::formats::ResultRecord]) -> robot::FrameLine {
+    robot::FrameLine {
+        frame,
+        time_s: Some(frame as f64 / 30.0),
+        capture_time_unix_s: Some(1_765_000_000.0 + frame as f64 / 30.0),
+        frame_id: "deskrange_world".to_owned(),
+        detections: rows.to_vec(),
+    }
+}
+
 #[test]
-fn results_reach_tcp_clients_and_udp_receivers() {
+fn frame_lines_reach_tcp_clients_and_udp_receivers() {
     let results = sample_results();
     let stats = robot::OutputStats::default();
     let tcp = robot::ResultOutput::tcp("127.0.0.1:0".parse().unwrap()).unwrap();
@@ -222,25 +232,74 @@ fn results_reach_tcp_clients_and_udp_receivers() {
     while tcp.client_count() == 0 && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(10));
     }
-    tcp.send(&results[..4], &stats).unwrap();
+    // Frame 0 with four rows, frame 1 with none (a heartbeat).
+    let sent = [frame_line(0, &results[..4]), frame_line(1, &[])];
+    for line in &sent {
+        tcp.send_frame(line, &stats).unwrap();
+    }
     let mut lines = BufReader::new(client).lines();
-    for want in &results[..4] {
-        let got: deskrange::formats::ResultRecord =
-            serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap();
+    for want in &sent {
+        let got: robot::FrameLine = serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap();
         assert_eq!(&got, want);
     }
     let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
     rx.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let udp = robot::ResultOutput::udp(rx.local_addr().unwrap()).unwrap();
-    udp.send(&results[4..6], &stats).unwrap();
-    let mut buf = [0u8; 4096];
-    for want in &results[4..6] {
-        let n = rx.recv(&mut buf).unwrap();
-        let got: deskrange::formats::ResultRecord =
-            serde_json::from_str(std::str::from_utf8(&buf[..n]).unwrap().trim()).unwrap();
-        assert_eq!(&got, want);
+    let line = frame_line(2, &results[4..6]);
+    udp.send_frame(&line, &stats).unwrap();
+    let mut buf = [0u8; 65536];
+    let n = rx.recv(&mut buf).unwrap();
+    let got: robot::FrameLine =
+        serde_json::from_str(std::str::from_utf8(&buf[..n]).unwrap().trim()).unwrap();
+    assert_eq!(got, line);
+    assert_eq!(stats.lines.load(Ordering::Relaxed), 3);
+}
+
+/// A client that never reads is dropped once its queue is full, while a client that reads gets
+/// every line: the slow one never holds up the sender (it has its own writer thread).
+#[test]
+fn a_client_that_stops_reading_is_dropped_and_the_others_get_every_line() {
+    let stats = robot::OutputStats::default();
+    let tcp = robot::ResultOutput::tcp("127.0.0.1:0".parse().unwrap()).unwrap();
+    let robot::ResultOutput::Tcp { address, .. } = &tcp else {
+        unreachable!()
+    };
+    let stalled = TcpStream::connect(address).unwrap();
+    let reader = TcpStream::connect(address).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while tcp.client_count() < 2 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
     }
-    assert_eq!(stats.lines.load(Ordering::Relaxed), 6);
+    assert_eq!(tcp.client_count(), 2);
+    // It reads exactly what is sent (the server keeps its clients' queues while it runs, so
+    // there is no end of stream to wait for).
+    let count = std::thread::spawn(move || {
+        BufReader::new(reader)
+            .lines()
+            .take(4000)
+            .map_while(Result::ok)
+            .count()
+    });
+    // 4000 lines of 4 kB (16 MB): more than the stalled client's socket buffers and queue
+    // hold; paced so that the reading client keeps up.
+    let line = format!("{}\n", "x".repeat(4 * 1024));
+    for _ in 0..4000 {
+        tcp.send_line(&line, &stats);
+        std::thread::sleep(Duration::from_micros(100));
+    }
+    assert_eq!(
+        stats.dropped_clients.load(Ordering::Relaxed),
+        1,
+        "the stalled client"
+    );
+    assert_eq!(tcp.client_count(), 1);
+    drop(tcp);
+    assert_eq!(
+        count.join().unwrap(),
+        4000,
+        "the reading client got every line"
+    );
+    drop(stalled);
 }
 
 #[test]
