@@ -78,23 +78,6 @@ pub(super) fn run(command: &CalibrateCommand) -> Result<()> {
     }
 }
 
-/// An RGBA frame as 8-bit luma (BT.601).
-pub fn gray_of(frame: &crate::source::Frame) -> Vec<u8> {
-    frame
-        .rgba
-        .chunks_exact(4)
-        .map(|p| match p {
-            &[r, g, b, _] => {
-                let [r, g, b] = [r, g, b].map(f32::from);
-                (0.299 * r + 0.587 * g + 0.114 * b)
-                    .round()
-                    .clamp(0.0, 255.0) as u8
-            }
-            _ => 0,
-        })
-        .collect()
-}
-
 fn intrinsics(args: &IntrinsicsArgs) -> Result<()> {
     let [cols, rows] = args.chessboard;
     let (spec, step) = match (&args.images, &args.video) {
@@ -136,7 +119,7 @@ fn intrinsics(args: &IntrinsicsArgs) -> Result<()> {
             );
         }
         size = Some(wh);
-        let gray = gray_of(&frame);
+        let gray = frame.gray();
         let view = GrayView::new(wh[0] as usize, wh[1] as usize, &gray)
             .with_context(|| format!("{name}: the decoded frame"))?;
         match find_chessboard(view, cols, rows) {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context as _, Result, bail};
 use clap::Args;
 
-use super::calibrate::{gray_of, parse_positive_length};
+use super::calibrate::parse_positive_length;
 use crate::calib::apriltag::{GrayView, TagDetection, TagFamily, TagOptions, detect_tags};
 use crate::session;
 use crate::solver::profile::{TagSection, WorkspaceSection};
@@ -145,7 +145,7 @@ pub(super) fn run(args: &TagArgs) -> Result<()> {
             camera.height_px
         );
     }
-    let gray = gray_of(&frame);
+    let gray = frame.gray();
     let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
         .with_context(|| format!("{name}: the decoded frame"))?;
     let found = detect_tags(view, family, &TagOptions::default(), Some(&lens));

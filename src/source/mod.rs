@@ -98,6 +98,22 @@ impl Frame {
             rgba: rgba.into_raw(),
         }
     }
+
+    /// The frame as 8-bit luma (BT.601), row-major: what the chessboard and tag detectors read.
+    pub fn gray(&self) -> Vec<u8> {
+        self.rgba
+            .chunks_exact(4)
+            .map(|p| match p {
+                &[r, g, b, _] => {
+                    let [r, g, b] = [r, g, b].map(f32::from);
+                    (0.299 * r + 0.587 * g + 0.114 * b)
+                        .round()
+                        .clamp(0.0, 255.0) as u8
+                }
+                _ => 0,
+            })
+            .collect()
+    }
 }
 
 /// Something that yields frames by index.

@@ -193,16 +193,7 @@ fn find_tag(app: &mut super::App) -> Result<String, String> {
         Ok(cal) => cal.intrinsics().copied(),
         Err(_) => None,
     };
-    let gray: Vec<u8> = frame
-        .rgba
-        .chunks_exact(4)
-        .map(|p| match p {
-            &[r, g, b, _] => {
-                ((299 * u32::from(r) + 587 * u32::from(g) + 114 * u32::from(b)) / 1000) as u8
-            }
-            _ => 0,
-        })
-        .collect();
+    let gray = frame.gray();
     let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
         .map_err(|e| e.to_string())?;
     let found = detect_tags(

@@ -98,6 +98,23 @@ impl TestCamera {
         self
     }
 
+    /// The 1280×800 camera the plane-source and tag tests share: 0.62 m up, 38° down, with or
+    /// without lens distortion.
+    pub fn bench(distorted: bool) -> Self {
+        Self::new(
+            (1280, 800),
+            (910.0, 905.0, 641.0, 398.0),
+            if distorted {
+                [-0.12, 0.03, 0.0005, -0.0003, 0.0]
+            } else {
+                [0.0; 5]
+            },
+            0.62,
+            38.0,
+            0.0,
+        )
+    }
+
     pub fn simple(height_m: f64, tilt_deg: f64) -> Self {
         Self::new(
             (1280, 800),

@@ -11,19 +11,7 @@ use deskrange::solver::{DistanceModel, Profile, Solver, Support};
 
 /// The independent test camera, rolled, with or without lens distortion.
 fn camera(roll_deg: f64, distorted: bool) -> TestCamera {
-    TestCamera::new(
-        (1280, 800),
-        (910.0, 905.0, 641.0, 398.0),
-        if distorted {
-            [-0.12, 0.03, 0.0005, -0.0003, 0.0]
-        } else {
-            [0.0; 5]
-        },
-        0.62,
-        38.0,
-        0.0,
-    )
-    .rolled(roll_deg)
+    TestCamera::bench(distorted).rolled(roll_deg)
 }
 
 /// On-desk boxes at many table points read back their true depth, and a lifted one its own.

@@ -23,21 +23,6 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deskrange"))
 }
 
-fn camera(distorted: bool) -> TestCamera {
-    TestCamera::new(
-        (1280, 800),
-        (910.0, 905.0, 641.0, 398.0),
-        if distorted {
-            [-0.12, 0.03, 0.0005, -0.0003, 0.0]
-        } else {
-            [0.0; 5]
-        },
-        0.62,
-        38.0,
-        0.0,
-    )
-}
-
 fn lens(cam: &TestCamera) -> Intrinsics {
     Profile::from_toml_str(&cam.camera_toml())
         .unwrap()
@@ -176,7 +161,7 @@ fn detect(
 
 #[test]
 fn tags_on_the_table_are_found_to_a_twentieth_of_a_pixel_and_give_the_plane() {
-    let cam = camera(true);
+    let cam = TestCamera::bench(true);
     let placements = [
         Placement {
             x_m: 0.75,
@@ -247,7 +232,7 @@ fn tags_on_the_table_are_found_to_a_twentieth_of_a_pixel_and_give_the_plane() {
 
 #[test]
 fn a_small_far_tag_is_still_found_and_the_lens_matters_at_the_edge() {
-    let cam = camera(true);
+    let cam = TestCamera::bench(true);
     // About 34 px wide and half that deep (seen 60° from face-on), near the image's left edge.
     let tag = Placement {
         x_m: 1.1,
@@ -308,7 +293,7 @@ fn write_png(path: &std::path::Path, cam: &TestCamera, img: Vec<u8>) {
 
 #[test]
 fn calibrate_tag_writes_the_plane_and_names_what_it_refuses() {
-    let cam = camera(true);
+    let cam = TestCamera::bench(true);
     let dir = tempfile::tempdir().unwrap();
     let cam_toml = dir.path().join("cam.toml");
     std::fs::write(&cam_toml, cam.camera_toml()).unwrap();
