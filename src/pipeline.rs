@@ -68,6 +68,15 @@ pub struct FrameOut {
     pub capture_time_unix_s: Option<f64>,
 }
 
+/// The wall-clock time (UTC, seconds since the Unix epoch) of an `Instant` in the past: now's
+/// clock minus its age. `None` when the clock reads before the epoch.
+pub fn unix_s_of(t: Instant) -> Option<f64> {
+    let since_epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()?;
+    Some(since_epoch.checked_sub(t.elapsed())?.as_secs_f64())
+}
+
 /// An output of the pipeline: takes every frame, then is finished once.
 pub trait Sink: Send {
     /// A short name for messages (`results file`, `robots`, `rerun`).
@@ -196,14 +205,9 @@ impl FramePipeline {
         decoded_at: Option<Instant>,
     ) -> Result<FrameOut, PipelineError> {
         // The capture time: the record's own (a replayed file), else when the frame was decoded.
-        let capture_time_unix_s = record.capture_time_unix_s.or_else(|| {
-            decoded_at.and_then(|t| {
-                let since_epoch = std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .ok()?;
-                Some(since_epoch.checked_sub(t.elapsed())?.as_secs_f64())
-            })
-        });
+        let capture_time_unix_s = record
+            .capture_time_unix_s
+            .or_else(|| decoded_at.and_then(unix_s_of));
         record.capture_time_unix_s = capture_time_unix_s;
         let results = match self.solver.as_mut() {
             Some(solver) => crate::formats::solve_record(solver, &record),

@@ -27,14 +27,40 @@ pub enum CalibrateCommand {
 #[derive(Debug, Args)]
 pub struct IntrinsicsArgs {
     /// The views: image files (a glob such as `board/*.png`, or a folder).
-    #[arg(long, required_unless_present = "video", conflicts_with = "video")]
+    #[arg(long, required_unless_present_any = ["video", "stream", "mjpeg", "replay"], conflicts_with_all = ["video", "stream", "mjpeg", "replay"])]
     pub images: Option<String>,
     /// The views: every `--every`-th frame of a video file.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["stream", "mjpeg", "replay"])]
     pub video: Option<PathBuf>,
     /// With `--video`: use every this many frames.
     #[arg(long, default_value_t = 15)]
     pub every: usize,
+    /// The views from a live V4L2 camera (`/dev/video0`) or an FFmpeg stream (`rtsp://…`),
+    /// taken by themselves when the board is still and in a new place, size or tilt.
+    #[arg(long, conflicts_with_all = ["mjpeg", "replay"])]
+    pub stream: Option<String>,
+    /// Camera frame size `WxH` for `--stream /dev/videoN`.
+    #[arg(long, value_parser = super::args::parse_camera_size, requires = "stream")]
+    pub camera_size: Option<[u32; 2]>,
+    /// The views from an MJPEG stream (`http://host:port/path`), as `--stream`.
+    #[arg(long, conflicts_with = "replay")]
+    pub mjpeg: Option<String>,
+    /// The views from images, a folder or a video replayed as a live camera, as `--stream`.
+    #[arg(long)]
+    pub replay: Option<String>,
+    /// Frame rate of `--replay`, frames per second.
+    #[arg(long, default_value_t = 30.0)]
+    pub replay_fps: f64,
+    /// From a live source: how many views to take.
+    #[arg(long, default_value_t = 15)]
+    pub views: usize,
+    /// From a live source: how far a new view must be from every view taken, in the (x, y, size,
+    /// skew) of ROS `camera_calibration` (each 0–1).
+    #[arg(long, default_value_t = super::calibrate_live::NEW_VIEW_DISTANCE)]
+    pub min_view_change: f64,
+    /// From a live source: stop taking views after this many seconds.
+    #[arg(long, default_value_t = 120.0)]
+    pub seconds: f64,
     /// Inner corners of the board, `COLSxROWS` (e.g. `9x6`).
     #[arg(long, value_parser = parse_board)]
     pub chessboard: [usize; 2],
@@ -80,6 +106,39 @@ pub(super) fn run(command: &CalibrateCommand) -> Result<()> {
 
 fn intrinsics(args: &IntrinsicsArgs) -> Result<()> {
     let [cols, rows] = args.chessboard;
+    if let Some(input) = super::live::live_input(
+        args.mjpeg.as_deref(),
+        args.stream.as_deref(),
+        args.camera_size,
+        None,
+        args.replay.as_deref(),
+        args.replay_fps,
+    ) {
+        if args.views < 3 {
+            bail!(
+                "--views {}: a calibration needs at least 3 views",
+                args.views
+            );
+        }
+        if !(args.seconds.is_finite() && args.seconds > 0.0) {
+            bail!("--seconds {}: must be > 0", args.seconds);
+        }
+        if !(args.min_view_change.is_finite() && args.min_view_change >= 0.0) {
+            bail!("--min-view-change {}: must be ≥ 0", args.min_view_change);
+        }
+        let taken = super::calibrate_live::capture(
+            &input,
+            args.chessboard,
+            args.views,
+            args.min_view_change,
+            std::time::Duration::from_secs_f64(args.seconds),
+        )?;
+        let Some(size) = taken.size else {
+            bail!("{input}: no frame arrived in {} s", args.seconds);
+        };
+        eprintln!("board {cols}x{rows}: {} views taken", taken.views.len());
+        return write_calibration(args, &taken.views, &taken.names, size);
+    }
     let (spec, step) = match (&args.images, &args.video) {
         (Some(glob), _) => (glob.clone(), 1),
         (None, Some(video)) => (video.display().to_string(), args.every.max(1)),
@@ -142,14 +201,25 @@ fn intrinsics(args: &IntrinsicsArgs) -> Result<()> {
         views.len(),
         views.len() + missed.len()
     );
+    write_calibration(args, &views, &names, [width_px, height_px])
+}
+
+/// Calibrate from the views and write the profile's `[camera]`.
+fn write_calibration(
+    args: &IntrinsicsArgs,
+    views: &[Vec<[f64; 2]>],
+    names: &[String],
+    [width_px, height_px]: [u32; 2],
+) -> Result<()> {
+    let [cols, rows] = args.chessboard;
     let board = Board {
         cols,
         rows,
         square_m: args.square,
     };
-    let fit = calibrate(&board, &views, width_px, height_px)
+    let fit = calibrate(&board, views, width_px, height_px)
         .with_context(|| format!("calibrating from {} views", views.len()))?;
-    print_fit(&fit, &names);
+    print_fit(&fit, names);
     let mut profile = if args.output.exists() {
         session::read_profile(&args.output)?
     } else {

@@ -199,6 +199,9 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
         Some(p) => Some(Solver::new(session::load_profile(p)?.1)),
         None => None,
     };
+    if images.is_none() {
+        args.mcap.refuse_images("detect without --images")?;
+    }
     let mut sinks = crate::pipeline::Sinks::default();
     if let Some(l) = args.rerun.start()? {
         if let Some(s) = &solver {

@@ -13,6 +13,7 @@ use crate::session;
 
 mod args;
 mod calibrate;
+mod calibrate_live;
 mod calibrate_tag;
 mod demo;
 mod detect;
@@ -74,7 +75,7 @@ pub enum Command {
     /// Measure accuracy.
     #[command(subcommand)]
     Eval(EvalCommand),
-    /// List the V4L2 cameras (`/dev/video*`).
+    /// List the V4L2 capture devices (`/dev/video*`) with their formats, sizes and frame rates.
     Cameras,
     /// Detect and solve a live MJPEG stream, newest frame first, and send the results to robots
     /// (JSON lines over TCP or UDP) and/or a file.
@@ -105,14 +106,20 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-/// `deskrange cameras`.
+/// `deskrange cameras`: the capture devices, each with its formats, sizes and frame rates.
 fn cameras() -> Result<()> {
-    let cams = crate::live::ffmpeg::list_cameras();
-    if cams.is_empty() {
-        eprintln!("no V4L2 cameras (/dev/video*) on this machine");
+    let (cameras, other, errors) = crate::live::v4l2::capture_devices();
+    for c in &cameras {
+        print!("{c}");
     }
-    for c in cams {
-        println!("{c}");
+    for e in &errors {
+        eprintln!("{}", crate::error_chain::ErrorChain(e));
+    }
+    if other > 0 {
+        eprintln!("{other} video node(s) that capture no video (UVC metadata nodes) left out");
+    }
+    if cameras.is_empty() {
+        eprintln!("no V4L2 capture devices (/dev/video*) on this machine");
     }
     Ok(())
 }

@@ -15,8 +15,9 @@ pub struct RerunArgs {
     /// or `save=PATH.rrd`.
     #[arg(long, value_name = "spawn|connect[=URL]|save=PATH")]
     pub rerun: Option<RerunTarget>,
-    /// How frames go to Rerun.
-    #[arg(long, value_enum, default_value = "jpeg")]
+    /// How frames go to Rerun: `auto` is an H.264 video stream when FFmpeg (with libx264) is on
+    /// PATH, else JPEG; `h264`, `jpeg`, `raw`, `off`.
+    #[arg(long, value_enum, default_value = "auto")]
     pub rerun_images: ImageMode,
     /// The viewer layout: a blueprint saved from the Rerun viewer (`.rbl`) instead of
     /// deskrange's own (3D world, camera image, one depth plot, events).

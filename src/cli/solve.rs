@@ -47,6 +47,7 @@ pub struct SolveArgs {
 
 /// `deskrange solve`.
 pub(super) fn run(args: &SolveArgs) -> Result<()> {
+    args.mcap.refuse_images("solve")?;
     let (_, calibration) = session::load_profile(&args.profile)?;
     let mut solver = Solver::new(calibration);
     if args.smooth {

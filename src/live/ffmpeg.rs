@@ -79,18 +79,13 @@ fn is_device(input: &str) -> bool {
     input.starts_with("/dev/video")
 }
 
-/// The V4L2 devices present (`/dev/video*`), sorted.
+/// The V4L2 capture devices present, `"/dev/videoN  card name"` (metadata nodes left out).
 pub fn list_cameras() -> Vec<String> {
-    let mut out: Vec<String> = std::fs::read_dir("/dev")
-        .map(|d| {
-            d.filter_map(Result::ok)
-                .map(|e| e.path().display().to_string())
-                .filter(|p: &String| is_device(p))
-                .collect()
-        })
-        .unwrap_or_default();
-    out.sort();
-    out
+    super::v4l2::capture_devices()
+        .0
+        .iter()
+        .map(|c| format!("{}  {}", c.path.display(), c.card))
+        .collect()
 }
 
 /// The V4L2 pixel formats a camera can be asked for (FFmpeg's `-input_format` names).

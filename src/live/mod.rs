@@ -10,6 +10,7 @@ pub mod ffmpeg;
 pub mod http;
 pub mod mjpeg;
 pub mod robot;
+pub mod v4l2;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};

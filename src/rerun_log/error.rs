@@ -86,4 +86,15 @@ pub enum RerunError {
     /// A frame that cannot be encoded as JPEG.
     #[error("encoding a frame as JPEG for Rerun")]
     Jpeg(#[source] image::ImageError),
+    /// FFmpeg, the H.264 encoder, cannot be started or fed.
+    #[error("the H.264 encoder (ffmpeg with libx264; or --rerun-images jpeg)")]
+    Ffmpeg(#[source] std::io::Error),
+    /// A frame of another size than the video stream's first.
+    #[error("a {}x{} frame in a {}x{} video stream (--rerun-images jpeg logs mixed sizes)", got[0], got[1], expected[0], expected[1])]
+    VideoSize {
+        /// The stream's size.
+        expected: [u32; 2],
+        /// The frame's.
+        got: [u32; 2],
+    },
 }

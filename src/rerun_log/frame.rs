@@ -10,10 +10,15 @@ use std::collections::{HashMap, HashSet, VecDeque};
 
 use crate::formats::{DetectionRecord, ResultRecord, Status, SupportRecord};
 use crate::rerun_log::blueprint::{EVENTS_ENTITY, PLOTS_ENTITY};
+use crate::rerun_log::video::{FrameTimes, H264Encoder, log_codec};
 use crate::rerun_log::{
     FrameLog, ImageMode, RerunError, Scene, TRAJECTORY_POINTS, f32x3, log_image,
 };
 use crate::solver::vec3;
+use crate::source::Frame;
+
+/// The video stream's nominal rate (its keyframe spacing): one keyframe a second at 30 fps.
+const VIDEO_FPS: f64 = 30.0;
 
 /// Class ids of the annotation context (`world`): what a box or point is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -82,10 +87,19 @@ fn description(texts: Vec<String>) -> rerun::AnyValues {
     rerun::AnyValues::default().with_component::<rerun::components::Text>("description", texts)
 }
 
+/// The filtered points and their trajectories.
+const FILTERED_COLOR: rerun::Rgba32 = rerun::Rgba32::from_rgb(240, 240, 255);
+/// The predicted end of a track's motion.
+const MOTION_END_COLOR: rerun::Rgba32 = rerun::Rgba32::from_rgb(200, 80, 255);
+
 /// What the logging thread remembers between frames.
 #[derive(Default)]
 pub(super) struct TrackState {
     trajectories: HashMap<u64, VecDeque<[f32; 3]>>,
+    /// The frames' H.264 encoder (`--rerun-images h264`), from the first frame on.
+    pub(super) video: Option<H264Encoder>,
+    /// The smoothed points' trajectories (`--smooth`).
+    filtered: HashMap<u64, VecDeque<[f32; 3]>>,
     seen_last_frame: HashSet<u64>,
     /// Each track's last support, for the desk ↔ air events.
     support: HashMap<u64, Option<SupportRecord>>,
@@ -125,6 +139,26 @@ pub fn box_label(d: &DetectionRecord, r: &ResultRecord) -> String {
     s
 }
 
+/// One frame into the video stream (started at the first frame, at its size): the samples that
+/// are ready are logged first, each at its own frame's times.
+fn video_frame(
+    rec: &rerun::RecordingStream,
+    tracks: &mut TrackState,
+    img: &Frame,
+    times: FrameTimes,
+) -> Result<(), RerunError> {
+    let encoder = match &mut tracks.video {
+        Some(v) => v,
+        None => {
+            let v = H264Encoder::start([img.width_px, img.height_px], VIDEO_FPS)?;
+            log_codec(rec)?;
+            tracks.video.insert(v)
+        }
+    };
+    encoder.log_ready(rec)?;
+    encoder.push(img, times)
+}
+
 pub(super) fn log_frame(
     rec: &rerun::RecordingStream,
     scene: Option<&Scene>,
@@ -139,10 +173,17 @@ pub(super) fn log_frame(
             results: f.results.len(),
         });
     }
-    rec.set_time_sequence("frame", i64::try_from(f.frame).unwrap_or(i64::MAX));
-    if let Some(t) = f.time_s.filter(|t| t.is_finite() && *t >= 0.0) {
-        rec.set_time("time", std::time::Duration::from_secs_f64(t));
+    let times = FrameTimes {
+        frame: i64::try_from(f.frame).unwrap_or(i64::MAX),
+        time_s: f.time_s,
+        capture_time_unix_s: f.capture_time_unix_s,
+    };
+    if images == ImageMode::H264
+        && let Some(img) = &f.image
+    {
+        video_frame(rec, tracks, img, times)?;
     }
+    times.set(rec);
     if let Some(img) = &f.image {
         log_image(rec, img, images)?;
     }
@@ -246,6 +287,7 @@ pub(super) fn log_frame(
                     .with_radii([rerun::Radius::new_ui_points(2.0)]),
             )?;
         }
+        smoothed(rec, scene, tracks, id, &base, r)?;
         if let Some(depth) = r.depth_m {
             let series = format!("{PLOTS_ENTITY}/depth_m/{id}");
             rec.log(series.as_str(), &rerun::Scalars::new([depth]))?;
@@ -275,6 +317,7 @@ pub(super) fn log_frame(
             &rerun::Clear::recursive(),
         )?;
         tracks.trajectories.remove(gone);
+        tracks.filtered.remove(gone);
         tracks.support.remove(gone);
         event(
             rec,
@@ -283,6 +326,71 @@ pub(super) fn log_frame(
         )?;
     }
     tracks.seen_last_frame = seen;
+    Ok(())
+}
+
+/// A track's Kalman-filtered point beside the raw one (`--smooth`): `…/filtered` with its own
+/// trajectory, its depth as `plots/depth_m/<id>/filtered` next to the raw series, and the
+/// predicted motion end as `…/motion_end`.
+fn smoothed(
+    rec: &rerun::RecordingStream,
+    scene: Option<&Scene>,
+    tracks: &mut TrackState,
+    id: u64,
+    base: &str,
+    r: &ResultRecord,
+) -> Result<(), RerunError> {
+    let finite = |p: &[f64; 3]| p.iter().all(|v| v.is_finite());
+    let Some(p) = r.filtered_point_in_world_m.filter(finite) else {
+        return Ok(());
+    };
+    rec.log(
+        format!("{base}/filtered").as_str(),
+        &rerun::Points3D::new([f32x3(p)])
+            .with_radii([rerun::Radius::new_scene_units(0.008)])
+            .with_colors([FILTERED_COLOR]),
+    )?;
+    let trail = tracks.filtered.entry(id).or_default();
+    trail.push_back(f32x3(p));
+    while trail.len() > TRAJECTORY_POINTS {
+        trail.pop_front();
+    }
+    rec.log(
+        format!("{base}/filtered/trajectory").as_str(),
+        &rerun::LineStrips3D::new([trail.iter().copied().collect::<Vec<_>>()])
+            .with_colors([FILTERED_COLOR])
+            .with_radii([rerun::Radius::new_ui_points(1.5)]),
+    )?;
+    if let Some(s) = scene {
+        // The camera's z of the point: (R⊤ (p − t))_z, R and t of world_from_camera.
+        let (rot, t) = (
+            &s.world_from_camera.rotation,
+            &s.world_from_camera.translation_m,
+        );
+        let depth: f64 = (0..3)
+            .map(|i| {
+                rot.get(i)
+                    .and_then(|row| row.get(2))
+                    .copied()
+                    .unwrap_or(0.0)
+                    * (p.get(i).copied().unwrap_or(0.0) - t.get(i).copied().unwrap_or(0.0))
+            })
+            .sum();
+        rec.log(
+            format!("{PLOTS_ENTITY}/depth_m/{id}/filtered").as_str(),
+            &rerun::Scalars::new([depth]),
+        )?;
+    }
+    match r.motion_end_in_world_m.filter(finite) {
+        Some(end) => rec.log(
+            format!("{base}/motion_end").as_str(),
+            &rerun::Points3D::new([f32x3(end)])
+                .with_radii([rerun::Radius::new_scene_units(0.015)])
+                .with_colors([MOTION_END_COLOR])
+                .with_labels([format!("#{id} stops here")]),
+        )?,
+        None => rec.log(format!("{base}/motion_end").as_str(), &rerun::Clear::flat())?,
+    }
     Ok(())
 }
 

@@ -44,6 +44,10 @@ pub const APPLICATION_ID: &str = "deskrange";
 pub const TRAJECTORY_POINTS: usize = 120;
 /// Frames the logging queue holds before [`RerunLogger::try_log`] drops.
 pub const DEFAULT_QUEUE_FRAMES: usize = 8;
+/// The wall-clock timeline: each live frame's capture time (UTC), as a timestamp.
+pub const CAPTURE_TIMELINE: &str = "capture_time";
+/// JPEG quality of the image mode `jpeg` (and of MCAP's `CompressedImage`).
+pub const JPEG_QUALITY: u8 = 85;
 
 mod blueprint;
 mod error;
@@ -68,8 +72,12 @@ pub use target::{DEFAULT_URL, RerunTarget};
     serde::Deserialize,
 )]
 pub enum ImageMode {
-    /// JPEG, quality 85, encoded on the logging thread (~1/20 of the raw size).
+    /// H.264 when FFmpeg with libx264 is on `PATH`, else JPEG.
     #[default]
+    Auto,
+    /// An H.264 video stream (Rerun's `VideoStream`) through FFmpeg: every frame kept at 30 fps.
+    H264,
+    /// JPEG, quality 85, encoded on the logging thread (~1/20 of the raw size).
     Jpeg,
     /// Raw RGBA (exact pixels; 4 bytes per pixel).
     Raw,
@@ -78,8 +86,10 @@ pub enum ImageMode {
 }
 
 mod scene;
+mod video;
 
 pub use scene::Scene;
+pub use video::h264_available;
 
 /// One frame to log: its image (optional), its detections and their results (same order).
 #[derive(Debug, Clone)]
@@ -88,6 +98,9 @@ pub struct FrameLog {
     pub frame: u64,
     /// Frame time, seconds (the `time` timeline).
     pub time_s: Option<f64>,
+    /// When the frame was taken, UTC seconds since the Unix epoch (the `capture_time` timeline,
+    /// a timestamp: it lines up with a robot's logs).
+    pub capture_time_unix_s: Option<f64>,
     /// The pixels.
     pub image: Option<Arc<Frame>>,
     /// The boxes.
@@ -369,6 +382,11 @@ fn run(
     images: ImageMode,
     stats: &RerunStats,
 ) -> Result<(), RerunError> {
+    let images = match images {
+        ImageMode::Auto if h264_available() => ImageMode::H264,
+        ImageMode::Auto => ImageMode::Jpeg,
+        m => m,
+    };
     rec.log_static("world", &rerun::ViewCoordinates::FLU())?;
     rec.log_static("world", &frame::annotation_context())?;
     let mut tracks = frame::TrackState::default();
@@ -389,6 +407,9 @@ fn run(
                 stats.logged.fetch_add(1, Ordering::Relaxed);
             }
         }
+    }
+    if let Some(v) = tracks.video.take() {
+        v.finish(rec)?;
     }
     rec.flush_blocking()
         .map_err(|error| RerunError::Flush { error })?;
@@ -466,7 +487,8 @@ pub(crate) fn log_image(
 ) -> Result<(), RerunError> {
     let wh = [img.width_px, img.height_px];
     match mode {
-        ImageMode::Off => Ok(()),
+        // The video stream is fed by `frame::log_frame`; `Auto` is resolved when logging starts.
+        ImageMode::Off | ImageMode::H264 | ImageMode::Auto => Ok(()),
         ImageMode::Raw => {
             rec.log(
                 "world/camera/image",
@@ -475,15 +497,7 @@ pub(crate) fn log_image(
             Ok(())
         }
         ImageMode::Jpeg => {
-            let rgb: Vec<u8> = img
-                .rgba
-                .chunks_exact(4)
-                .flat_map(|p| p.iter().take(3).copied())
-                .collect();
-            let mut jpeg = Vec::new();
-            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85)
-                .encode(&rgb, wh[0], wh[1], image::ExtendedColorType::Rgb8)
-                .map_err(RerunError::Jpeg)?;
+            let jpeg = img.jpeg(JPEG_QUALITY).map_err(RerunError::Jpeg)?;
             rec.log(
                 "world/camera/image",
                 &rerun::EncodedImage::from_file_contents(jpeg)

@@ -1,7 +1,8 @@
 //! MCAP recordings of what deskrange sends robots: profile `ros2`, `ros2msg` schemas, `cdr`
 //! messages on `/<cell>/detections` (`vision_msgs/msg/Detection3DArray`, one per frame, empty ones
 //! included), `/<cell>/camera_info` (`sensor_msgs/msg/CameraInfo`) and `/tf_static`
-//! (`tf2_msgs/msg/TFMessage`); log time = publish time = the frame's capture time (live: the
+//! (`tf2_msgs/msg/TFMessage`), and with images `/<cell>/image_raw/compressed`
+//! (`sensor_msgs/msg/CompressedImage`, JPEG); log time = publish time = the frame's capture time (live: the
 //! wall clock, UTC since the Unix epoch, when the frame was decoded; offline: `time_s`).
 //!
 //! The file is chunked (zstd). A live recording finishes its chunk at least every second, so a
@@ -49,6 +50,17 @@ pub enum McapError {
         #[source]
         source: crate::sinks::ros2::EncodeError,
     },
+    /// A frame could not be encoded as a JPEG.
+    #[error("{path}: frame {frame}: cannot encode it as a JPEG: {source}")]
+    Jpeg {
+        /// The file.
+        path: PathBuf,
+        /// The frame.
+        frame: u64,
+        /// Why.
+        #[source]
+        source: image::ImageError,
+    },
     /// The recording was already finished.
     #[error("{0}: the MCAP recording is already finished")]
     Finished(PathBuf),
@@ -65,6 +77,8 @@ pub struct Topics {
     pub tf_static: String,
     /// `/<cell>/motion_end` (PointStamped, with `--smooth`).
     pub motion_end: String,
+    /// `/<cell>/image_raw/compressed` (CompressedImage, with `--mcap-images`).
+    pub image: String,
 }
 
 impl Topics {
@@ -75,11 +89,14 @@ impl Topics {
             camera_info: format!("/{cell}/camera_info"),
             tf_static: "/tf_static".to_owned(),
             motion_end: format!("/{cell}/motion_end"),
+            image: format!("/{cell}/image_raw/compressed"),
         }
     }
 }
 
 struct Channels {
+    /// Only with images.
+    image: Option<u16>,
     motion_end: u16,
     detections: u16,
     camera_info: u16,
@@ -112,7 +129,8 @@ impl std::fmt::Debug for McapSink {
 impl McapSink {
     /// Create `path` for cell `cell`. `geometry` (from the profile) gives the covariances,
     /// `camera_info` and `/tf_static`; without it the detections arrays carry no positions.
-    /// `live`: finish a chunk at least every second (readable after a crash).
+    /// `live`: finish a chunk at least every second (readable after a crash). `images`: also
+    /// every frame's pixels, as a JPEG `CompressedImage` (frames given without pixels get none).
     ///
     /// # Errors
     /// The file cannot be created or its header written.
@@ -121,6 +139,7 @@ impl McapSink {
         cell: &str,
         geometry: Option<CellGeometry>,
         live: bool,
+        images: bool,
     ) -> Result<Self, McapError> {
         let file = File::create(path).map_err(|source| McapError::Create {
             path: path.to_owned(),
@@ -145,7 +164,17 @@ impl McapSink {
                 .add_channel(schema_id, topic, "cdr", &BTreeMap::new())
                 .map_err(werr)
         };
+        let image = if images {
+            Some(channel(
+                &topics.image,
+                crate::sinks::ros2::CompressedImage::TYPE_NAME,
+                crate::sinks::ros2::CompressedImage::schema(),
+            )?)
+        } else {
+            None
+        };
         let channels = Channels {
+            image,
             detections: channel(
                 &topics.detections,
                 crate::sinks::ros2::Detection3DArray::TYPE_NAME,
@@ -211,11 +240,12 @@ impl McapSink {
             })
     }
 
-    /// Record one frame (the statics before the first one).
+    /// Record one frame (the statics before the first one), and its pixels when the recording
+    /// takes images and `image` is given.
     ///
     /// # Errors
-    /// The file cannot be written.
-    pub fn record(&mut self, out: &FrameOut) -> Result<(), McapError> {
+    /// The file cannot be written, or the image encoded.
+    pub fn record(&mut self, out: &FrameOut, image: Option<&Frame>) -> Result<(), McapError> {
         let stamp_s = out
             .capture_time_unix_s
             .unwrap_or_else(|| frame_stamp_s(&out.record));
@@ -238,6 +268,17 @@ impl McapSink {
                 detections: Vec::new(),
             },
         };
+        if let (Some(channel), Some(frame)) = (self.channels.image, image) {
+            let message =
+                crate::sinks::ros2::CompressedImage::jpeg(stamp_s, frame).map_err(|source| {
+                    McapError::Jpeg {
+                        path: self.path.clone(),
+                        frame: self.frames,
+                        source,
+                    }
+                })?;
+            self.write(channel, stamp_s, &message)?;
+        }
         self.write(self.channels.detections, stamp_s, &array)?;
         for end in crate::sinks::ros2::motion_ends(stamp_s, &out.results) {
             let t = end.header.stamp.as_unix_s();
@@ -282,9 +323,9 @@ impl Sink for McapSink {
     fn frame(
         &mut self,
         out: &FrameOut,
-        _image: Option<&Arc<Frame>>,
+        image: Option<&Arc<Frame>>,
     ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-        Ok(self.record(out)?)
+        Ok(self.record(out, image.map(AsRef::as_ref))?)
     }
 
     fn finish(&mut self) -> Result<Option<String>, Box<dyn std::error::Error + Send + Sync>> {

@@ -43,6 +43,7 @@ impl Sink for RerunSink {
         let log = crate::rerun_log::FrameLog {
             frame: out.record.frame,
             time_s: out.record.time_s,
+            capture_time_unix_s: out.capture_time_unix_s.or(out.record.capture_time_unix_s),
             image: image.cloned(),
             detections: out.record.detections.clone(),
             results: out.results.clone(),

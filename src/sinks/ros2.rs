@@ -311,6 +311,7 @@ const TRANSFORM_STAMPED: &str =
     "std_msgs/Header header\nstring child_frame_id\nTransform transform\n";
 const TF_MESSAGE: &str = "geometry_msgs/TransformStamped[] transforms\n";
 const POINT_STAMPED: &str = "std_msgs/Header header\nPoint point\n";
+const COMPRESSED_IMAGE: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
 
 /// The top-level definition, then `=`×80 and `MSG: pkg/Type` before each dependency.
 fn schema_text(top: &str, deps: &[(&str, &str)]) -> String {
@@ -371,6 +372,48 @@ impl RosMessage for PointStamped {
                 ("geometry_msgs/Point", XYZ),
             ],
         )
+    }
+}
+
+/// `sensor_msgs/msg/CompressedImage`: the camera's frame on `/<cell>/image_raw/compressed` (what
+/// `image_transport`'s compressed transport publishes), beside `/<cell>/camera_info`.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct CompressedImage {
+    /// Capture time and [`CAMERA_FRAME_ID`].
+    pub header: Header,
+    /// `jpeg`.
+    pub format: String,
+    /// The encoded image.
+    pub data: Vec<u8>,
+}
+
+impl RosMessage for CompressedImage {
+    const TYPE_NAME: &'static str = "sensor_msgs/msg/CompressedImage";
+    fn schema() -> String {
+        schema_text(
+            COMPRESSED_IMAGE,
+            &[
+                ("std_msgs/Header", HEADER),
+                ("builtin_interfaces/Time", TIME),
+            ],
+        )
+    }
+}
+
+impl CompressedImage {
+    /// The frame as a JPEG stamped `stamp_s` in the camera's optical frame.
+    ///
+    /// # Errors
+    /// The frame cannot be encoded as a JPEG.
+    pub fn jpeg(stamp_s: f64, frame: &crate::source::Frame) -> Result<Self, image::ImageError> {
+        Ok(Self {
+            header: Header {
+                stamp: Time::from_unix_s(stamp_s),
+                frame_id: CAMERA_FRAME_ID.to_owned(),
+            },
+            format: "jpeg".to_owned(),
+            data: frame.jpeg(crate::rerun_log::JPEG_QUALITY)?,
+        })
     }
 }
 

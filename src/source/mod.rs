@@ -99,6 +99,27 @@ impl Frame {
         }
     }
 
+    /// The frame as a baseline JPEG (RGB, `quality` 1–100): what Rerun's JPEG image mode and the
+    /// MCAP recording's `CompressedImage` carry.
+    ///
+    /// # Errors
+    /// The encoder refused the frame (a size JPEG cannot hold, over 65 535 px a side).
+    pub fn jpeg(&self, quality: u8) -> Result<Vec<u8>, image::ImageError> {
+        let rgb: Vec<u8> = self
+            .rgba
+            .chunks_exact(4)
+            .flat_map(|p| p.iter().take(3).copied())
+            .collect();
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality).encode(
+            &rgb,
+            self.width_px,
+            self.height_px,
+            image::ExtendedColorType::Rgb8,
+        )?;
+        Ok(jpeg)
+    }
+
     /// The frame as 8-bit luma (BT.601), row-major: what the chessboard and tag detectors read.
     pub fn gray(&self) -> Vec<u8> {
         self.rgba

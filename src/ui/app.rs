@@ -194,6 +194,16 @@ impl App {
             let (r, outcomes) = run.current.as_ref()?;
             return Some((&r.record, (!outcomes.is_empty()).then_some(outcomes)));
         }
+        let i = self.current_record_index()?;
+        let record = self.work.detections.get(i)?;
+        Some((record, self.work.outcomes.get(i)))
+    }
+
+    /// The index of the detections record of the frame on screen (not live).
+    pub fn current_record_index(&self) -> Option<usize> {
+        if self.work.live.is_some() {
+            return None;
+        }
         // The frame on screen (while playing, `current` may be one ahead of it).
         let on_screen = self
             .work
@@ -201,9 +211,11 @@ impl App {
             .shown
             .as_ref()
             .map_or(self.work.playback.current, |f| f.index);
-        let i = *self.work.solved.frame_lookup.get(&(on_screen as u64))?;
-        let record = self.work.detections.get(i)?;
-        Some((record, self.work.outcomes.get(i)))
+        self.work
+            .solved
+            .frame_lookup
+            .get(&(on_screen as u64))
+            .copied()
     }
 
     /// Whether a frame is on screen.
@@ -262,7 +274,9 @@ impl eframe::App for App {
         ui.ctx()
             .send_viewport_cmd(egui::ViewportCommand::Title(title));
         self.finish_live_frame();
+        self.refresh_smoothed();
         self.log_to_rerun();
+        self.feed_robots();
         self.finish_measure(now);
     }
 

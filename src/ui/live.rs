@@ -270,7 +270,9 @@ fn worker(
                             (out.detect_time.as_secs_f64() * 1e6) as u64,
                             Ordering::Relaxed,
                         );
-                        out.record(Some(frame.time_s))
+                        let mut record = out.record(Some(frame.time_s));
+                        record.capture_time_unix_s = crate::pipeline::unix_s_of(frame.decoded_at);
+                        record
                     }
                     Err(e) => {
                         *shared.error.lock().unwrap_or_else(PoisonError::into_inner) =
@@ -297,7 +299,7 @@ fn empty_record(frame: &LiveFrame) -> FrameRecord {
     FrameRecord {
         frame: frame.seq,
         time_s: Some(frame.time_s),
-        capture_time_unix_s: None,
+        capture_time_unix_s: crate::pipeline::unix_s_of(frame.decoded_at),
         detections: Vec::new(),
     }
 }
@@ -439,6 +441,58 @@ impl App {
         }
     }
 
+    /// The frame on screen: its index and live sequence number (`None`: no frame).
+    pub(super) fn shown_key(&self) -> Option<(usize, Option<u64>)> {
+        let frame = self.work.playback.shown.as_ref()?;
+        Some((frame.index, self.work.playback.shown_seq))
+    }
+
+    /// The frame on screen as the outputs take it: its boxes, their solved results (when the
+    /// profile calibrates), its times, and its pixels.
+    pub(super) fn shown_frame_out(
+        &self,
+    ) -> Option<(crate::pipeline::FrameOut, Option<Arc<crate::source::Frame>>)> {
+        let frame = self.work.playback.shown.clone()?;
+        let (mut record, results) = match self.current_detections() {
+            Some((record, outcomes)) => {
+                let results = match outcomes {
+                    Some(o) if o.len() == record.detections.len() => {
+                        crate::formats::result_records(
+                            std::slice::from_ref(record),
+                            std::slice::from_ref(o),
+                        )
+                    }
+                    _ => Vec::new(),
+                };
+                (record.clone(), results)
+            }
+            None => (
+                FrameRecord {
+                    frame: self.work.playback.shown_seq.unwrap_or(frame.index as u64),
+                    time_s: None,
+                    capture_time_unix_s: None,
+                    detections: Vec::new(),
+                },
+                Vec::new(),
+            ),
+        };
+        record.time_s = record.time_s.or_else(|| {
+            (self.work.live.is_none() && self.state.playback_fps > 0.0)
+                .then(|| record.frame as f64 / self.state.playback_fps)
+        });
+        let capture_time_unix_s = record.capture_time_unix_s;
+        Some((
+            crate::pipeline::FrameOut {
+                record,
+                results,
+                detect_time: Duration::ZERO,
+                latency: None,
+                capture_time_unix_s,
+            },
+            Some(frame),
+        ))
+    }
+
     /// Log the frame on screen once (and the scene when the profile changed); never waits.
     pub(super) fn log_to_rerun(&mut self) {
         if self.work.rerun.is_none() {
@@ -453,53 +507,24 @@ impl App {
             self.work.rerun_scene_for = Some(self.work.eval.profile.clone());
             self.work.rerun_logged = None;
         }
-        let Some(frame) = self.work.playback.shown.clone() else {
+        let Some((index, seq)) = self.shown_key() else {
             return;
         };
-        let key = (
-            frame.index,
-            self.work.playback.shown_seq,
-            self.work.rerun_scene_for.is_some(),
-        );
+        let key = (index, seq, self.work.rerun_scene_for.is_some());
         if self.work.rerun_logged == Some(key) {
             return;
         }
-        let (number, time_s, detections, results) = match self.current_detections() {
-            Some((record, outcomes)) => {
-                let results = match outcomes {
-                    Some(o) if o.len() == record.detections.len() => {
-                        crate::formats::result_records(
-                            std::slice::from_ref(record),
-                            std::slice::from_ref(o),
-                        )
-                    }
-                    _ => Vec::new(),
-                };
-                (
-                    record.frame,
-                    record.time_s,
-                    record.detections.clone(),
-                    results,
-                )
-            }
-            None => (
-                self.work.playback.shown_seq.unwrap_or(frame.index as u64),
-                None,
-                Vec::new(),
-                Vec::new(),
-            ),
+        let Some((out, image)) = self.shown_frame_out() else {
+            return;
         };
-        let time_s = time_s.or_else(|| {
-            (self.work.live.is_none() && self.state.playback_fps > 0.0)
-                .then(|| number as f64 / self.state.playback_fps)
-        });
         if let Some(l) = &self.work.rerun {
             l.try_log(FrameLog {
-                frame: number,
-                time_s,
-                image: Some(frame),
-                detections,
-                results,
+                frame: out.record.frame,
+                time_s: out.record.time_s,
+                capture_time_unix_s: out.capture_time_unix_s,
+                image,
+                detections: out.record.detections,
+                results: out.results,
             });
         }
         self.work.rerun_logged = Some(key);
@@ -623,6 +648,9 @@ pub fn live_section_ui(ui: &mut Ui, app: &mut App) {
             });
             ui.horizontal(|ui| {
                 ui.label("Images");
+                ui.selectable_value(&mut app.state.rerun_images, ImageMode::Auto, "auto")
+                    .on_hover_text("H.264 when FFmpeg is on PATH, else JPEG");
+                ui.selectable_value(&mut app.state.rerun_images, ImageMode::H264, "H.264");
                 ui.selectable_value(&mut app.state.rerun_images, ImageMode::Jpeg, "JPEG");
                 ui.selectable_value(&mut app.state.rerun_images, ImageMode::Raw, "raw");
                 ui.selectable_value(&mut app.state.rerun_images, ImageMode::Off, "off");

@@ -19,6 +19,8 @@ pub mod form;
 pub mod live;
 mod panels;
 mod playback;
+pub mod robots;
+pub mod smooth;
 mod state;
 mod theme;
 pub mod view;

@@ -25,6 +25,9 @@ pub struct Overlay {
     /// The workspace detector's difference mask and merged fragments.
     #[serde(default)]
     pub mask: bool,
+    /// Each track's Kalman-filtered point and predicted motion end (`--smooth`).
+    #[serde(default)]
+    pub smooth: bool,
 }
 
 impl Default for Overlay {
@@ -37,6 +40,7 @@ impl Default for Overlay {
             marker: true,
             grid: true,
             mask: false,
+            smooth: false,
         }
     }
 }
@@ -75,6 +79,8 @@ pub struct State {
     pub rerun_target: String,
     /// How frames go to Rerun.
     pub rerun_images: crate::rerun_log::ImageMode,
+    /// The robot outputs' form (MCAP, JSON lines over TCP, ROS 2 over Zenoh).
+    pub robots: super::robots::RobotForm,
 }
 
 impl Default for State {
@@ -95,6 +101,7 @@ impl Default for State {
             live_detect: false,
             rerun_target: "spawn".to_owned(),
             rerun_images: crate::rerun_log::ImageMode::default(),
+            robots: super::robots::RobotForm::default(),
         }
     }
 }

@@ -16,6 +16,10 @@ pub const AIR: Color32 = Color32::from_rgb(255, 170, 40);
 pub const MARKER: Color32 = Color32::from_rgb(255, 60, 200);
 /// A detection with no result (no calibration yet).
 pub const UNSOLVED: Color32 = Color32::LIGHT_GRAY;
+/// A track's Kalman-filtered point (View › Smoothed tracks).
+pub const SMOOTHED: Color32 = Color32::from_rgb(235, 235, 255);
+/// Where a moving track is predicted to stop.
+pub const MOTION_END: Color32 = Color32::from_rgb(200, 90, 255);
 /// Behind the image, and the window's clear colour.
 pub const BACKGROUND: Color32 = Color32::from_gray(24);
 /// The hint drawn where the image will be.
@@ -47,6 +51,8 @@ pub const RESULTS_PANEL_WIDTH: f32 = 520.0;
 pub const FIELD_LABEL_SIZE: Vec2 = vec2(130.0, 18.0);
 /// A form field.
 pub const FIELD_WIDTH: f32 = 110.0;
+/// The slot beside a field that holds its error mark, points.
+pub const ERROR_SLOT_WIDTH: f32 = 18.0;
 /// One distortion coefficient's field.
 pub const DISTORTION_FIELD_WIDTH: f32 = 48.0;
 /// The path field of a path dialog.
@@ -96,6 +102,8 @@ pub const ZONE_FONT_SIZE: f32 = 12.0;
 pub const ZONE_NAME_OFFSET: Vec2 = vec2(4.0, 4.0);
 /// The "no frame yet" hint.
 pub const HINT_FONT_SIZE: f32 = 16.0;
+/// Margin of the empty view's text from the view's edges, points.
+pub const EMPTY_VIEW_MARGIN: f32 = 24.0;
 /// Wheel zoom: the zoom factor is `exp(scroll × this)` per point scrolled.
 pub const WHEEL_ZOOM_PER_POINT: f32 = 0.003;
 /// The loupe is shown while placing points only below this zoom (screen points per pixel).

@@ -20,6 +20,9 @@ pub struct ImageView {
     pub offset: Vec2,
     /// Fit the image to the view on the next frame.
     pub fit_pending: bool,
+    /// Keep the image fitted while the view's size changes (the window or a panel resized),
+    /// until the operator zooms or pans; *Zoom to fit* turns it back on.
+    pub follow_fit: bool,
     /// The view's screen rectangle in the last frame.
     pub rect: Rect,
     /// The image size in pixels.
@@ -32,6 +35,7 @@ impl Default for ImageView {
             zoom: 1.0,
             offset: Vec2::ZERO,
             fit_pending: true,
+            follow_fit: true,
             rect: Rect::NOTHING,
             image_size: [0, 0],
         }
@@ -67,6 +71,24 @@ impl ImageView {
         )
     }
 
+    /// Place the view at `rect` for this frame, fitting the image when a fit is pending or the
+    /// view is following the fit and its size changed.
+    pub fn set_rect(&mut self, rect: Rect) {
+        let resized = (rect.size() - self.rect.size()).length() > 0.5;
+        self.rect = rect;
+        if self.image_size[0] > 0 && (self.fit_pending || (self.follow_fit && resized)) {
+            self.fit();
+        }
+    }
+
+    /// The operator moved the image by `delta` screen points: it no longer follows the fit.
+    pub fn pan(&mut self, delta: Vec2) {
+        if delta != Vec2::ZERO {
+            self.offset += delta;
+            self.follow_fit = false;
+        }
+    }
+
     /// Fit the whole image into the view, centred.
     pub fn fit(&mut self) {
         let [w, h] = self.image_size;
@@ -78,6 +100,7 @@ impl ImageView {
         let size = vec2(w as f32 * self.zoom, h as f32 * self.zoom);
         self.offset = (self.rect.size() - size) * 0.5;
         self.fit_pending = false;
+        self.follow_fit = true;
     }
 
     /// Zoom by `factor` keeping the image point under `anchor` (a screen point) in place.
@@ -86,6 +109,7 @@ impl ImageView {
         self.zoom = (self.zoom * factor).clamp(ZOOM_RANGE.0, ZOOM_RANGE.1);
         let after = self.screen_from_image(before);
         self.offset += anchor - after;
+        self.follow_fit = false;
     }
 
     /// Draw the pixel grid over the visible part of the image (only when zoomed in ≥ 8×).
@@ -185,5 +209,31 @@ mod tests {
         assert!((s2 - s).length() < 1e-2);
         v.zoom_about(s, 1000.0);
         assert_eq!(v.zoom, ZOOM_RANGE.1);
+    }
+
+    #[test]
+    fn the_image_follows_the_panel_until_zoomed_or_panned() {
+        let mut v = ImageView {
+            image_size: [1280, 800],
+            ..ImageView::default()
+        };
+        // The first frame's panel is small; the next one has its settled size.
+        v.set_rect(Rect::from_min_size(pos2(0.0, 0.0), vec2(400.0, 300.0)));
+        assert!((v.zoom - 0.3125).abs() < 1e-6);
+        v.set_rect(Rect::from_min_size(pos2(0.0, 0.0), vec2(1100.0, 800.0)));
+        assert!((v.zoom - 1100.0 / 1280.0).abs() < 1e-6, "{}", v.zoom);
+        assert!(v.image_rect().width() <= 1100.0 + 1e-3);
+        // Zoomed by the operator: a resize keeps the operator's zoom.
+        v.zoom_about(pos2(500.0, 400.0), 2.0);
+        let zoom = v.zoom;
+        v.set_rect(Rect::from_min_size(pos2(0.0, 0.0), vec2(900.0, 700.0)));
+        assert_eq!(v.zoom, zoom);
+        // Zoom to fit: following again.
+        v.fit_pending = true;
+        v.set_rect(Rect::from_min_size(pos2(0.0, 0.0), vec2(900.0, 700.0)));
+        assert!((v.zoom - 900.0 / 1280.0).abs() < 1e-6);
+        v.pan(vec2(10.0, 0.0));
+        v.set_rect(Rect::from_min_size(pos2(0.0, 0.0), vec2(1000.0, 700.0)));
+        assert!((v.zoom - 900.0 / 1280.0).abs() < 1e-6);
     }
 }

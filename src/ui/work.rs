@@ -270,6 +270,11 @@ pub struct Work {
     pub rerun: Option<crate::rerun_log::RerunLogger>,
     pub(super) rerun_scene_for: Option<Profile>,
     pub(super) rerun_logged: Option<(usize, Option<u64>, bool)>,
+    /// The open sequence smoothed (View › Smoothed tracks), per detections record.
+    pub smoothed: super::smooth::Smoothed,
+    pub(super) smoothed_for: Option<(bool, Profile, usize)>,
+    /// The robot outputs, when started.
+    pub robots: Option<super::robots::RobotRun>,
     /// Sheet calibration in progress.
     pub sheet: accuracy::SheetState,
     /// Estimate the roll along with the tilt.
@@ -325,6 +330,9 @@ impl Work {
             live: None,
             cameras: None,
             rerun: None,
+            smoothed: Vec::new(),
+            smoothed_for: None,
+            robots: None,
             rerun_scene_for: None,
             rerun_logged: None,
             sheet: accuracy::SheetState::default(),

@@ -18,19 +18,23 @@ use deskrange::ui::{App, AppArgs, Command, Level, State};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable as _;
 
-fn harness(args: AppArgs, state: State) -> Harness<'static, App> {
+pub(crate) fn harness(args: AppArgs, state: State) -> Harness<'static, App> {
     harness_sized(args, state, egui::vec2(1400.0, 860.0))
 }
 
 /// A taller window, so the whole side panel is on screen (clipped widgets take no clicks).
-fn harness_sized(args: AppArgs, state: State, size: egui::Vec2) -> Harness<'static, App> {
+pub(crate) fn harness_sized(
+    args: AppArgs,
+    state: State,
+    size: egui::Vec2,
+) -> Harness<'static, App> {
     Harness::builder()
         .with_size(size)
         .build_eframe(move |cc| App::with_state(cc.egui_ctx.clone(), state, &args))
 }
 
 /// Step until the frame asked for is on screen (decoding runs on the worker thread).
-fn wait_for_frame(h: &mut Harness<'_, App>, index: usize) {
+pub(crate) fn wait_for_frame(h: &mut Harness<'_, App>, index: usize) {
     for _ in 0..400 {
         h.step();
         if h.state()
@@ -68,7 +72,7 @@ fn click_at(h: &mut Harness<'_, App>, pos: egui::Pos2) {
     h.step();
 }
 
-fn type_into(h: &mut Harness<'_, App>, label: &str, text: &str) {
+pub(crate) fn type_into(h: &mut Harness<'_, App>, label: &str, text: &str) {
     h.get_by_label(label).click();
     h.step();
     h.get_by_label(label).type_text(text);
@@ -83,7 +87,7 @@ fn true_marker() -> ([f64; 2], [f64; 2]) {
     (m.left_px.unwrap(), m.right_px.unwrap())
 }
 
-fn calibrate_demo(h: &mut Harness<'_, App>) {
+pub(crate) fn calibrate_demo(h: &mut Harness<'_, App>) {
     wait_for_frame(h, 0);
     assert!(
         h.state().work.eval.calibration.is_err(),

@@ -90,3 +90,65 @@ fn calibrate_refusals_name_the_argument() {
     }
     assert!(!output.exists(), "nothing written on failure");
 }
+
+#[test]
+fn views_are_taken_from_a_live_source_when_the_board_is_still_and_new() {
+    // The 13 photos as a camera would show them: each held for six frames, replayed at 10 fps.
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    let mut photos: Vec<_> =
+        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/chessboard"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+            .collect();
+    photos.sort();
+    for (i, photo) in photos.iter().enumerate() {
+        for k in 0..6 {
+            std::fs::copy(photo, frames.join(format!("{i:02}_{k}.jpg"))).unwrap();
+        }
+    }
+    let output = dir.path().join("cam.toml");
+    let out = bin()
+        .args(["calibrate", "intrinsics", "--replay"])
+        .arg(&frames)
+        // OpenCV's sample views are alike (the board near the middle, at one size): a smaller
+        // change than ROS's 0.2 tells them apart.
+        .args(["--replay-fps", "10", "--views", "4", "--seconds", "90"])
+        .args(["--min-view-change", "0.05"])
+        .args(["--chessboard", "9x6", "--square", "25mm", "--output"])
+        .arg(&output)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("4 views taken"), "{stderr}");
+    assert_eq!(stderr.matches("taken at frame").count(), 4, "{stderr}");
+    let profile = Profile::from_toml_str(&std::fs::read_to_string(&output).unwrap()).unwrap();
+    let camera = profile.camera.unwrap();
+    assert_eq!(camera.calibration.unwrap().views, 4);
+    assert!(
+        (camera.fx_px / OPENCV_FX_PX - 1.0).abs() < 0.05,
+        "fx {}",
+        camera.fx_px
+    );
+    // Too few views asked for, and a source with no frames, are refused by name.
+    let out = bin()
+        .args(["calibrate", "intrinsics", "--replay"])
+        .arg(&frames)
+        .args([
+            "--views",
+            "2",
+            "--chessboard",
+            "9x6",
+            "--square",
+            "25mm",
+            "--output",
+        ])
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--views 2"));
+}

@@ -13,6 +13,12 @@ mod fuzz_targets;
 
 #[cfg(feature = "gui")]
 mod app;
+#[cfg(feature = "gui")]
+mod app_layout;
+#[cfg(feature = "gui")]
+mod app_robots;
+#[cfg(feature = "gui")]
+mod app_smooth;
 mod calibrate;
 mod cli;
 mod crash_safe;

@@ -36,7 +36,7 @@ fn python() -> PathBuf {
 }
 
 /// Every message of `file` as the independent reader decodes it, and its summary line.
-fn read_back(file: &Path, linear: bool) -> (Vec<Value>, Value) {
+pub(crate) fn read_back(file: &Path, linear: bool) -> (Vec<Value>, Value) {
     let mut cmd = Command::new(python());
     cmd.arg(root().join("tests/it/read_mcap.py")).arg(file);
     if linear {
@@ -336,21 +336,20 @@ fn a_live_recording_killed_with_sigkill_is_readable_up_to_its_last_chunk() {
     }
 }
 
-#[test]
-#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
-fn detect_with_a_profile_records_the_solved_boxes() {
-    let dir = tempfile::tempdir().unwrap();
-    let mcap = dir.path().join("detect.mcap");
+/// `detect` on the demo frames with the demo profile into `dir/detect.mcap` (cell `bench2`).
+fn detect_to_mcap(dir: &Path, extra: &[&str]) -> PathBuf {
+    let mcap = dir.join("detect.mcap");
     let run = Command::new(env!("CARGO_BIN_EXE_deskrange"))
         .args(["detect", "--images", &demo("")])
         .args(["--backend", "workspace", "--no-hands", "--background"])
         .arg(root().join("assets/demo/background/empty.png"))
         .args(["--profile", &demo("profile.toml"), "--frame-rate", "10"])
         .arg("--output")
-        .arg(dir.path().join("dets.jsonl"))
+        .arg(dir.join("dets.jsonl"))
         .arg("--mcap")
         .arg(&mcap)
         .args(["--cell", "bench2"])
+        .args(extra)
         .output()
         .unwrap();
     assert!(
@@ -358,6 +357,14 @@ fn detect_with_a_profile_records_the_solved_boxes() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
+    mcap
+}
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn detect_with_a_profile_records_the_solved_boxes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = detect_to_mcap(dir.path(), &[]);
     let (messages, summary) = read_back(&mcap, false);
     assert_eq!(
         summary["channels"],
@@ -383,4 +390,76 @@ fn detect_with_a_profile_records_the_solved_boxes() {
             assert!(z.abs() < 0.5, "frame {i}: {det}");
         }
     }
+}
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn mcap_images_records_every_frame_as_a_compressed_jpeg() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = detect_to_mcap(dir.path(), &["--mcap-images"]);
+    let (messages, summary) = read_back(&mcap, false);
+    assert_eq!(
+        summary["channels"],
+        serde_json::json!([
+            "/bench2/camera_info",
+            "/bench2/detections",
+            "/bench2/image_raw/compressed",
+            "/bench2/motion_end",
+            "/tf_static"
+        ])
+    );
+    let (w, h) = image::image_dimensions(demo("frame_0000.png")).unwrap();
+    let images: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/bench2/image_raw/compressed")
+        .collect();
+    let arrays: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/bench2/detections")
+        .collect();
+    assert_eq!(images.len(), 12);
+    for (i, (img, array)) in images.iter().zip(&arrays).enumerate() {
+        assert_eq!(img["schema"], "sensor_msgs/msg/CompressedImage");
+        assert_eq!(img["format"], "jpeg");
+        assert_eq!(img["frame_id"], "deskrange_camera_optical");
+        assert_eq!(img["jpeg_size"], serde_json::json!([w, h]), "frame {i}");
+        // Stamped like the frame's detections.
+        assert_eq!(img["log_time"], array["log_time"], "frame {i}");
+        assert_eq!(img["stamp"], array["stamp"], "frame {i}");
+    }
+    // The recording without images is the same apart from them.
+    let plain_dir = dir.path().join("plain");
+    std::fs::create_dir(&plain_dir).unwrap();
+    let plain = detect_to_mcap(&plain_dir, &[]);
+    let (plain_messages, _) = read_back(&plain, false);
+    assert_eq!(plain_messages.len() + 12, messages.len());
+}
+
+#[test]
+fn mcap_images_is_refused_where_there_are_no_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["solve", "--profile", &demo("profile.toml")])
+        .args(["--detections", &demo("detections.jsonl")])
+        .arg("--output")
+        .arg(dir.path().join("r.jsonl"))
+        .arg("--mcap")
+        .arg(dir.path().join("s.mcap"))
+        .arg("--mcap-images")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--mcap-images") && err.contains("solve"),
+        "{err}"
+    );
+    assert!(!dir.path().join("s.mcap").exists(), "nothing half-written");
+    // And it needs --mcap.
+    let out = Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["detect", "--images", &demo(""), "--mcap-images"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--mcap"));
 }

@@ -16,7 +16,33 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 
+def jpeg_size(data):
+    """(width, height) from a JPEG's start-of-frame marker; None when it is not a JPEG."""
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 < len(data):
+        if data[i] != 0xFF:
+            return None
+        marker, length = data[i + 1], int.from_bytes(data[i + 2 : i + 4], "big")
+        if marker in (0xC0, 0xC1, 0xC2):
+            h = int.from_bytes(data[i + 5 : i + 7], "big")
+            w = int.from_bytes(data[i + 7 : i + 9], "big")
+            return [w, h]
+        i += 2 + length
+    return None
+
+
 def message_fields(schema_name, m):
+    if schema_name == "sensor_msgs/msg/CompressedImage":
+        data = bytes(m.data)
+        return {
+            "stamp": [m.header.stamp.sec, m.header.stamp.nanosec],
+            "frame_id": m.header.frame_id,
+            "format": m.format,
+            "bytes": len(data),
+            "jpeg_size": jpeg_size(data),
+        }
     if schema_name == "vision_msgs/msg/Detection3DArray":
         return {
             "stamp": [m.header.stamp.sec, m.header.stamp.nanosec],

@@ -90,6 +90,75 @@ fn results(path: &Path) -> Vec<serde_json::Value> {
 }
 
 #[test]
+fn smoothed_tracks_are_logged_beside_the_raw_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("smooth.rrd");
+    let out_jsonl = dir.path().join("results.jsonl");
+    let out_text = out_jsonl.display().to_string();
+    run_logging(
+        &rrd,
+        &[
+            "solve",
+            "--profile",
+            &demo("profile.toml"),
+            "--detections",
+            &demo("detections.jsonl"),
+            "--smooth",
+            "--frame-rate",
+            "30",
+            "--output",
+            &out_text,
+        ],
+    );
+    let chunks = chunks(&rrd);
+    let points = rows::<rerun::components::Position3D>(
+        &chunks,
+        rerun::Points3D::descriptor_positions().component,
+    );
+    let scalars =
+        rows::<rerun::components::Scalar>(&chunks, rerun::Scalars::descriptor_scalars().component);
+    let mut checked = 0;
+    for r in results(&out_jsonl) {
+        let (Some(id), Some(p)) = (
+            r["track_id"].as_u64(),
+            r["filtered_point_in_world_m"].as_array(),
+        ) else {
+            continue;
+        };
+        let frame = r["frame"].as_i64().unwrap();
+        let logged = &points[&format!("world/objects/{id}/filtered")];
+        let (_, values) = logged.iter().find(|(f, _)| *f == Some(frame)).unwrap();
+        for k in 0..3 {
+            let want = p[k].as_f64().unwrap();
+            let got = f64::from(values[0].0[k]);
+            assert!(
+                (got - want).abs() <= 1e-6,
+                "track {id} frame {frame}: {got} vs {want}"
+            );
+        }
+        // The filtered depth series sits beside the raw one, within a few σ of it.
+        let series = &scalars[&format!("plots/depth_m/{id}/filtered")];
+        let (_, depth) = series.iter().find(|(f, _)| *f == Some(frame)).unwrap();
+        let raw = r["depth_m"].as_f64().unwrap();
+        assert!(
+            (depth[0].0.0 - raw).abs() < 0.05,
+            "{} vs {raw}",
+            depth[0].0.0
+        );
+        checked += 1;
+    }
+    assert!(checked >= 40, "only {checked} filtered points");
+    let strips = rows::<rerun::components::LineStrip3D>(
+        &chunks,
+        rerun::LineStrips3D::descriptor_strips().component,
+    );
+    assert!(
+        strips.keys().any(|k| k.ends_with("/filtered/trajectory")),
+        "no filtered trajectory"
+    );
+}
+
+#[test]
 fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("solve.rrd");
@@ -268,6 +337,8 @@ fn detect_logs_jpeg_frames_with_boxes() {
             &demo("profile.toml"),
             "--output",
             &out_jsonl,
+            "--rerun-images",
+            "jpeg",
         ],
     );
     let chunks = chunks(&rrd);
@@ -282,6 +353,93 @@ fn detect_logs_jpeg_frames_with_boxes() {
         rerun::Points3D::descriptor_positions().component,
     );
     assert!(pts.keys().any(|k| k.starts_with("world/objects/")));
+}
+
+#[test]
+#[ignore = "needs ffmpeg with libx264 on PATH"]
+fn h264_keeps_every_frame_as_a_decodable_video_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("video.rrd");
+    let out_jsonl = dir.path().join("d.jsonl").display().to_string();
+    run_logging(
+        &rrd,
+        &[
+            "detect",
+            "--images",
+            &demo(""),
+            "--backend",
+            "workspace",
+            "--no-hands",
+            "--background",
+            &demo("background/empty.png"),
+            "--output",
+            &out_jsonl,
+            "--rerun-images",
+            "h264",
+        ],
+    );
+    let chunks = chunks(&rrd);
+    let samples = rows::<rerun::components::VideoSample>(
+        &chunks,
+        rerun::VideoStream::descriptor_sample().component,
+    );
+    let mut samples = samples["world/camera/image"].clone();
+    samples.sort_by_key(|(frame, _)| *frame);
+    // One sample per frame, at that frame, each an Annex B access unit; the first a keyframe
+    // with its SPS (NAL type 7) and IDR slice (type 5).
+    let frames: Vec<Option<i64>> = samples.iter().map(|(f, _)| *f).collect();
+    assert_eq!(frames, (0..12).map(Some).collect::<Vec<_>>());
+    let nal_types = |b: &[u8]| -> Vec<u8> {
+        b.windows(4)
+            .filter(|w| w[..3] == [0, 0, 1])
+            .map(|w| w[3] & 0x1F)
+            .collect()
+    };
+    let first = &samples[0].1[0].0.0;
+    assert!(nal_types(first).contains(&7) && nal_types(first).contains(&5));
+    let codecs = rows::<rerun::components::VideoCodec>(
+        &chunks,
+        rerun::VideoStream::descriptor_codec().component,
+    );
+    assert_eq!(
+        codecs["world/camera/image"][0].1,
+        vec![rerun::components::VideoCodec::H264]
+    );
+    // FFmpeg decodes the samples back into the 12 frames, close to the originals.
+    let stream = dir.path().join("frames.h264");
+    let bytes: Vec<u8> = samples
+        .iter()
+        .flat_map(|(_, v)| v[0].0.0.to_vec())
+        .collect();
+    std::fs::write(&stream, &bytes).unwrap();
+    let decoded = Command::new("ffmpeg")
+        .args(["-hide_banner", "-loglevel", "error", "-f", "h264", "-i"])
+        .arg(&stream)
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"])
+        .output()
+        .unwrap();
+    assert!(
+        decoded.status.success(),
+        "{}",
+        String::from_utf8_lossy(&decoded.stderr)
+    );
+    let frame_bytes = 1280 * 800 * 3;
+    assert_eq!(decoded.stdout.len(), 12 * frame_bytes);
+    for i in 0..12 {
+        let original = image::open(demo(&format!("frame_{i:04}.png")))
+            .unwrap()
+            .to_rgb8();
+        let got = &decoded.stdout[i * frame_bytes..(i + 1) * frame_bytes];
+        let mse: f64 = original
+            .as_raw()
+            .iter()
+            .zip(got)
+            .map(|(a, b)| (f64::from(*a) - f64::from(*b)).powi(2))
+            .sum::<f64>()
+            / frame_bytes as f64;
+        let psnr = 10.0 * (255.0f64.powi(2) / mse.max(1e-9)).log10();
+        assert!(psnr > 30.0, "frame {i}: PSNR {psnr:.1} dB");
+    }
 }
 
 fn frame(w: u32, h: u32, index: usize) -> Arc<deskrange::source::Frame> {
@@ -304,6 +462,7 @@ fn a_full_queue_drops_and_counts_instead_of_waiting() {
         if logger.try_log(FrameLog {
             frame: i,
             time_s: Some(i as f64 / 30.0),
+            capture_time_unix_s: None,
             image: Some(frame(1280, 800, i as usize)),
             detections: Vec::new(),
             results: Vec::new(),
@@ -335,6 +494,7 @@ fn raw_images_are_exact() {
         .log(FrameLog {
             frame: 3,
             time_s: None,
+            capture_time_unix_s: None,
             image: Some(Arc::clone(&f)),
             detections: Vec::new(),
             results: Vec::new(),
@@ -403,6 +563,13 @@ fn destinations_parse_and_bad_ones_are_named() {
 fn live_replay_logs_to_rerun_without_blocking() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("live.rrd");
+    let unix_ns = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as i64
+    };
+    let started_ns = unix_ns();
     let stderr = run_logging(
         &rrd,
         &[
@@ -430,6 +597,41 @@ fn live_replay_logs_to_rerun_without_blocking() {
         stderr.contains(&format!("{logged} frames logged")),
         "{stderr}"
     );
+    // Every logged frame is on the wall-clock timeline too, at its capture time: within the run,
+    // in frame order.
+    let ended_ns = unix_ns();
+    let component = rerun::Boxes2D::descriptor_labels().component;
+    let mut stamps: Vec<(i64, i64)> = c
+        .iter()
+        .filter(|c| {
+            c.entity_path()
+                .to_string()
+                .ends_with("world/camera/image/detections")
+        })
+        .flat_map(|c| {
+            let frames: Vec<i64> = c
+                .iter_component_indices("frame".into(), component)
+                .map(|(t, _)| t.as_i64())
+                .collect();
+            let times: Vec<i64> = c
+                .iter_component_indices(deskrange::rerun_log::CAPTURE_TIMELINE.into(), component)
+                .map(|(t, _)| t.as_i64())
+                .collect();
+            assert_eq!(frames.len(), times.len(), "a frame without a capture time");
+            frames.into_iter().zip(times).collect::<Vec<_>>()
+        })
+        .collect();
+    assert_eq!(stamps.len(), logged);
+    stamps.sort_unstable();
+    for w in stamps.windows(2) {
+        assert!(w[0].1 < w[1].1, "capture times out of order: {w:?}");
+    }
+    for (frame, t) in &stamps {
+        assert!(
+            (started_ns..=ended_ns).contains(t),
+            "frame {frame}: {t} not within the run {started_ns}..{ended_ns}"
+        );
+    }
 }
 
 /// The class identifiers of the views in the blueprint stores of an `.rrd` file (`3D`, `2D`,

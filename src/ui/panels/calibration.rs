@@ -3,7 +3,7 @@
 
 use egui::Ui;
 
-use super::{error_for, text_field_ui};
+use super::{error_for, mono_line_ui, status_line_ui, text_field_ui};
 use crate::ui::work::End;
 use crate::ui::{App, Command, theme};
 
@@ -35,35 +35,58 @@ fn marker_end_ui(ui: &mut Ui, label: &str, value: &mut Option<[f64; 2]>) {
     });
 }
 
-/// The marker's edge in the undistorted image and whether it is level.
+/// The marker's edge: two summary rows (raw, undistorted) and one row for what needs the
+/// operator (the end to click, the marker's error, a marker off horizontal). The three rows are
+/// always there, empty when there is nothing to say, so the fields below hold still.
 fn marker_summary_ui(ui: &mut Ui, app: &App) {
-    let (Some(l), Some(r)) = (app.work.form.marker_left_px, app.work.form.marker_right_px) else {
-        return;
-    };
-    ui.monospace(format!(
-        "raw Δu {:.2} px, v {:.2} px",
-        (r[0] - l[0]).abs(),
-        0.5 * (l[1] + r[1])
-    ));
-    if let Ok(cal) = &app.work.eval.calibration
-        && let Some(m) = cal.marker()
-    {
-        ui.monospace(format!(
+    let ends = app
+        .work
+        .form
+        .marker_left_px
+        .zip(app.work.form.marker_right_px);
+    let raw = ends.map(|(l, r)| {
+        format!(
+            "raw Δu {:.2} px, v {:.2} px",
+            (r[0] - l[0]).abs(),
+            0.5 * (l[1] + r[1])
+        )
+    });
+    let marker = ends
+        .and(app.work.eval.calibration.as_ref().ok())
+        .and_then(|cal| cal.marker());
+    let undistorted = marker.map(|m| {
+        format!(
             "Δu_mark {:.3} px, v_mark {:.3} px (undistorted)",
             m.width_px, m.bottom_v_px
-        ));
-        if let Some([ul, ur]) = m.ends_px {
-            let tilt = (ur[1] - ul[1]).atan2(ur[0] - ul[0]).to_degrees();
-            if tilt.abs() > MARKER_LEVEL_TOLERANCE_DEG {
-                ui.colored_label(
-                    theme::AIR,
-                    format!(
-                        "The marker's bottom edge is {tilt:.1}° off horizontal in the image: check that the marker lies square to the camera's heading, or that the camera has no roll (the paper's model assumes none)."
-                    ),
-                );
-            }
-        }
-    }
+        )
+    });
+    let tilt_deg = marker
+        .and_then(|m| m.ends_px)
+        .map(|[ul, ur]| (ur[1] - ul[1]).atan2(ur[0] - ul[0]).to_degrees())
+        .filter(|t| t.abs() > MARKER_LEVEL_TOLERANCE_DEG);
+    let attention = if let Some(end) = app.work.pointer.pick {
+        Some((
+            theme::MARKER,
+            format!(
+                "Click the {} end of the marker's bottom edge",
+                if end == End::Left { "left" } else { "right" }
+            ),
+        ))
+    } else if let Some(e) = error_for(app, "marker") {
+        Some((theme::RED, e.to_owned()))
+    } else {
+        tilt_deg.map(|tilt| {
+            (
+                theme::AIR,
+                format!(
+                    "The marker's bottom edge is {tilt:.1}° off horizontal in the image: check that the marker lies square to the camera's heading, or that the camera has no roll (the paper's model assumes none)."
+                ),
+            )
+        })
+    };
+    mono_line_ui(ui, raw);
+    mono_line_ui(ui, undistorted);
+    status_line_ui(ui, attention.as_ref().map(|(c, t)| (*c, t.as_str())));
 }
 
 /// The profile's name and the marker: pick its ends on the image, or type or drag them.
@@ -87,20 +110,8 @@ pub(super) fn marker_section_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<C
             commands.push(Command::ClearMarker);
         }
     });
-    if let Some(end) = app.work.pointer.pick {
-        ui.colored_label(
-            theme::MARKER,
-            format!(
-                "Click the {} end of the marker's bottom edge",
-                if end == End::Left { "left" } else { "right" }
-            ),
-        );
-    }
     marker_end_ui(ui, "Left ", &mut app.work.form.marker_left_px);
     marker_end_ui(ui, "Right", &mut app.work.form.marker_right_px);
-    if let Some(e) = error_for(app, "marker").map(str::to_owned) {
-        ui.colored_label(theme::RED, e);
-    }
     marker_summary_ui(ui, app);
 }
 
@@ -153,24 +164,32 @@ pub(super) fn workspace_section_ui(ui: &mut Ui, app: &mut App) {
         err(4),
     );
     text_field_ui(ui, "Camera roll φ", &mut f.camera_roll, "none (0°)", err(5));
-    match &app.work.eval.calibration {
-        Ok(cal) => {
-            match cal.l_m() {
-                Some(l_m) => {
-                    ui.monospace(format!("L (Eq. 13) = {l_m:.4} m"));
-                    ui.monospace(format!(
-                        "marker depth L·cos θ = {:.4} m",
-                        l_m * cal.tilt_rad().cos()
-                    ));
-                }
-                None => {
-                    ui.monospace("no marker: the table plane alone gives the distances");
-                }
-            }
-            ui.colored_label(theme::DESK, "Calibrated: distances are live.");
-        }
-        Err(e) => {
-            ui.colored_label(theme::AIR, format!("Not calibrated yet: {}", e.message));
-        }
-    }
+    // Three rows, always: L, the marker's depth, and the calibration's state (its error in full
+    // on hover when it is longer than the panel).
+    let (l_row, depth_row, state_row) = match &app.work.eval.calibration {
+        Ok(cal) => match cal.l_m() {
+            Some(l_m) => (
+                Some(format!("L (Eq. 13) = {l_m:.4} m")),
+                Some(format!(
+                    "marker depth L·cos θ = {:.4} m",
+                    l_m * cal.tilt_rad().cos()
+                )),
+                (theme::DESK, "Calibrated: distances are live.".to_owned()),
+            ),
+            None => (
+                Some("no marker: the table plane alone gives the distances".to_owned()),
+                None,
+                (theme::DESK, "Calibrated: distances are live.".to_owned()),
+            ),
+        },
+        Err(e) => (
+            None,
+            None,
+            (theme::AIR, format!("Not calibrated yet: {}", e.message)),
+        ),
+    };
+    mono_line_ui(ui, l_row);
+    mono_line_ui(ui, depth_row);
+    let (color, text) = &state_row;
+    status_line_ui(ui, Some((*color, text.as_str())));
 }

@@ -6,7 +6,7 @@ use egui::{FontId, Sense, Stroke, StrokeKind, Ui, vec2};
 
 use crate::formats::FrameRecord;
 use crate::solver::{DetectionError, Solution, Support};
-use crate::ui::work::End;
+use crate::ui::work::{End, Purpose};
 use crate::ui::{App, Command, accuracy, theme};
 
 /// A result as the label shows it: the distance ± σ, or why there is none.
@@ -114,14 +114,45 @@ fn marker_overlay_ui(painter: &egui::Painter, app: &App) {
     }
 }
 
+/// No frame to show (e.g. `deskrange gui --profile P` alone): say what is open and offer what
+/// to open next, as buttons, in the middle of the view.
+fn empty_view_ui(ui: &mut Ui, rect: egui::Rect, app: &App, commands: &mut Vec<Command>) {
+    let opened = app.work.profile_path.as_ref().map(|p| {
+        format!(
+            "Profile {} is open; it needs its camera's frames.",
+            p.display()
+        )
+    });
+    let mut child = ui.new_child(
+        egui::UiBuilder::new()
+            .max_rect(rect.shrink(theme::EMPTY_VIEW_MARGIN))
+            .layout(egui::Layout::top_down(egui::Align::Center)),
+    );
+    child.add_space(rect.height() * 0.4);
+    let hint = |t: &str| {
+        egui::RichText::new(t)
+            .size(theme::HINT_FONT_SIZE)
+            .color(theme::HINT)
+    };
+    if let Some(o) = opened {
+        child.label(hint(&o));
+    }
+    child.label(hint(
+        "No frame yet: open images, a folder or a video (File > Open images…), drop files here, or connect a camera or stream (Live source, in the side panel).",
+    ));
+    if child.button("Open images…").clicked() {
+        commands.push(Command::OpenDialog(Purpose::OpenImages));
+    }
+    if child.button("Load demo").clicked() {
+        commands.push(Command::LoadDemo);
+    }
+}
+
 /// The image with its overlays; zoom with the wheel, pan by dragging, click or drag marker ends.
 pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
     egui::CentralPanel::default().show(ui, |ui| {
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
-        app.work.view.rect = rect;
-        if app.work.view.fit_pending && app.work.view.image_size[0] > 0 {
-            app.work.view.fit();
-        }
+        app.work.view.set_rect(rect);
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 0.0, theme::BACKGROUND);
         let Some(texture) = app
@@ -131,13 +162,7 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
             .as_ref()
             .map(egui::TextureHandle::id)
         else {
-            painter.text(
-                rect.center(),
-                egui::Align2::CENTER_CENTER,
-                "No frame yet: open images (File > Open images…) or drop files here",
-                FontId::proportional(theme::HINT_FONT_SIZE),
-                theme::HINT,
-            );
+            empty_view_ui(ui, rect, app, commands);
             return;
         };
         let image_rect = app.work.view.image_rect();
@@ -152,6 +177,11 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
         }
         if let Some((record, outcomes)) = app.current_detections() {
             overlay_ui(&painter, app, record, outcomes);
+        }
+        if app.state.overlay.smooth
+            && let Some(i) = app.current_record_index()
+        {
+            crate::ui::smooth::smoothed_overlay_ui(&painter, app, i);
         }
         if app.state.overlay.mask {
             super::mask::mask_overlay_ui(&painter, app);
@@ -197,7 +227,7 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
                     let at = app.work.view.image_from_screen(p);
                     commands.push(Command::MoveMarkerEnd(end, at));
                 }
-                _ => app.work.view.offset += response.drag_delta(),
+                _ => app.work.view.pan(response.drag_delta()),
             }
         }
         if response.drag_stopped() {

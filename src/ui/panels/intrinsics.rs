@@ -3,7 +3,7 @@
 
 use egui::Ui;
 
-use super::text_field_ui;
+use super::{error_for, status_line_ui, text_field_ui};
 use crate::ui::work::Purpose;
 use crate::ui::{App, Command, theme};
 
@@ -12,18 +12,30 @@ pub(super) fn intrinsics_section_ui(ui: &mut Ui, app: &mut App, commands: &mut V
     egui::CollapsingHeader::new("3. Camera intrinsics")
         .default_open(false)
         .show(ui, |ui| {
+            let keys = [
+                "camera.width_px",
+                "camera.height_px",
+                "camera.fx_px",
+                "camera.fy_px",
+                "camera.cx_px",
+                "camera.cy_px",
+            ];
+            let errors = keys.map(|k| error_for(app, k).map(str::to_owned));
             let c = &mut app.work.form.camera;
             ui.checkbox(&mut c.enabled, "Known intrinsics (3D points, undistortion)");
             if c.enabled {
-                for (label, value) in [
+                for ((label, value), error) in [
                     ("width px", &mut c.width_px),
                     ("height px", &mut c.height_px),
                     ("fx px", &mut c.fx_px),
                     ("fy px", &mut c.fy_px),
                     ("cx px", &mut c.cx_px),
                     ("cy px", &mut c.cy_px),
-                ] {
-                    text_field_ui(ui, label, value, "", None);
+                ]
+                .into_iter()
+                .zip(&errors)
+                {
+                    text_field_ui(ui, label, value, "", error.as_deref());
                 }
                 ui.label("distortion k1 k2 p1 p2 k3");
                 ui.horizontal(|ui| {
@@ -35,16 +47,14 @@ pub(super) fn intrinsics_section_ui(ui: &mut Ui, app: &mut App, commands: &mut V
                     }
                 });
             }
-            if let Some(e) = app
+            let error = app
                 .work
                 .eval
                 .calibration
                 .as_ref()
                 .err()
-                .filter(|e| e.field.starts_with("camera"))
-            {
-                ui.colored_label(theme::RED, &e.message);
-            }
+                .filter(|e| e.field.starts_with("camera"));
+            status_line_ui(ui, error.map(|e| (theme::RED, e.message.as_str())));
             if ui.button("Import ROS / OpenCV YAML…").clicked() {
                 commands.push(Command::OpenDialog(Purpose::ImportIntrinsics));
             }

@@ -121,6 +121,7 @@ pub fn top_bar_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
                 ui.checkbox(&mut o.marker, "Marker");
                 ui.checkbox(&mut o.grid, "Pixel grid");
                 ui.checkbox(&mut o.mask, "Difference mask (workspace detector)");
+                ui.checkbox(&mut o.smooth, "Smoothed tracks and where they stop");
                 ui.checkbox(&mut app.state.show_table, "Results table");
                 if ui.button("Zoom to fit (F)").clicked() {
                     commands.push(Command::ZoomFit);

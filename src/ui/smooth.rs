@@ -1,0 +1,149 @@
+//! *View › Smoothed tracks*: the solver's Kalman filter and motion-end predictor (`--smooth`) run
+//! over the open sequence, frame by frame in order, and drawn on the image: each track's filtered
+//! point (a ring) and, while it moves, where its reach is predicted to end (a cross with its
+//! 1σ ellipse on the table, and in how many seconds).
+
+use egui::{Painter, Stroke};
+
+use crate::formats::{FrameRecord, ResultRecord};
+use crate::solver::smooth::SmoothConfig;
+use crate::solver::{Calibration, Solver};
+use crate::ui::{App, theme};
+
+/// One detection's smoothed row: what the overlay draws.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmoothedPoint {
+    /// The filtered point, World metres.
+    pub point_in_world_m: [f64; 3],
+    /// Its σ, metres.
+    pub sigma_m: f64,
+    /// The predicted end of the motion, World metres, and its time, seconds.
+    pub motion_end: Option<([f64; 3], f64)>,
+    /// The frame's time, seconds.
+    pub time_s: f64,
+}
+
+/// Every frame's smoothed rows, in detection order (`None`: no filtered point for it).
+pub type Smoothed = Vec<Vec<Option<SmoothedPoint>>>;
+
+fn point_of(row: &ResultRecord, time_s: f64) -> Option<SmoothedPoint> {
+    let point_in_world_m = row.filtered_point_in_world_m?;
+    Some(SmoothedPoint {
+        point_in_world_m,
+        sigma_m: row.sigma_filtered_m.unwrap_or(0.0),
+        motion_end: row.motion_end_in_world_m.zip(row.motion_end_time_s),
+        time_s,
+    })
+}
+
+/// Run the filter over `frames` in order (`fps` gives the time of a frame without `time_s`).
+pub fn smooth_frames(calibration: &Calibration, frames: &[FrameRecord], fps: f64) -> Smoothed {
+    let mut solver = Solver::new(calibration.clone()).with_smoothing(SmoothConfig::default(), fps);
+    frames
+        .iter()
+        .map(|f| {
+            let t = f
+                .time_s
+                .unwrap_or_else(|| if fps > 0.0 { f.frame as f64 / fps } else { 0.0 });
+            crate::formats::solve_record(&mut solver, f)
+                .iter()
+                .map(|row| point_of(row, t))
+                .collect()
+        })
+        .collect()
+}
+
+/// The raw pixel of a World point, when the profile has intrinsics and the point is in front.
+fn pixel_of(calibration: &Calibration, p: [f64; 3]) -> Option<[f64; 2]> {
+    let k = calibration.intrinsics()?;
+    let wc = calibration.world_from_camera();
+    // camera_from_world = (R⊤, −R⊤ t).
+    let [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]] = wc.rotation;
+    let [t0, t1, t2] = wc.translation_m;
+    let [d0, d1, d2] = [p[0] - t0, p[1] - t1, p[2] - t2];
+    let c = [
+        r00 * d0 + r10 * d1 + r20 * d2,
+        r01 * d0 + r11 * d1 + r21 * d2,
+        r02 * d0 + r12 * d1 + r22 * d2,
+    ];
+    (c[2] > 0.0).then(|| k.project_to_raw_px(c)).flatten()
+}
+
+/// Draw the filtered points and predicted ends of the frame on screen.
+pub(crate) fn smoothed_overlay_ui(painter: &Painter, app: &App, record_index: usize) {
+    let Ok(cal) = &app.work.eval.calibration else {
+        return;
+    };
+    let Some(rows) = app.work.smoothed.get(record_index) else {
+        return;
+    };
+    let v = &app.work.view;
+    let ring = Stroke::new(theme::THIN_STROKE_WIDTH * 2.0, theme::SMOOTHED);
+    for s in rows.iter().flatten() {
+        if let Some(px) = pixel_of(cal, s.point_in_world_m) {
+            painter.circle_stroke(v.screen_from_image(px), theme::CONTACT_RADIUS * 2.0, ring);
+        }
+        let Some((end, end_time_s)) = s.motion_end else {
+            continue;
+        };
+        let Some(px) = pixel_of(cal, end) else {
+            continue;
+        };
+        let centre = v.screen_from_image(px);
+        let arm = theme::CONTACT_RADIUS * 2.5;
+        let cross = Stroke::new(theme::BOX_STROKE_WIDTH, theme::MOTION_END);
+        painter.line_segment(
+            [centre - egui::vec2(arm, arm), centre + egui::vec2(arm, arm)],
+            cross,
+        );
+        painter.line_segment(
+            [
+                centre - egui::vec2(arm, -arm),
+                centre + egui::vec2(arm, -arm),
+            ],
+            cross,
+        );
+        // The 1σ circle on the table around the end point, as the camera sees it.
+        let outline: Vec<egui::Pos2> = (0..=32)
+            .filter_map(|i| {
+                let a = f64::from(i) / 32.0 * std::f64::consts::TAU;
+                let q = [
+                    end[0] + s.sigma_m.max(0.005) * a.cos(),
+                    end[1] + s.sigma_m.max(0.005) * a.sin(),
+                    end[2],
+                ];
+                pixel_of(cal, q).map(|p| v.screen_from_image(p))
+            })
+            .collect();
+        painter.add(egui::Shape::line(
+            outline,
+            Stroke::new(theme::THIN_STROKE_WIDTH, theme::MOTION_END),
+        ));
+        painter.text(
+            centre + egui::vec2(arm + 2.0, -arm),
+            egui::Align2::LEFT_BOTTOM,
+            format!("ends in {:.2} s", (end_time_s - s.time_s).max(0.0)),
+            egui::FontId::proportional(theme::LABEL_FONT_SIZE),
+            theme::MOTION_END,
+        );
+    }
+}
+
+impl App {
+    /// Re-run the filter when the toggle, the profile or the detections changed.
+    pub(super) fn refresh_smoothed(&mut self) {
+        let key = (
+            self.state.overlay.smooth,
+            self.work.eval.profile.clone(),
+            self.work.solved.detections_version,
+        );
+        if self.work.smoothed_for.as_ref() == Some(&key) {
+            return;
+        }
+        self.work.smoothed = match (&self.work.eval.calibration, self.state.overlay.smooth) {
+            (Ok(cal), true) => smooth_frames(cal, &self.work.detections, self.state.playback_fps),
+            _ => Vec::new(),
+        };
+        self.work.smoothed_for = Some(key);
+    }
+}

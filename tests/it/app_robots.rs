@@ -1,0 +1,171 @@
+//! The app's *Robot outputs*: the frames it shows, solved, go to a robot connected over TCP (one
+//! JSON line per frame) and into an MCAP recording that is finished when the outputs stop, read
+//! back by the independent reader.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::float_cmp
+)]
+
+use std::io::{BufRead as _, BufReader};
+use std::net::TcpStream;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use crate::app::{calibrate_demo, harness, wait_for_frame};
+
+use deskrange::ui::robots::RobotForm;
+use deskrange::ui::{App, AppArgs, Command, State};
+use egui_kittest::Harness;
+use serde_json::Value;
+
+/// Step the app until `done` or 10 s.
+fn step_until(h: &mut Harness<'_, App>, what: &str, done: impl Fn(&App) -> bool) {
+    let start = Instant::now();
+    while !done(h.state()) {
+        assert!(start.elapsed() < Duration::from_secs(10), "never: {what}");
+        h.step();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The demo calibrated by hand, outputs started with `mcap` and a TCP server on a free port, a
+/// robot connected, frames 1–3 stepped through; the robot's lines, and the depths the app showed
+/// per frame.
+/// Each shown frame's number and its detections' depths.
+type Shown = Vec<(u64, Vec<f64>)>;
+
+fn run_outputs(mcap: &Path) -> (Harness<'static, App>, Vec<Value>, Shown) {
+    let state = State {
+        robots: RobotForm {
+            cell: "bench".to_owned(),
+            mcap: true,
+            mcap_path: mcap.display().to_string(),
+            tcp: true,
+            tcp_address: "127.0.0.1:0".to_owned(),
+            ..RobotForm::default()
+        },
+        ..State::default()
+    };
+    let mut h = harness(AppArgs::default(), state);
+    calibrate_demo(&mut h);
+    h.state_mut().start_robots();
+    step_until(&mut h, "the outputs opened", |a| {
+        a.work
+            .robots
+            .as_ref()
+            .and_then(deskrange::ui::robots::RobotRun::opened)
+            .is_some()
+    });
+    let opened = h.state().work.robots.as_ref().unwrap().opened().unwrap();
+    let addr = opened
+        .iter()
+        .find_map(|n| n.strip_prefix("JSON lines on tcp://"))
+        .expect("the TCP server's address")
+        .to_owned();
+    let robot = TcpStream::connect(&addr).unwrap();
+    robot
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    // The server registers the client on its accept thread.
+    std::thread::sleep(Duration::from_millis(200));
+    let mut shown = Vec::new();
+    for i in 1..=3 {
+        h.state_mut().run_command(Command::GoTo(i));
+        wait_for_frame(&mut h, i);
+        h.run_steps(2);
+        let (record, outcomes) = h.state().current_detections().unwrap();
+        let depths = outcomes
+            .unwrap()
+            .iter()
+            .map(|o| o.as_ref().unwrap().depth.depth_m)
+            .collect();
+        shown.push((record.frame, depths));
+    }
+    let mut reader = BufReader::new(robot);
+    let mut lines: Vec<Value> = Vec::new();
+    while lines
+        .last()
+        .is_none_or(|l| l["frame"].as_u64() != Some(shown[2].0))
+    {
+        let mut line = String::new();
+        reader.read_line(&mut line).expect("a line per frame");
+        lines.push(serde_json::from_str(&line).unwrap());
+    }
+    h.state_mut().stop_robots();
+    step_until(&mut h, "the outputs finished", |a| a.work.robots.is_none());
+    (h, lines, shown)
+}
+
+#[test]
+fn the_app_sends_what_it_shows_to_a_robot_and_finishes_its_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("app.mcap");
+    let (h, lines, shown) = run_outputs(&mcap);
+    for (frame, depths) in &shown {
+        let line = lines
+            .iter()
+            .find(|l| l["frame"].as_u64() == Some(*frame))
+            .unwrap_or_else(|| panic!("no line for frame {frame}: {lines:?}"));
+        assert_eq!(line["frame_id"], "deskrange_world");
+        let got: Vec<f64> = line["detections"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|d| d["depth_m"].as_f64().unwrap())
+            .collect();
+        assert_eq!(&got, depths, "frame {frame}");
+    }
+    let messages: Vec<&str> = h
+        .state()
+        .messages()
+        .iter()
+        .map(|m| m.text.as_str())
+        .collect();
+    assert!(
+        messages.iter().any(|m| m.contains("frames recorded")),
+        "{messages:?}"
+    );
+    // Finished: the file ends with MCAP's magic (footer written), as it starts.
+    let bytes = std::fs::read(&mcap).unwrap();
+    let magic = b"\x89MCAP0\r\n";
+    assert!(bytes.starts_with(magic) && bytes.ends_with(magic));
+}
+
+#[test]
+#[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
+fn the_apps_recording_reads_back_with_the_positions_it_sent() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("app.mcap");
+    let (_h, lines, _) = run_outputs(&mcap);
+    let (messages, summary) = crate::mcap::read_back(&mcap, false);
+    assert!(summary["has_summary"].as_bool().unwrap());
+    let arrays: Vec<&Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "/bench/detections")
+        .collect();
+    // Every line the robot got is one array in the file, with the same points (World, metres).
+    for line in &lines {
+        let t = line["time_s"].as_f64().unwrap();
+        let array = arrays
+            .iter()
+            .find(|a| (a["log_time"].as_f64().unwrap() * 1e-9 - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no array at {t} s"));
+        let points: Vec<[f64; 3]> = line["detections"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|d| serde_json::from_value(d["point_in_world_m"].clone()).ok())
+            .collect();
+        let positions = array["detections"].as_array().unwrap();
+        assert_eq!(positions.len(), points.len(), "{array}");
+        for (p, d) in points.iter().zip(positions) {
+            for k in 0..3 {
+                let got = d["position"][k].as_f64().unwrap();
+                assert!((got - p[k]).abs() < 1e-9, "{got} vs {}", p[k]);
+            }
+        }
+    }
+}
