@@ -2,28 +2,63 @@
 //! (World frame, metres, seconds on the caller's clock).
 //!
 //! Model (Flash & Hogan's minimum-jerk reach, with a curvature term):
-//! `p(t) = p0 + (pf − p0)·s(τ) + b·β(τ)`, `τ = clamp((t − t0)/D, 0, 1)`,
-//! `s = 10τ³ − 15τ⁴ + 6τ⁵`, `β = 4 s (1 − s)` (a bump that starts and ends with zero velocity
-//! and acceleration, 1 at mid-reach, so `b` is the path's sideways bulge in metres; measured
-//! against `64 τ³(1 − τ)³` on curved reaches, it halved the misses at 75 %).
+//! `p(t) = p0 + (pf − p0)·s(τ) + b·β(s(τ))`, `τ = clamp((t − t0)/D, 0, 1)`,
+//! `s = 10τ³ − 15τ⁴ + 6τ⁵`, `β = 4 s (1 − s)` by default ([`Bump`]; a bump that starts and ends
+//! with zero velocity and acceleration, 1 at mid-reach, so `b` is the path's sideways bulge in
+//! metres; measured against `64 τ³(1 − τ)³` on curved reaches, it halved the misses at 75 %).
+//! The bump is held perpendicular to the travel, `b·(pf − p0) = 0`
+//! ([`MotionEndConfig::perpendicular_bump`]): the progress along the chord is the minimum-jerk
+//! profile itself and the bump only bends the path. Without it, a bump and a turned travel explain
+//! the first half of a curved reach about equally well (on 300 synthetic curved reaches, 23 %
+//! instead of 36 % of the ends within 5 cm at mid-reach).
 //! Given `t0` and `D` the model is linear in `p0`, `pf`, `b` (the same three regressors on every
 //! axis): with a common noise shape the weighted least squares is one 3×3 solve for all axes
-//! (GLS with identical regressors is per-axis OLS). `t0`, `D` are found by a coarse grid at motion
-//! onset (and when the recent residuals say the target changed), then refined each frame by one
-//! variable-projection Gauss–Newton (Levenberg–Marquardt) step. Two models are fitted, straight
-//! (`b = 0`) and curved; the curved one is reported only when its cost is lower by
-//! [`MotionEndConfig::curvature_penalty`] (on straight reaches the free bump cost half the hits at
-//! 50 %). `b` has a ridge prior of
+//! (GLS with identical regressors is per-axis OLS); the perpendicular constraint is then a few
+//! linearised projections of that solution in the fit's own metric (O(1), no pass over the
+//! samples). `t0`, `D` are found by a coarse grid at motion onset (and when the recent residuals
+//! say the target changed; the grid's sums serve both models), then refined each frame by one
+//! variable-projection Gauss–Newton (Levenberg–Marquardt) step whose reduced Hessian keeps the
+//! linear parameters on the constraint. Two models are fitted, straight (`b = 0`) and curved; the
+//! curved one is reported only when its cost is lower by [`MotionEndConfig::curvature_penalty`]
+//! (on straight reaches the free bump cost half the hits at 50 %). `b` has a ridge prior of
 //! [`MotionEndConfig::curvature_prior_m`] so that early in a reach, when `s` and `β` are both
 //! ≈ τ³ and cannot be told apart, the bump stays small instead of trading with `pf`.
 //!
 //! The reported σ is first order, from the full Jacobian of the fit (the 2 nonlinear and 9 linear
-//! parameters, via the Schur complement), scaled by the reduced χ² when it exceeds 1 and by
-//! [`MotionEndConfig::sigma_scale`], calibrated on synthetic reaches.
+//! parameters, via the Schur complement, on the constraint's tangent), scaled by the reduced χ²
+//! when it exceeds 1 and by [`MotionEndConfig::sigma_scale`], calibrated on synthetic reaches.
+//!
+//! Cost: every product with the model's τ-derivative reduces to scalar sums per sample (no 3×3
+//! outer products in the loops), so a frame is about two passes over the window per model.
 
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+
+/// The shape `β(s)` of the curvature term, as a function of the minimum-jerk progress `s`: 0 with
+/// zero slope in time at both ends, 1 at mid-reach.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Bump {
+    /// `β = 4 s (1 − s)`.
+    #[default]
+    Parabola,
+    /// `β = sin(π s)`: the shape the synthetic curved reaches of the tests are bent by.
+    HalfSine,
+}
+
+impl Bump {
+    /// `(β, dβ/ds)` at progress `s`.
+    #[inline]
+    fn of(self, s: f64) -> (f64, f64) {
+        match self {
+            Self::Parabola => (4.0 * s * (1.0 - s), 4.0 * (1.0 - 2.0 * s)),
+            Self::HalfSine => {
+                let (sin, cos) = (std::f64::consts::PI * s).sin_cos();
+                (sin, std::f64::consts::PI * cos)
+            }
+        }
+    }
+}
 
 /// Tuning of the motion-end predictor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,6 +98,12 @@ pub struct MotionEndConfig {
     pub refit_samples: usize,
     /// History kept when refitting after a target change, s.
     pub refit_window_s: f64,
+    /// Constrain the bump perpendicular to the travel (`b·(pf − p0) = 0`: the progress along
+    /// the chord is the minimum-jerk profile itself, the bump only bends the path). Without it,
+    /// at mid-reach a bump and a change of travel explain the path so far about equally well.
+    pub perpendicular_bump: bool,
+    /// The curvature term's shape.
+    pub bump: Bump,
 }
 
 impl Default for MotionEndConfig {
@@ -76,13 +117,15 @@ impl Default for MotionEndConfig {
             min_duration_s: 0.2,
             max_duration_s: 3.0,
             min_moving_samples: 5,
-            curvature_prior_m: 0.02,
+            curvature_prior_m: 0.035,
             sigma_scale: 1.3,
-            refit_chi2: 8.0,
+            refit_chi2: 6.5,
             curvature_penalty: 12.0,
             fit_every: 1,
             refit_samples: 4,
             refit_window_s: 0.4,
+            perpendicular_bump: true,
+            bump: Bump::Parabola,
         }
     }
 }
@@ -106,6 +149,8 @@ struct Sample {
     point_m: Vector3<f64>,
     /// 1 / tr(covariance), 1/m².
     weight: f64,
+    /// `weight · point_m`.
+    weighted_m: Vector3<f64>,
     /// covariance / tr(covariance).
     shape: Matrix3<f64>,
 }
@@ -117,6 +162,9 @@ struct Linear {
     coef: Matrix3<f64>,
     /// Inverse of the (ridged) normal matrix over the regressors (1, s, β).
     normal_inv: Matrix3<f64>,
+    /// The perpendicular-bump constraint's tangent `(A⁻¹ G W⁻¹, ⟨G, A⁻¹ G W⁻¹⟩)`, when it
+    /// applies.
+    constraint: Option<Tangent>,
     /// Weighted squared residual `Σ w rᵀ W r` plus the ridge term.
     cost: f64,
     /// The sums it was solved from: `Σ w φ φᵀ` and `Σ w φ yᵀ`.
@@ -148,16 +196,34 @@ struct Fit {
     duration_s: f64,
 }
 
+const GRID_T0_STEPS: usize = 6;
+const GRID_D_STEPS: usize = 6;
+const GRID_POINTS: usize = GRID_T0_STEPS * GRID_D_STEPS;
+/// LM iterations from the best grid point (each later frame adds one).
+const GRID_LM_STEPS: usize = 2;
+
+/// The perpendicular-bump constraint's tangent at a solution: `(A⁻¹ G W⁻¹, ⟨G, A⁻¹ G W⁻¹⟩)`.
+type Tangent = (Matrix3<f64>, f64);
+
+/// One point of the coarse (t0, D) grid with the sums `Σ w φ φᵀ` (upper triangle), `Σ w φ yᵀ`.
+type GridPoint = (Fit, Matrix3<f64>, Matrix3<f64>);
+
 /// Minimum-jerk profile and bump, with their τ-derivatives: `(s, β, ds/dτ, dβ/dτ)`.
 #[inline]
-fn profile(tau: f64) -> (f64, f64, f64, f64) {
+fn profile(tau: f64, bump: Bump) -> (f64, f64, f64, f64) {
     let t2 = tau * tau;
     let u = 1.0 - tau;
     let s = t2 * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
     let ds = 30.0 * t2 * u * u;
-    let beta = 4.0 * s * (1.0 - s);
-    let dbeta = 4.0 * ds * (1.0 - 2.0 * s);
-    (s, beta, ds, dbeta)
+    let (beta, dbeta_ds) = bump.of(s);
+    (s, beta, ds, dbeta_ds * ds)
+}
+
+/// `(s, β)` of [`profile`] alone.
+#[inline]
+fn shape(tau: f64, bump: Bump) -> (f64, f64) {
+    let s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
+    (s, bump.of(s).0)
 }
 
 /// A minimum-jerk end-of-motion predictor for one track.
@@ -252,6 +318,7 @@ impl MotionEndPredictor {
             t_s,
             point_m,
             weight: 1.0 / trace,
+            weighted_m: point_m / trace,
             shape,
         });
         if self.moving_since_s.is_some() {
@@ -304,13 +371,31 @@ impl MotionEndPredictor {
 
     /// One sample's contributions to the normal matrix and to `Σ w φ yᵀ`.
     #[inline]
-    fn accumulate(fit: Fit, smp: &Sample, a: &mut Matrix3<f64>, sy: &mut Matrix3<f64>) {
+    fn accumulate(fit: Fit, bump: Bump, smp: &Sample, a: &mut Matrix3<f64>, sy: &mut Matrix3<f64>) {
         let tau = ((smp.t_s - fit.t0_s) / fit.duration_s).clamp(0.0, 1.0);
-        let (s, beta, _, _) = profile(tau);
-        let phi = Vector3::new(1.0, s, beta);
-        let wphi = phi * smp.weight;
-        *a += wphi * phi.transpose();
-        *sy += wphi * smp.point_m.transpose();
+        if tau <= 0.0 {
+            // Before the onset φ = (1, 0, 0).
+            a.m11 += smp.weight;
+            sy[(0, 0)] += smp.weighted_m.x;
+            sy[(0, 1)] += smp.weighted_m.y;
+            sy[(0, 2)] += smp.weighted_m.z;
+            return;
+        }
+        let (s, beta) = shape(tau, bump);
+        let (ws, wb) = (smp.weight * s, smp.weight * beta);
+        // Only the upper triangle; `solve` mirrors it.
+        a.m11 += smp.weight;
+        a.m12 += ws;
+        a.m13 += wb;
+        a.m22 += ws * s;
+        a.m23 += ws * beta;
+        a.m33 += wb * beta;
+        let wy = smp.weighted_m;
+        for (k, f) in [1.0, s, beta].into_iter().enumerate() {
+            sy[(k, 0)] += f * wy.x;
+            sy[(k, 1)] += f * wy.y;
+            sy[(k, 2)] += f * wy.z;
+        }
     }
 
     /// The linear least squares for given `t0`, `D`.
@@ -318,7 +403,7 @@ impl MotionEndPredictor {
         let mut a = Matrix3::<f64>::zeros();
         let mut sy = Matrix3::<f64>::zeros();
         for smp in &self.samples {
-            Self::accumulate(fit, smp, &mut a, &mut sy);
+            Self::accumulate(fit, self.config.bump, smp, &mut a, &mut sy);
         }
         self.solve(a, sy, w, ridge)
     }
@@ -330,7 +415,7 @@ impl MotionEndPredictor {
         match self.samples.back() {
             Some(last) if prev.samples + 1 == self.samples.len() && prev.first_t_s == first => {
                 let (mut a, mut sy) = (prev.a, prev.sy);
-                Self::accumulate(fit, last, &mut a, &mut sy);
+                Self::accumulate(fit, self.config.bump, last, &mut a, &mut sy);
                 self.solve(a, sy, w, ridge)
             }
             _ => self.linear(fit, w, ridge),
@@ -346,6 +431,7 @@ impl MotionEndPredictor {
         ridge: f64,
     ) -> Option<Linear> {
         let (mut a, mut sy) = (a_raw, sy_raw);
+        (a.m21, a.m31, a.m32) = (a.m12, a.m13, a.m23);
         if ridge.is_finite() {
             a.m33 += ridge;
         } else {
@@ -354,11 +440,20 @@ impl MotionEndPredictor {
             sy.row_mut(2).fill(0.0);
         }
         let normal_inv = a.try_inverse()?;
-        let coef = normal_inv * sy;
-        let cost = (w * (self.syy - sy.transpose() * coef)).trace();
+        let mut coef = normal_inv * sy;
+        let mut cost = (w * (self.syy - sy.transpose() * coef)).trace();
+        let mut constraint = None;
+        if ridge.is_finite() && self.config.perpendicular_bump {
+            // W⁻¹ is the mean noise shape itself.
+            let w_inv = self.shape_sum / self.samples.len().max(1) as f64;
+            let added;
+            (coef, added, constraint) = perpendicular(&coef, &normal_inv, &w_inv);
+            cost += added;
+        }
         cost.is_finite().then_some(Linear {
             coef,
             normal_inv,
+            constraint,
             cost,
             a: a_raw,
             sy: sy_raw,
@@ -375,38 +470,60 @@ impl MotionEndPredictor {
         let p0 = lin.coef.row(0).transpose();
         let travel = lin.coef.row(1).transpose();
         let bump = lin.coef.row(2).transpose();
+        // The model's τ-derivative is g = travel·ds + bump·dβ, so every product with g reduces to
+        // products with W·travel and W·bump, and h_k = Σ w a_k g φᵀ = travel·uₖᵀ + bump·vₖᵀ.
+        let w_travel = w * travel;
+        let w_bump = w * bump;
+        let (t_w_t, t_w_b, b_w_b) = (
+            travel.dot(&w_travel),
+            travel.dot(&w_bump),
+            bump.dot(&w_bump),
+        );
         let mut grad = Vector2::<f64>::zeros();
-        let mut h_tt = Matrix2::<f64>::zeros();
-        let mut h_k = [Matrix3::<f64>::zeros(); 2];
+        let (mut h00, mut h01, mut h11) = (0.0, 0.0, 0.0);
+        // Σ w ds φ, Σ w τ ds φ, Σ w dβ φ, Σ w τ dβ φ (a₀ = −1/D, a₁ = −τ/D factored out).
+        let mut u = [Vector3::<f64>::zeros(); 2];
+        let mut v = [Vector3::<f64>::zeros(); 2];
         let mut recent = 0.0;
         let n = self.samples.len();
         let recent_from = n.saturating_sub(self.config.refit_samples);
         for (i, smp) in self.samples.iter().enumerate() {
-            let rel = smp.t_s - fit.t0_s;
-            let tau_raw = rel * inv_d;
-            let tau = tau_raw.clamp(0.0, 1.0);
-            let (s, beta, ds, dbeta) = profile(tau);
-            let model = p0 + travel * s + bump * beta;
-            let r = smp.point_m - model;
-            let wr = w * r;
-            if i >= recent_from {
-                recent += smp.weight * r.dot(&wr);
-            }
-            if tau_raw <= 0.0 || tau_raw >= 1.0 {
+            let tau_raw = (smp.t_s - fit.t0_s) * inv_d;
+            let inside = tau_raw > 0.0 && tau_raw < 1.0;
+            if !inside && i < recent_from {
                 continue;
             }
-            let g = travel * ds + bump * dbeta;
-            let da = Vector2::new(-inv_d, -rel * inv_d * inv_d);
-            let wg = w * g;
-            grad += da * (smp.weight * g.dot(&wr));
-            h_tt += da * da.transpose() * (smp.weight * g.dot(&wg));
-            let phi_t = nalgebra::RowVector3::new(1.0, s, beta * curved);
-            for (k, hk) in h_k.iter_mut().enumerate() {
-                let ak = da.get(k).copied().unwrap_or(0.0);
-                *hk += (g * (smp.weight * ak)) * phi_t;
+            let tau = tau_raw.clamp(0.0, 1.0);
+            let (s, beta, ds, dbeta) = profile(tau, self.config.bump);
+            let r = smp.point_m - p0 - travel * s - bump * beta;
+            if i >= recent_from {
+                recent += smp.weight * r.dot(&(w * r));
             }
+            if !inside {
+                continue;
+            }
+            let g_w_r = ds * r.dot(&w_travel) + dbeta * r.dot(&w_bump);
+            let g_w_g = ds * ds * t_w_t + 2.0 * ds * dbeta * t_w_b + dbeta * dbeta * b_w_b;
+            let wt = smp.weight;
+            let wtau = wt * tau_raw;
+            grad.x += wt * g_w_r;
+            grad.y += wtau * g_w_r;
+            h00 += wt * g_w_g;
+            h01 += wtau * g_w_g;
+            h11 += wtau * tau_raw * g_w_g;
+            let phi = Vector3::new(1.0, s, beta * curved);
+            let (wds, wdb) = (wt * ds, wt * dbeta);
+            u[0] += phi * wds;
+            u[1] += phi * (wds * tau_raw);
+            v[0] += phi * wdb;
+            v[1] += phi * (wdb * tau_raw);
         }
-        let [h0, h1] = h_k;
+        // da = (−1/D, −τ/D): scale the sums back.
+        let a0 = -inv_d;
+        grad *= a0;
+        let h_tt = Matrix2::new(h00, h01, h01, h11) * (a0 * a0);
+        let h0 = (travel * u[0].transpose() + bump * v[0].transpose()) * a0;
+        let h1 = (travel * u[1].transpose() + bump * v[1].transpose()) * a0;
         let cross =
             |x: &Matrix3<f64>, y: &Matrix3<f64>| (x.transpose() * w * y * lin.normal_inv).trace();
         let c = Matrix2::new(
@@ -415,15 +532,31 @@ impl MotionEndPredictor {
             cross(&h1, &h0),
             cross(&h1, &h1),
         );
+        let e = lin.normal_inv * Vector3::new(1.0, 1.0, 0.0);
+        let mut end_sens = [h0 * e, h1 * e];
+        let mut c = c;
+        if let Some((dir, gain)) = lin.constraint {
+            // The linear parameters move on the constraint's tangent: the projected inverse
+            // `H⁻¹ − dir dirᵀ / gain` in the Schur complement and in the end's sensitivity.
+            let d = [
+                dir.dot(&(w * h0).transpose()),
+                dir.dot(&(w * h1).transpose()),
+            ];
+            let [d0, d1] = d;
+            c -= Matrix2::new(d0 * d0, d0 * d1, d1 * d0, d1 * d1) / gain;
+            let end_dir = (dir.row(0) + dir.row(1)).transpose();
+            for (sens, dk) in end_sens.iter_mut().zip(d) {
+                *sens -= end_dir * (dk / gain);
+            }
+        }
         let hs = h_tt - c;
         let cov_theta = hs.try_inverse()?;
-        let e = lin.normal_inv * Vector3::new(1.0, 1.0, 0.0);
         let dims = 3.0 * (n - recent_from).max(1) as f64;
         Some(Step {
             hessian: hs,
             gradient: grad,
             cov_theta,
-            end_sens: [h0 * e, h1 * e],
+            end_sens,
             recent_chi2: recent / dims,
         })
     }
@@ -437,30 +570,54 @@ impl MotionEndPredictor {
         Fit { t0_s, duration_s }
     }
 
-    /// Coarse grid over (t0, D), then a few LM steps.
-    fn grid(&self, t_now: f64, w: &Matrix3<f64>, ridge: f64) -> Option<(Fit, Linear)> {
+    /// The coarse grid over (t0, D) and the sums of the linear solve at each point (the same
+    /// for both models: the straight one drops the bump's row).
+    fn grid_sums(&self, t_now: f64) -> [GridPoint; GRID_POINTS] {
         let cfg = &self.config;
         let first = self.samples.front().map_or(t_now, |s| s.t_s);
         let span = (t_now - first).max(1e-3);
-        let mut best: Option<(Fit, Linear)> = None;
-        const T0_STEPS: usize = 6;
-        const D_STEPS: usize = 6;
         let ratio = (cfg.max_duration_s / cfg.min_duration_s).max(1.0);
-        for i in 0..T0_STEPS {
+        let mut out = [(
+            Fit {
+                t0_s: t_now,
+                duration_s: cfg.min_duration_s,
+            },
+            Matrix3::zeros(),
+            Matrix3::zeros(),
+        ); GRID_POINTS];
+        for (k, point) in out.iter_mut().enumerate() {
+            let (i, j) = (k / GRID_D_STEPS, k % GRID_D_STEPS);
             // From a little before the window to the newest sample.
-            let t0_s = first - 0.3 * span + 1.1 * span * i as f64 / (T0_STEPS - 1) as f64;
-            for j in 0..D_STEPS {
-                let duration_s = cfg.min_duration_s * ratio.powf(j as f64 / (D_STEPS - 1) as f64);
-                let fit = self.clamp_fit(Fit { t0_s, duration_s }, t_now);
-                if let Some(lin) = self.linear(fit, w, ridge)
-                    && best.as_ref().is_none_or(|(_, b)| lin.cost < b.cost)
-                {
-                    best = Some((fit, lin));
-                }
+            let t0_s = first - 0.3 * span + 1.1 * span * i as f64 / (GRID_T0_STEPS - 1) as f64;
+            let duration_s = cfg.min_duration_s * ratio.powf(j as f64 / (GRID_D_STEPS - 1) as f64);
+            let fit = self.clamp_fit(Fit { t0_s, duration_s }, t_now);
+            let (mut a, mut sy) = (Matrix3::zeros(), Matrix3::zeros());
+            for smp in &self.samples {
+                Self::accumulate(fit, self.config.bump, smp, &mut a, &mut sy);
+            }
+            *point = (fit, a, sy);
+        }
+        out
+    }
+
+    /// The best grid point for one model, then a few LM steps.
+    fn grid(
+        &self,
+        points: &[GridPoint],
+        t_now: f64,
+        w: &Matrix3<f64>,
+        ridge: f64,
+    ) -> Option<(Fit, Linear)> {
+        let mut best: Option<(Fit, Linear)> = None;
+        for &(fit, a, sy) in points {
+            if let Some(lin) = self.solve(a, sy, w, ridge)
+                && best.as_ref().is_none_or(|(_, b)| lin.cost < b.cost)
+            {
+                best = Some((fit, lin));
             }
         }
         let (mut fit, mut lin) = best?;
-        for _ in 0..4 {
+        for _ in 0..GRID_LM_STEPS {
             let (f, l, _) = self.lm(fit, &lin, t_now, w, ridge)?;
             fit = f;
             lin = l;
@@ -509,11 +666,15 @@ impl MotionEndPredictor {
         t_now: f64,
         w: &Matrix3<f64>,
         ridge: f64,
+        points: &mut Option<[GridPoint; GRID_POINTS]>,
     ) -> Option<(Fit, Linear, Step)> {
         let prior = self.fit.get(model).copied().flatten();
         let start = match prior {
             Some((fit, prev)) => self.extend(fit, &prev, w, ridge).map(|l| (fit, l)),
-            None => self.grid(t_now, w, ridge),
+            None => {
+                let points = points.get_or_insert_with(|| self.grid_sums(t_now));
+                self.grid(points, t_now, w, ridge)
+            }
         };
         let (fit, lin) = start?;
         let out = self.lm(fit, &lin, t_now, w, ridge)?;
@@ -526,10 +687,11 @@ impl MotionEndPredictor {
     /// Fit both models and keep the curved one only when it is worth its three parameters.
     fn fit_models(&mut self, t_now: f64) -> Option<(Fit, Linear, Step, f64)> {
         let w = self.weight_matrix()?;
-        let straight = self.refine(0, t_now, &w, f64::INFINITY);
+        let mut points = None;
+        let straight = self.refine(0, t_now, &w, f64::INFINITY, &mut points);
         let curved = if self.config.curvature_prior_m > 0.0 {
             let ridge = self.ridge(&w);
-            self.refine(1, t_now, &w, ridge)
+            self.refine(1, t_now, &w, ridge, &mut points)
         } else {
             None
         };
@@ -589,6 +751,45 @@ impl MotionEndPredictor {
     }
 }
 
+/// The least-squares coefficients (rows p0, pf − p0, b) closest to `coef` in the fit's metric
+/// (`‖C − C*‖²` with `G ↦ A G W`) with the bump perpendicular to the travel, `b·(pf − p0) = 0`:
+/// a few linearised projections of the bilinear constraint. Also returns the cost added,
+/// `⟨C − C*, A (C − C*) W⟩`, and the constraint's tangent at the result, `(A⁻¹ G W⁻¹, ⟨G, A⁻¹ G
+/// W⁻¹⟩)` with `G = ∂c/∂C`, for the reduced Hessian and the σ.
+fn perpendicular(
+    coef: &Matrix3<f64>,
+    normal_inv: &Matrix3<f64>,
+    w_inv: &Matrix3<f64>,
+) -> (Matrix3<f64>, f64, Option<Tangent>) {
+    let tangent = |c: &Matrix3<f64>| {
+        // dc/dC: zero for p0, b for the travel row, the travel for the bump row.
+        let mut g = Matrix3::<f64>::zeros();
+        g.set_row(1, &c.row(2));
+        g.set_row(2, &c.row(1));
+        let dir = normal_inv * g * w_inv;
+        let gain = g.dot(&dir);
+        (g, dir, gain)
+    };
+    let mut c = *coef;
+    let mut added = 0.0;
+    let (mut g, mut dir, mut gain) = tangent(&c);
+    for _ in 0..4 {
+        let violation = c.row(1).dot(&c.row(2));
+        let scale = c.row(1).norm() * c.row(2).norm();
+        if !(gain > 1e-300) || violation.abs() <= 1e-7 * scale {
+            break;
+        }
+        // Linearised at c: violation + ⟨g, C_next − c⟩ = 0 with C_next = C* − μ·dir; the cost
+        // then grows by μ²⟨dir, A dir W⟩ = μ²⟨dir, g⟩.
+        let mu = (violation + g.dot(&(coef - c))) / gain;
+        c = coef - dir * mu;
+        added = mu * mu * gain;
+        (g, dir, gain) = tangent(&c);
+    }
+    let constraint = (gain > 1e-300 && gain.is_finite()).then_some((dir, gain));
+    (c, added, constraint)
+}
+
 /// Largest eigenvalue of a symmetric 3×3 matrix (closed form, Smith 1961).
 pub(crate) fn largest_eigenvalue(m: &Matrix3<f64>) -> f64 {
     let (a, b, c) = (m.m11, m.m22, m.m33);
@@ -616,40 +817,48 @@ mod tests {
 
     fn min_jerk(t: f64, t0: f64, d: f64) -> (f64, f64) {
         let tau = ((t - t0) / d).clamp(0.0, 1.0);
-        let (s, _, ds, _) = profile(tau);
+        let (s, _, ds, _) = profile(tau, Bump::default());
         let ds_dt = if tau > 0.0 && tau < 1.0 { ds / d } else { 0.0 };
         (s, ds_dt)
     }
 
-    /// Noiseless reaches are recovered exactly, straight and curved, before they end.
+    /// Noiseless reaches are recovered exactly, straight and curved (by each bump shape, the
+    /// bump perpendicular to the travel), before they end.
     #[test]
     fn noiseless_reach_is_recovered() {
         let p0 = Vector3::new(0.5, 0.1, 0.0);
         let pf = Vector3::new(0.8, -0.1, 0.0);
         let cov = Matrix3::from_diagonal(&Vector3::new(1e-10, 1e-10, 2e-9));
-        for bulge in [0.0, 0.08] {
-            let (t0, d) = (0.513, 0.9);
-            let mut pred = MotionEndPredictor::new(MotionEndConfig::default());
-            let mut last = None;
-            for i in 0..60 {
-                let t = f64::from(i) / 30.0;
-                if t > t0 + 0.7 * d {
-                    break;
+        for bump in [Bump::Parabola, Bump::HalfSine] {
+            for bulge in [0.0, 0.08] {
+                let (t0, d) = (0.513, 0.9);
+                let config = MotionEndConfig {
+                    bump,
+                    ..MotionEndConfig::default()
+                };
+                let mut pred = MotionEndPredictor::new(config);
+                let mut last = None;
+                for i in 0..60 {
+                    let t = f64::from(i) / 30.0;
+                    if t > t0 + 0.7 * d {
+                        break;
+                    }
+                    let (s, ds_dt) = min_jerk(t, t0, d);
+                    let beta = bump.of(s).0;
+                    let p = p0 + (pf - p0) * s + Vector3::z() * (bulge * beta);
+                    let speed = (pf - p0).norm() * ds_dt;
+                    last = pred.push(t, [p.x, p.y, p.z], &cov, speed);
                 }
-                let (s, ds_dt) = min_jerk(t, t0, d);
-                let p = p0 + (pf - p0) * s + Vector3::z() * (bulge * 4.0 * s * (1.0 - s));
-                let speed = (pf - p0).norm() * ds_dt;
-                last = pred.push(t, [p.x, p.y, p.z], &cov, speed);
+                let e = last.unwrap();
+                let err = (Vector3::from(e.point_in_world_m) - pf).norm();
+                assert!(err < 1e-4, "{bump:?} bulge {bulge}: end off by {err} m");
+                assert!(
+                    (e.time_s - (t0 + d)).abs() < 1e-3,
+                    "{bump:?} bulge {bulge}: {}",
+                    e.time_s
+                );
+                assert!(e.sigma_m > 0.0 && e.sigma_m < 0.01, "{}", e.sigma_m);
             }
-            let e = last.unwrap();
-            let err = (Vector3::from(e.point_in_world_m) - pf).norm();
-            assert!(err < 1e-4, "bulge {bulge}: end off by {err} m");
-            assert!(
-                (e.time_s - (t0 + d)).abs() < 1e-3,
-                "bulge {bulge}: {}",
-                e.time_s
-            );
-            assert!(e.sigma_m > 0.0 && e.sigma_m < 0.01, "{}", e.sigma_m);
         }
     }
 

@@ -253,16 +253,15 @@ impl TrackFilter {
     /// innovation covariance is not positive definite.
     fn correct(&mut self, z: &Vector3<f64>, r: &Matrix3<f64>, gate_sigma: f64) -> Option<f64> {
         let pp = self.covariance.fixed_view::<3, 3>(0, 0).into_owned();
-        let s = pp + r;
-        let chol = s.cholesky()?;
+        let s_inv = spd_inverse(&(pp + r))?;
         let innovation = z - self.state.fixed_rows::<3>(0);
-        let nis = innovation.dot(&chol.solve(&innovation));
+        let nis = innovation.dot(&(s_inv * innovation));
         if nis > gate_sigma * gate_sigma {
             return Some(nis);
         }
         // K = P Hᵀ S⁻¹ (6×3); P ← P − K S Kᵀ = P − (P Hᵀ) S⁻¹ (H P).
         let pht = self.covariance.fixed_columns::<3>(0).into_owned();
-        let k = chol.solve(&pht.transpose()).transpose();
+        let k = pht * s_inv;
         self.state += k * innovation;
         self.covariance -= k * pht.transpose();
         self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
@@ -284,6 +283,39 @@ impl TrackFilter {
             motion_end,
         }
     }
+}
+
+/// The inverse of a symmetric positive definite 3×3 matrix (its lower triangle read), through
+/// its Cholesky factor written out; `None` when a pivot is not positive (or not finite).
+fn spd_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    // m = L Lᵀ, L lower triangular.
+    let l11 = m.m11;
+    if !(l11 > 0.0) {
+        return None;
+    }
+    let l11 = l11.sqrt();
+    let l21 = m.m21 / l11;
+    let l31 = m.m31 / l11;
+    let d2 = m.m22 - l21 * l21;
+    if !(d2 > 0.0) {
+        return None;
+    }
+    let l22 = d2.sqrt();
+    let l32 = (m.m32 - l31 * l21) / l22;
+    let d3 = m.m33 - l31 * l31 - l32 * l32;
+    if !(d3 > 0.0 && d3.is_finite()) {
+        return None;
+    }
+    let l33 = d3.sqrt();
+    // L⁻¹ (lower triangular), then m⁻¹ = L⁻ᵀ L⁻¹.
+    let i11 = 1.0 / l11;
+    let i22 = 1.0 / l22;
+    let i33 = 1.0 / l33;
+    let i21 = -l21 * i11 * i22;
+    let i32 = -l32 * i22 * i33;
+    let i31 = -(l31 * i11 + l32 * i21) * i33;
+    let linv = Matrix3::new(i11, 0.0, 0.0, i21, i22, 0.0, i31, i32, i33);
+    Some(linv.transpose() * linv)
 }
 
 /// Kalman filters (and motion-end predictors) for every track seen.
@@ -352,7 +384,7 @@ impl Smoother {
             let b = covariance_m2.get(j).and_then(|row| row.get(i)).copied();
             0.5 * (a.unwrap_or(0.0) + b.unwrap_or(0.0))
         });
-        if r.cholesky().is_none() {
+        if spd_inverse(&r).is_none() {
             return Err(SmoothError::BadCovariance { track_id });
         }
         let config = self.config;

@@ -297,6 +297,9 @@ pub(super) mod tests {
         pub(crate) bulge: Vector3<f64>,
         pub(crate) t0_s: f64,
         pub(crate) duration_s: f64,
+        /// Bend by the fitted bump's own parabola `4 s (1 − s)` instead of the half sine (how
+        /// much of the curved reaches' misses is the shape).
+        pub(crate) parabola: bool,
     }
 
     impl Reach {
@@ -324,15 +327,19 @@ pub(super) mod tests {
                     bulge,
                     t0_s: 0.5 + rng.range(0.0, 1.0 / FPS),
                     duration_s: rng.range(0.6, 1.5),
+                    parabola: false,
                 };
             }
         }
         pub(crate) fn at(&self, t_s: f64) -> (Vector3<f64>, bool) {
             let tau = ((t_s - self.t0_s) / self.duration_s).clamp(0.0, 1.0);
             let s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
-            let p = self.start
-                + (self.end - self.start) * s
-                + self.bulge * (std::f64::consts::PI * s).sin();
+            let bend = if self.parabola {
+                4.0 * s * (1.0 - s)
+            } else {
+                (std::f64::consts::PI * s).sin()
+            };
+            let p = self.start + (self.end - self.start) * s + self.bulge * bend;
             (p, tau > 0.0 && tau < 1.0)
         }
     }
@@ -376,10 +383,22 @@ pub(super) mod tests {
     /// at 75 %, time within 0.1 s at 75 %, point within 2σ at 75 %, time within 2σ at 75 %, and
     /// point within 2σ at 50 %.
     pub(crate) fn reach_stats(config: SmoothConfig, curved: bool, n: usize, seed: u64) -> [f64; 7] {
+        reach_stats_shaped(config, curved, false, n, seed)
+    }
+
+    /// [`reach_stats`], the curved reaches bent by the parabola when `parabola`.
+    pub(crate) fn reach_stats_shaped(
+        config: SmoothConfig,
+        curved: bool,
+        parabola: bool,
+        n: usize,
+        seed: u64,
+    ) -> [f64; 7] {
         let mut rng = Rng::new(seed);
         let mut c = [0usize; 7];
         for _ in 0..n {
-            let reach = Reach::random(&mut rng, curved);
+            let mut reach = Reach::random(&mut rng, curved);
+            reach.parabola = parabola;
             let [half, three] = run_reach(config, &reach, &mut rng);
             if let Some((e, s, _, _)) = half {
                 c[0] += 1;
@@ -417,9 +436,10 @@ pub(super) mod tests {
             let [rep, half, three, time, cover_p, cover_t, _] = st;
             assert!(rep >= 95.0, "{st:?}");
             if curved {
-                // At mid-reach a curved path's bulge cannot be told from its travel yet: the
-                // 5 cm goal at 50 % is not met for curved reaches (see the report).
-                assert!(half >= 10.0 && three >= 85.0 && time >= 95.0, "{st:?}");
+                // At mid-reach a curved path's bulge is still hard to tell from its travel: the
+                // 5 cm goal at 50 % is not met for curved reaches (~36 % on 300 reaches, see
+                // `reach_table`).
+                assert!(half >= 20.0 && three >= 85.0 && time >= 95.0, "{st:?}");
                 assert!(cover_p >= 85.0 && cover_t >= 80.0, "{st:?}");
             } else {
                 assert!(half >= 75.0 && three >= 95.0 && time >= 95.0, "{st:?}");
@@ -447,6 +467,7 @@ pub(super) mod tests {
                         bulge: Vector3::zeros(),
                         t0_s: first.t0_s + 0.5 * first.duration_s,
                         duration_s: r.duration_s.max(0.6 * first.duration_s),
+                        parabola: false,
                     };
                 }
             };
@@ -484,5 +505,63 @@ pub(super) mod tests {
             "target change: new end within 3 cm at 75 % {point:.0} %, time within 0.1 s {time:.0} %"
         );
         assert!(point >= 70.0 && time >= 70.0, "{point} {time}");
+    }
+
+    /// The goal table on more reaches than the test (`cargo test --release -- --ignored
+    /// reach_table --nocapture`); `REACHES` sets how many per kind (default 300).
+    #[test]
+    #[ignore = "a longer measurement, printed"]
+    fn reach_table() {
+        let n = std::env::var("REACHES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(300);
+        let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+        let mut config = SmoothConfig::default();
+        if let Some(v) = env("CURV_PRIOR") {
+            config.motion.curvature_prior_m = v;
+        }
+        if let Some(v) = env("CURV_PEN") {
+            config.motion.curvature_penalty = v;
+        }
+        if let Some(v) = env("PERP") {
+            config.motion.perpendicular_bump = v > 0.0;
+        }
+        if std::env::var("BUMP").is_ok_and(|v| v == "sine") {
+            config.motion.bump = crate::solver::motion_end::Bump::HalfSine;
+        }
+        if let Some(v) = env("REFIT_CHI2") {
+            config.motion.refit_chi2 = v;
+        }
+        if let Some(v) = env("REFIT_WINDOW") {
+            config.motion.refit_window_s = v;
+        }
+        if let Some(v) = env("SIGMA_SCALE") {
+            config.motion.sigma_scale = v;
+        }
+        for curved in [false, true] {
+            let st = reach_stats(config, curved, n, if curved { 1077 } else { 1078 });
+            eprintln!(
+                "TABLE {}: n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, <2cm@75% {:.1} %, \
+                 <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % point@50% {:.1} %",
+                if curved { "curved" } else { "straight" },
+                st[0],
+                st[1],
+                st[2],
+                st[3],
+                st[4],
+                st[5],
+                st[6]
+            );
+        }
+        let st = reach_stats_shaped(config, true, true, n, 1079);
+        eprintln!(
+            "TABLE curved (parabola): n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, \
+             <2cm@75% {:.1} %, <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % \
+             point@50% {:.1} %",
+            st[0], st[1], st[2], st[3], st[4], st[5], st[6]
+        );
+        let [point, time] = target_change_stats(config, 100, 0.03);
+        eprintln!("TABLE target change (100): within 3 cm {point:.0} %, time {time:.0} %");
     }
 }

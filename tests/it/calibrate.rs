@@ -21,9 +21,30 @@ fn boards() -> String {
         .to_string()
 }
 
-/// OpenCV 5.1.0's `calibrateCamera` on the same 13 views (tests/data/chessboard/LICENSE.md).
-const OPENCV_FX_PX: f64 = 536.07;
-const OPENCV_CY_PX: f64 = 235.54;
+/// OpenCV 5.1.0's `findChessboardCorners` + `cornerSubPix` (11×11) + `calibrateCamera` on the same
+/// 13 views (tools/compare-opencv-calib.py; photos: tests/data/chessboard/LICENSE.md).
+const OPENCV_FX_PX: f64 = 536.073_433;
+const OPENCV_FY_PX: f64 = 536.016_341;
+const OPENCV_CX_PX: f64 = 342.370_473;
+const OPENCV_CY_PX: f64 = 235.536_875;
+const OPENCV_DISTORTION: [f64; 5] = [
+    -0.265_090_090,
+    -0.046_744_421,
+    0.001_833_026,
+    -0.000_314_693,
+    0.252_316_201,
+];
+const OPENCV_RMS_PX: f64 = 0.408_695;
+
+/// Where K and the Brown–Conrady terms put the normalised point `(x, y)`, pixels.
+fn distorted_px(k: [f64; 4], d: [f64; 5], x: f64, y: f64) -> [f64; 2] {
+    let [k1, k2, p1, p2, k3] = d;
+    let r2 = x * x + y * y;
+    let radial = 1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2;
+    let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+    let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+    [k[0] * xd + k[2], k[1] * yd + k[3]]
+}
 
 #[test]
 fn real_board_photos_calibrate_into_a_profile() {
@@ -44,20 +65,38 @@ fn real_board_photos_calibrate_into_a_profile() {
     let calibration = camera.calibration.unwrap();
     assert_eq!(calibration.board, "chessboard 9x6");
     assert!((calibration.square_m - 0.025).abs() < 1e-12);
-    assert!(calibration.views >= 6, "{} views", calibration.views);
-    assert!(calibration.rms_px > 0.0 && calibration.rms_px < 1.0);
-    // The focal length and principal point agree with OpenCV's on the same photos.
+    // Every view OpenCV finds the board in.
+    assert_eq!(calibration.views, 13, "{stderr}");
     assert!(
-        (camera.fx_px / OPENCV_FX_PX - 1.0).abs() < 0.01,
-        "fx {}",
-        camera.fx_px
+        (calibration.rms_px - OPENCV_RMS_PX).abs() < 0.02,
+        "RMS {} px against OpenCV's {OPENCV_RMS_PX}",
+        calibration.rms_px
     );
-    assert!(
-        (camera.cy_px / OPENCV_CY_PX - 1.0).abs() < 0.01,
-        "cy {}",
-        camera.cy_px
-    );
-    assert_eq!(camera.distortion.unwrap().len(), 5);
+    // K within 0.05 % of OpenCV's on the same photos.
+    for (got, want, name) in [
+        (camera.fx_px, OPENCV_FX_PX, "fx"),
+        (camera.fy_px, OPENCV_FY_PX, "fy"),
+        (camera.cx_px, OPENCV_CX_PX, "cx"),
+        (camera.cy_px, OPENCV_CY_PX, "cy"),
+    ] {
+        assert!((got / want - 1.0).abs() < 5e-4, "{name} {got} vs {want}");
+    }
+    // The two lens models put every point of the image within 0.3 px of each other (the
+    // distortion fields compared over a grid of normalised points spanning the image).
+    let d: [f64; 5] = camera.distortion.unwrap().try_into().unwrap();
+    let ours = [camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px];
+    let theirs = [OPENCV_FX_PX, OPENCV_FY_PX, OPENCV_CX_PX, OPENCV_CY_PX];
+    let mut worst: f64 = 0.0;
+    for i in 0..=20 {
+        for j in 0..=15 {
+            let x = (f64::from(i) * 32.0 - OPENCV_CX_PX) / OPENCV_FX_PX;
+            let y = (f64::from(j) * 32.0 - OPENCV_CY_PX) / OPENCV_FY_PX;
+            let a = distorted_px(ours, d, x, y);
+            let b = distorted_px(theirs, OPENCV_DISTORTION, x, y);
+            worst = worst.max((a[0] - b[0]).hypot(a[1] - b[1]));
+        }
+    }
+    assert!(worst < 0.3, "the distortion fields differ by up to {worst} px");
 }
 
 #[test]
