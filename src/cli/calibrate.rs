@@ -11,7 +11,6 @@ use crate::calib::chessboard::{GrayView, find_chessboard};
 use crate::calib::intrinsics::{Board, IntrinsicsFit, calibrate};
 use crate::session;
 use crate::solver::paper::parse_length_m;
-use crate::solver::profile::{CameraCalibrationSection, CameraSection};
 use crate::solver::{PROFILE_SCHEMA, Profile};
 
 /// `deskrange calibrate …`.
@@ -56,13 +55,13 @@ pub struct IntrinsicsArgs {
     pub views: usize,
     /// From a live source: how far a new view must be from every view taken, in the (x, y, size,
     /// skew) of ROS `camera_calibration` (each 0–1).
-    #[arg(long, default_value_t = super::calibrate_live::NEW_VIEW_DISTANCE)]
+    #[arg(long, default_value_t = crate::calib::views::NEW_VIEW_DISTANCE)]
     pub min_view_change: f64,
     /// From a live source: stop taking views after this many seconds.
     #[arg(long, default_value_t = 120.0)]
     pub seconds: f64,
     /// Inner corners of the board, `COLSxROWS` (e.g. `9x6`).
-    #[arg(long, value_parser = parse_board)]
+    #[arg(long, value_parser = crate::calib::parse_board)]
     pub chessboard: [usize; 2],
     /// Side of one square, with its unit (`25mm`, `2.5cm`, `0.025m`).
     #[arg(long, value_parser = parse_positive_length)]
@@ -70,19 +69,6 @@ pub struct IntrinsicsArgs {
     /// The profile to write: its `[camera]` is replaced (the rest kept) or a new profile made.
     #[arg(long)]
     pub output: PathBuf,
-}
-
-fn parse_board(text: &str) -> Result<[usize; 2], String> {
-    let (c, r) = text
-        .split_once(['x', 'X', '×'])
-        .ok_or_else(|| format!("\"{text}\": give the inner corners as COLSxROWS, e.g. 9x6"))?;
-    let n = |s: &str| s.trim().parse::<usize>().ok().filter(|v| *v >= 2);
-    match (n(c), n(r)) {
-        (Some(c), Some(r)) => Ok([c, r]),
-        _ => Err(format!(
-            "\"{text}\": both counts must be whole numbers ≥ 2 (inner corners, e.g. 9x6)"
-        )),
-    }
 }
 
 pub(super) fn parse_positive_length(text: &str) -> Result<f64, String> {
@@ -228,43 +214,15 @@ fn write_calibration(
             ..Profile::default()
         }
     };
-    profile.camera = Some(camera_section(
+    profile.camera = Some(crate::calib::camera_section(
         &fit,
         &board,
-        width_px,
-        height_px,
+        [width_px, height_px],
         views.len(),
     ));
     session::save_profile(&args.output, &profile)?;
     eprintln!("wrote [camera] to {}", args.output.display());
     Ok(())
-}
-
-fn camera_section(
-    fit: &IntrinsicsFit,
-    board: &Board,
-    width_px: u32,
-    height_px: u32,
-    views: usize,
-) -> CameraSection {
-    let s = &fit.sigma;
-    CameraSection {
-        width_px,
-        height_px,
-        fx_px: fit.fx_px,
-        fy_px: fit.fy_px,
-        cx_px: fit.cx_px,
-        cy_px: fit.cy_px,
-        distortion: Some(fit.distortion.to_vec()),
-        calibration: Some(CameraCalibrationSection {
-            rms_px: fit.rms_px,
-            views: u32::try_from(views).unwrap_or(u32::MAX),
-            board: format!("chessboard {}x{}", board.cols, board.rows),
-            square_m: board.square_m,
-            sigma_px: Some([s.fx_px, s.fy_px, s.cx_px, s.cy_px]),
-            sigma_distortion: Some(s.distortion),
-        }),
-    }
 }
 
 fn print_fit(fit: &IntrinsicsFit, names: &[String]) {

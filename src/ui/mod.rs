@@ -11,6 +11,7 @@
 
 pub mod accuracy;
 mod app;
+pub mod camera_calib;
 mod command;
 pub mod demo;
 pub mod detect;

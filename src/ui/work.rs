@@ -270,6 +270,8 @@ pub struct Work {
     pub rerun: Option<crate::rerun_log::RerunLogger>,
     pub(super) rerun_scene_for: Option<Profile>,
     pub(super) rerun_logged: Option<(usize, Option<u64>, bool)>,
+    /// *Calibrate camera*: the chessboard views and their fit.
+    pub camera_calib: super::camera_calib::CameraCalib,
     /// The open sequence smoothed (View › Smoothed tracks), per detections record.
     pub smoothed: super::smooth::Smoothed,
     pub(super) smoothed_for: Option<(bool, Profile, usize)>,
@@ -330,6 +332,7 @@ impl Work {
             live: None,
             cameras: None,
             rerun: None,
+            camera_calib: super::camera_calib::CameraCalib::default(),
             smoothed: Vec::new(),
             smoothed_for: None,
             robots: None,

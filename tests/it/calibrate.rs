@@ -96,7 +96,10 @@ fn real_board_photos_calibrate_into_a_profile() {
             worst = worst.max((a[0] - b[0]).hypot(a[1] - b[1]));
         }
     }
-    assert!(worst < 0.3, "the distortion fields differ by up to {worst} px");
+    assert!(
+        worst < 0.3,
+        "the distortion fields differ by up to {worst} px"
+    );
 }
 
 #[test]

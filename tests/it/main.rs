@@ -14,6 +14,8 @@ mod fuzz_targets;
 #[cfg(feature = "gui")]
 mod app;
 #[cfg(feature = "gui")]
+mod app_camera;
+#[cfg(feature = "gui")]
 mod app_layout;
 #[cfg(feature = "gui")]
 mod app_robots;

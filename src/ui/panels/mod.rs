@@ -40,6 +40,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                 calibration::workspace_section_ui(ui, app);
                 ui.separator();
                 intrinsics::intrinsics_section_ui(ui, app, commands);
+                crate::ui::camera_calib::camera_calib_section_ui(ui, app);
                 ui.separator();
                 if app.work.dialogs.remark.is_none()
                     && ui.button("The table height changed…").clicked()
