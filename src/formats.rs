@@ -201,6 +201,12 @@ pub struct ResultRecord {
     /// `--smooth`, while the object moves: when it will end, on the rows' `time_s` clock.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion_end_time_s: Option<f64>,
+    /// `--smooth`: σ of the predicted end point (largest axis), metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_motion_end_m: Option<f64>,
+    /// `--smooth`: σ of the predicted end time, seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_motion_end_time_s: Option<f64>,
     /// Why this detection has no result (error rows).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -232,6 +238,8 @@ impl ResultRecord {
             sigma_filtered_m: None,
             motion_end_in_world_m: None,
             motion_end_time_s: None,
+            sigma_motion_end_m: None,
+            sigma_motion_end_time_s: None,
             error: None,
         };
         match outcome {
@@ -282,6 +290,8 @@ pub fn solve_detection(
                 if let Some(end) = f.motion_end {
                     row.motion_end_in_world_m = Some(end.point_in_world_m);
                     row.motion_end_time_s = Some(end.time_s);
+                    row.sigma_motion_end_m = Some(end.sigma_m);
+                    row.sigma_motion_end_time_s = Some(end.sigma_time_s);
                 }
             }
             // The row keeps its raw point; the filter says why it did not take it.

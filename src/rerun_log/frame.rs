@@ -268,7 +268,9 @@ pub(super) fn log_frame(
             format!("{base}/trajectory").as_str(),
             &rerun::LineStrips3D::new([trail.iter().copied().collect::<Vec<_>>()])
                 .with_class_ids([class_of(r) as u16])
-                .with_radii([rerun::Radius::new_ui_points(1.0)]),
+                .with_radii([rerun::Radius::new_ui_points(1.0)])
+                // The class's name ("on the desk") would sit beside the point's own label.
+                .with_show_labels(false),
         )?;
         if let (Some(depth), Some(sigma), Some(s)) = (r.depth_m, r.sigma_depth_m, scene)
             && depth > 0.0
@@ -382,14 +384,34 @@ fn smoothed(
         )?;
     }
     match r.motion_end_in_world_m.filter(finite) {
-        Some(end) => rec.log(
+        Some(end) => {
+            rec.log(
+                format!("{base}/motion_end").as_str(),
+                &rerun::Points3D::new([f32x3(end)])
+                    .with_radii([rerun::Radius::new_scene_units(0.015)])
+                    .with_colors([MOTION_END_COLOR])
+                    .with_labels([format!("#{id} stops here")]),
+            )?;
+            // Its 1σ circle, level with the end point.
+            if let Some(s) = r.sigma_motion_end_m.filter(|s| s.is_finite() && *s > 0.0) {
+                let circle: Vec<[f32; 3]> = (0..=32)
+                    .map(|i| {
+                        let a = f64::from(i) / 32.0 * std::f64::consts::TAU;
+                        f32x3([end[0] + s * a.cos(), end[1] + s * a.sin(), end[2]])
+                    })
+                    .collect();
+                rec.log(
+                    format!("{base}/motion_end/sigma").as_str(),
+                    &rerun::LineStrips3D::new([circle])
+                        .with_colors([MOTION_END_COLOR])
+                        .with_radii([rerun::Radius::new_ui_points(1.0)]),
+                )?;
+            }
+        }
+        None => rec.log(
             format!("{base}/motion_end").as_str(),
-            &rerun::Points3D::new([f32x3(end)])
-                .with_radii([rerun::Radius::new_scene_units(0.015)])
-                .with_colors([MOTION_END_COLOR])
-                .with_labels([format!("#{id} stops here")]),
+            &rerun::Clear::recursive(),
         )?,
-        None => rec.log(format!("{base}/motion_end").as_str(), &rerun::Clear::flat())?,
     }
     Ok(())
 }

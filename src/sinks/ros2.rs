@@ -700,6 +700,8 @@ mod tests {
             sigma_filtered_m: None,
             motion_end_in_world_m: end.map(|e| e.0),
             motion_end_time_s: end.map(|e| e.1),
+            sigma_motion_end_m: None,
+            sigma_motion_end_time_s: None,
             error: None,
         };
         let rows = [

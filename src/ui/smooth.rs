@@ -10,6 +10,9 @@ use crate::solver::smooth::SmoothConfig;
 use crate::solver::{Calibration, Solver};
 use crate::ui::{App, theme};
 
+/// The smallest σ circle drawn, metres (so a confident end still shows a ring).
+const MIN_DRAWN_SIGMA_M: f64 = 0.005;
+
 /// One detection's smoothed row: what the overlay draws.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmoothedPoint {
@@ -19,6 +22,8 @@ pub struct SmoothedPoint {
     pub sigma_m: f64,
     /// The predicted end of the motion, World metres, and its time, seconds.
     pub motion_end: Option<([f64; 3], f64)>,
+    /// The end point's σ, metres.
+    pub motion_end_sigma_m: f64,
     /// The frame's time, seconds.
     pub time_s: f64,
 }
@@ -32,6 +37,7 @@ fn point_of(row: &ResultRecord, time_s: f64) -> Option<SmoothedPoint> {
         point_in_world_m,
         sigma_m: row.sigma_filtered_m.unwrap_or(0.0),
         motion_end: row.motion_end_in_world_m.zip(row.motion_end_time_s),
+        motion_end_sigma_m: row.sigma_motion_end_m.unwrap_or(0.0),
         time_s,
     })
 }
@@ -107,11 +113,8 @@ pub(crate) fn smoothed_overlay_ui(painter: &Painter, app: &App, record_index: us
         let outline: Vec<egui::Pos2> = (0..=32)
             .filter_map(|i| {
                 let a = f64::from(i) / 32.0 * std::f64::consts::TAU;
-                let q = [
-                    end[0] + s.sigma_m.max(0.005) * a.cos(),
-                    end[1] + s.sigma_m.max(0.005) * a.sin(),
-                    end[2],
-                ];
+                let r = s.motion_end_sigma_m.max(MIN_DRAWN_SIGMA_M);
+                let q = [end[0] + r * a.cos(), end[1] + r * a.sin(), end[2]];
                 pixel_of(cal, q).map(|p| v.screen_from_image(p))
             })
             .collect();

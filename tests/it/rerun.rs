@@ -156,6 +156,18 @@ fn smoothed_tracks_are_logged_beside_the_raw_ones() {
         strips.keys().any(|k| k.ends_with("/filtered/trajectory")),
         "no filtered trajectory"
     );
+    // The carried cup's predicted end, with its σ circle, while it moves; its rows carry the σ.
+    let ends: Vec<serde_json::Value> = results(&out_jsonl)
+        .into_iter()
+        .filter(|r| r.get("motion_end_in_world_m").is_some())
+        .collect();
+    assert!(!ends.is_empty(), "no predicted end in the demo");
+    for r in &ends {
+        let s = r["sigma_motion_end_m"].as_f64().unwrap();
+        let t = r["sigma_motion_end_time_s"].as_f64().unwrap();
+        assert!(s > 0.0 && s.is_finite() && t > 0.0 && t.is_finite(), "{r}");
+    }
+    assert!(strips.keys().any(|k| k.ends_with("/motion_end/sigma")));
 }
 
 #[test]

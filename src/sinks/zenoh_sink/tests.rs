@@ -110,6 +110,8 @@ fn row(k: u64, i: u64, point_in_world_m: Option<[f64; 3]>) -> ResultRecord {
         sigma_filtered_m: None,
         motion_end_in_world_m: None,
         motion_end_time_s: None,
+        sigma_motion_end_m: None,
+        sigma_motion_end_time_s: None,
         error: point_in_world_m.is_none().then(|| "no solution".to_owned()),
     }
 }
