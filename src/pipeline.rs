@@ -68,6 +68,60 @@ pub struct FrameOut {
     pub capture_time_unix_s: Option<f64>,
 }
 
+/// Latencies in 0.1 ms bins up to 2 s (and one bin beyond): percentiles in constant memory,
+/// however long a live run goes.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    bins: Vec<u64>,
+    count: u64,
+}
+
+/// The histogram's bin width, seconds.
+const LATENCY_BIN_S: f64 = 1e-4;
+/// Its bins (the last holds everything from 2 s on).
+const LATENCY_BINS: usize = 20_001;
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            bins: vec![0; LATENCY_BINS],
+            count: 0,
+        }
+    }
+}
+
+impl LatencyHistogram {
+    /// Count one latency.
+    pub fn add(&mut self, d: Duration) {
+        let i = ((d.as_secs_f64() / LATENCY_BIN_S) as usize).min(LATENCY_BINS - 1);
+        if let Some(b) = self.bins.get_mut(i) {
+            *b += 1;
+            self.count += 1;
+        }
+    }
+
+    /// How many were counted.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The `q`-quantile (0–1), to the bin's upper edge (0.1 ms); `None` when empty.
+    pub fn quantile(&self, q: f64) -> Option<Duration> {
+        if self.count == 0 || !(0.0..=1.0).contains(&q) {
+            return None;
+        }
+        let rank = ((q * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (i, b) in self.bins.iter().enumerate() {
+            seen += b;
+            if seen >= rank {
+                return Some(Duration::from_secs_f64((i + 1) as f64 * LATENCY_BIN_S));
+            }
+        }
+        None
+    }
+}
+
 /// The wall-clock time (UTC, seconds since the Unix epoch) of an `Instant` in the past: now's
 /// clock minus its age. `None` when the clock reads before the epoch.
 pub fn unix_s_of(t: Instant) -> Option<f64> {
@@ -299,5 +353,29 @@ impl Sinks {
             Some(e) => Err(e),
             None => Ok(lines),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_quantiles_come_from_the_histogram() {
+        let mut h = LatencyHistogram::default();
+        assert_eq!(h.quantile(0.5), None);
+        // 1..=100 ms, one each: the median 50 ms, p95 95 ms (bins' upper edges, 0.1 ms).
+        for ms in 1..=100u64 {
+            h.add(Duration::from_micros(ms * 1000 - 50));
+        }
+        assert_eq!(h.count(), 100);
+        let q = |h: &LatencyHistogram, p: f64| h.quantile(p).unwrap().as_secs_f64() * 1e3;
+        assert!((q(&h, 0.5) - 50.0).abs() < 0.11, "{}", q(&h, 0.5));
+        assert!((q(&h, 0.95) - 95.0).abs() < 0.11, "{}", q(&h, 0.95));
+        // Beyond 2 s: counted in the last bin, not lost.
+        h.add(Duration::from_secs(7));
+        assert_eq!(h.count(), 101);
+        assert!(q(&h, 1.0) >= 2000.0);
+        assert_eq!(h.quantile(1.5), None);
     }
 }

@@ -183,6 +183,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     let mut report_at =
         (args.report_every > 0.0).then(|| started + Duration::from_secs_f64(args.report_every));
     let (mut report_frames, mut report_latency_s, mut report_since) = (0u64, 0.0f64, started);
+    let mut latencies = crate::pipeline::LatencyHistogram::default();
     let mut run_error = None;
     while !stop.load(Ordering::Relaxed) {
         if let Some(at) = report_at.filter(|at| Instant::now() >= *at) {
@@ -245,6 +246,9 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         match pipeline.process(&input) {
             Ok(out) => {
                 report_latency_s += out.latency.unwrap_or_default().as_secs_f64();
+                if let Some(l) = out.latency {
+                    latencies.add(l);
+                }
                 report_frames += 1;
                 processed += 1;
             }
@@ -277,6 +281,14 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         ms(detect_mean),
         ms(latency_mean),
     );
+    if let (Some(p50), Some(p95)) = (latencies.quantile(0.5), latencies.quantile(0.95)) {
+        eprintln!(
+            "latency from decode to the last output: p50 {:.1} ms, p95 {:.1} ms over {} frames",
+            ms(Some(p50)),
+            ms(Some(p95)),
+            latencies.count()
+        );
+    }
     for line in finished? {
         eprintln!("{line}");
     }

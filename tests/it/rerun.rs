@@ -600,6 +600,17 @@ fn live_replay_logs_to_rerun_without_blocking() {
         ],
     );
     assert!(stderr.contains("20 frames processed"), "{stderr}");
+    // The summary's latency percentiles, from decode to the last output.
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("latency from decode to the last output: p50 "))
+        .unwrap_or_else(|| panic!("no latency line: {stderr}"));
+    let ms: Vec<f64> = line
+        .split_whitespace()
+        .filter_map(|w| w.parse::<f64>().ok())
+        .collect();
+    assert!(ms.len() >= 3 && ms[0] > 0.0 && ms[1] >= ms[0], "{line}");
+    assert!(line.ends_with("over 20 frames"), "{line}");
     let c = chunks(&rrd);
     let labels = rows::<rerun::components::Text>(&c, rerun::Boxes2D::descriptor_labels().component);
     let logged = labels["world/camera/image/detections"].len();
