@@ -275,6 +275,7 @@ impl eframe::App for App {
             .send_viewport_cmd(egui::ViewportCommand::Title(title));
         self.finish_live_frame();
         self.refresh_smoothed();
+        self.refresh_table_grid();
         self.feed_camera_calib();
         self.log_to_rerun();
         self.feed_robots();

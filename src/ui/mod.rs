@@ -23,6 +23,7 @@ mod playback;
 pub mod robots;
 pub mod smooth;
 mod state;
+pub mod table_grid;
 mod theme;
 pub mod view;
 mod work;

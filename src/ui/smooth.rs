@@ -8,6 +8,7 @@ use egui::{Painter, Stroke};
 use crate::formats::{FrameRecord, ResultRecord};
 use crate::solver::smooth::SmoothConfig;
 use crate::solver::{Calibration, Solver};
+use crate::ui::table_grid::pixel_of;
 use crate::ui::{App, theme};
 
 /// The smallest σ circle drawn, metres (so a confident end still shows a ring).
@@ -57,22 +58,6 @@ pub fn smooth_frames(calibration: &Calibration, frames: &[FrameRecord], fps: f64
                 .collect()
         })
         .collect()
-}
-
-/// The raw pixel of a World point, when the profile has intrinsics and the point is in front.
-fn pixel_of(calibration: &Calibration, p: [f64; 3]) -> Option<[f64; 2]> {
-    let k = calibration.intrinsics()?;
-    let wc = calibration.world_from_camera();
-    // camera_from_world = (R⊤, −R⊤ t).
-    let [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]] = wc.rotation;
-    let [t0, t1, t2] = wc.translation_m;
-    let [d0, d1, d2] = [p[0] - t0, p[1] - t1, p[2] - t2];
-    let c = [
-        r00 * d0 + r10 * d1 + r20 * d2,
-        r01 * d0 + r11 * d1 + r21 * d2,
-        r02 * d0 + r12 * d1 + r22 * d2,
-    ];
-    (c[2] > 0.0).then(|| k.project_to_raw_px(c)).flatten()
 }
 
 /// Draw the filtered points and predicted ends of the frame on screen.

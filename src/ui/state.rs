@@ -28,6 +28,9 @@ pub struct Overlay {
     /// Each track's Kalman-filtered point and predicted motion end (`--smooth`).
     #[serde(default)]
     pub smooth: bool,
+    /// The calibrated table plane as a 10 cm grid.
+    #[serde(default)]
+    pub table_grid: bool,
 }
 
 impl Default for Overlay {
@@ -41,6 +44,7 @@ impl Default for Overlay {
             grid: true,
             mask: false,
             smooth: false,
+            table_grid: false,
         }
     }
 }

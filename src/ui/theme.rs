@@ -18,6 +18,8 @@ pub const MARKER: Color32 = Color32::from_rgb(255, 60, 200);
 pub const UNSOLVED: Color32 = Color32::LIGHT_GRAY;
 /// A track's Kalman-filtered point (View › Smoothed tracks).
 pub const SMOOTHED: Color32 = Color32::from_rgb(235, 235, 255);
+/// The table grid (View › Table grid).
+pub const TABLE_GRID: Color32 = Color32::from_rgba_premultiplied(90, 200, 255, 160);
 /// Where a moving track is predicted to stop.
 pub const MOTION_END: Color32 = Color32::from_rgb(200, 90, 255);
 /// Behind the image, and the window's clear colour.

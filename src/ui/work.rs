@@ -270,6 +270,8 @@ pub struct Work {
     pub rerun: Option<crate::rerun_log::RerunLogger>,
     pub(super) rerun_scene_for: Option<Profile>,
     pub(super) rerun_logged: Option<(usize, Option<u64>, bool)>,
+    /// The table grid drawn (View › Table grid), for the profile it was made for.
+    pub table_grid: Option<super::table_grid::TableGrid>,
     /// *Calibrate camera*: the chessboard views and their fit.
     pub camera_calib: super::camera_calib::CameraCalib,
     /// The open sequence smoothed (View › Smoothed tracks), per detections record.
@@ -332,6 +334,7 @@ impl Work {
             live: None,
             cameras: None,
             rerun: None,
+            table_grid: None,
             camera_calib: super::camera_calib::CameraCalib::default(),
             smoothed: Vec::new(),
             smoothed_for: None,

@@ -49,3 +49,39 @@ fn smoothed_tracks_follow_the_raw_ones_and_predict_where_they_stop() {
     h.run_steps(2);
     assert!(h.state().work.smoothed.is_empty());
 }
+
+#[test]
+fn the_table_grid_lies_on_the_calibrated_plane() {
+    let mut h = harness(AppArgs::default(), State::default());
+    calibrate_demo(&mut h);
+    h.state_mut().state.overlay.table_grid = true;
+    h.run_steps(2);
+    let app = h.state();
+    let (_, lines) = app.work.table_grid.as_ref().expect("the grid");
+    assert!(lines.len() >= 10, "{} lines", lines.len());
+    // The projection the grid is drawn with puts the marker's table ends where they were clicked.
+    let cal = app.work.eval.calibration.as_ref().unwrap();
+    let scene = deskrange::rerun_log::Scene::from_calibration(cal);
+    let [a, b] = scene.marker_world_m.unwrap();
+    let (l, r) = (
+        app.work.form.marker_left_px.unwrap(),
+        app.work.form.marker_right_px.unwrap(),
+    );
+    for (world, clicked) in [(a, l), (b, r)] {
+        let px = deskrange::ui::table_grid::pixel_of(cal, world).unwrap();
+        assert!(
+            (px[0] - clicked[0]).hypot(px[1] - clicked[1]) < 0.05,
+            "{px:?} vs {clicked:?}"
+        );
+    }
+    // Every drawn point is near the image (1280×800; the lines stop a quarter beyond it).
+    for p in lines.iter().flatten() {
+        assert!(
+            (-320.0..=1600.0).contains(&p[0]) && (-200.0..=1000.0).contains(&p[1]),
+            "{p:?}"
+        );
+    }
+    h.state_mut().state.overlay.table_grid = false;
+    h.run_steps(2);
+    assert!(h.state().work.table_grid.is_none());
+}

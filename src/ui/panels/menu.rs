@@ -122,6 +122,10 @@ pub fn top_bar_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
                 ui.checkbox(&mut o.grid, "Pixel grid");
                 ui.checkbox(&mut o.mask, "Difference mask (workspace detector)");
                 ui.checkbox(&mut o.smooth, "Smoothed tracks and where they stop");
+                ui.checkbox(
+                    &mut o.table_grid,
+                    "Table grid (10 cm, the calibrated plane)",
+                );
                 ui.checkbox(&mut app.state.show_table, "Results table");
                 if ui.button("Zoom to fit (F)").clicked() {
                     commands.push(Command::ZoomFit);

@@ -1,0 +1,102 @@
+//! *View › Table grid*: the table plane the profile defines, drawn on the image as a 10 cm grid
+//! (the same grid Rerun shows in 3D), so an operator sees at a glance whether the calibrated plane
+//! lies on the real table: after *Find the tag*, after a sheet, after typing H and θ.
+
+use egui::{Painter, Stroke};
+
+use crate::rerun_log::Scene;
+use crate::solver::{Calibration, Profile};
+use crate::ui::{App, theme};
+
+/// Points per grid line when it is drawn through the lens (straight lines on the table bend).
+const SAMPLES_PER_LINE: usize = 24;
+
+/// The raw pixel of a World point, when the profile has intrinsics and the point is in front.
+pub fn pixel_of(calibration: &Calibration, p: [f64; 3]) -> Option<[f64; 2]> {
+    let k = calibration.intrinsics()?;
+    let wc = calibration.world_from_camera();
+    // camera_from_world = (R⊤, −R⊤ t).
+    let [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]] = wc.rotation;
+    let [t0, t1, t2] = wc.translation_m;
+    let [d0, d1, d2] = [p[0] - t0, p[1] - t1, p[2] - t2];
+    let c = [
+        r00 * d0 + r10 * d1 + r20 * d2,
+        r01 * d0 + r11 * d1 + r21 * d2,
+        r02 * d0 + r12 * d1 + r22 * d2,
+    ];
+    (c[2] > 0.0).then(|| k.project_to_raw_px(c)).flatten()
+}
+
+/// The grid's lines as raw-pixel polylines (each split where it leaves the image's front).
+pub fn grid_polylines(calibration: &Calibration) -> Vec<Vec<[f64; 2]>> {
+    let scene = Scene::from_calibration(calibration);
+    // Far outside the image the lens model no longer holds (a polynomial folds back): the lines
+    // stop a quarter of the image beyond its edges.
+    let Some(k) = calibration.intrinsics() else {
+        return Vec::new();
+    };
+    let (w, h) = (f64::from(k.width_px), f64::from(k.height_px));
+    let near_image = |p: &[f64; 2]| {
+        (-0.25 * w..=1.25 * w).contains(&p[0]) && (-0.25 * h..=1.25 * h).contains(&p[1])
+    };
+    let mut out = Vec::new();
+    for [a, b] in &scene.table_grid_m {
+        let mut line = Vec::new();
+        for i in 0..=SAMPLES_PER_LINE {
+            let t = i as f64 / SAMPLES_PER_LINE as f64;
+            let p = [
+                a[0] + t * (b[0] - a[0]),
+                a[1] + t * (b[1] - a[1]),
+                a[2] + t * (b[2] - a[2]),
+            ];
+            match pixel_of(calibration, p).filter(near_image) {
+                Some(px) => line.push(px),
+                None if line.len() > 1 => out.push(std::mem::take(&mut line)),
+                None => line.clear(),
+            }
+        }
+        if line.len() > 1 {
+            out.push(line);
+        }
+    }
+    out
+}
+
+impl App {
+    /// Recompute the grid when the profile changed (or drop it when the overlay is off).
+    pub(super) fn refresh_table_grid(&mut self) {
+        if !self.state.overlay.table_grid {
+            self.work.table_grid = None;
+            return;
+        }
+        if self
+            .work
+            .table_grid
+            .as_ref()
+            .is_some_and(|(p, _)| p == &self.work.eval.profile)
+        {
+            return;
+        }
+        let lines = match &self.work.eval.calibration {
+            Ok(cal) => grid_polylines(cal),
+            Err(_) => Vec::new(),
+        };
+        self.work.table_grid = Some((self.work.eval.profile.clone(), lines));
+    }
+}
+
+/// Draw the grid.
+pub(crate) fn table_grid_overlay_ui(painter: &Painter, app: &App) {
+    let Some((_, lines)) = &app.work.table_grid else {
+        return;
+    };
+    let v = &app.work.view;
+    let stroke = Stroke::new(theme::THIN_STROKE_WIDTH, theme::TABLE_GRID);
+    for line in lines {
+        let pts: Vec<egui::Pos2> = line.iter().map(|p| v.screen_from_image(*p)).collect();
+        painter.add(egui::Shape::line(pts, stroke));
+    }
+}
+
+/// The profile a grid was made for, and its lines.
+pub type TableGrid = (Profile, Vec<Vec<[f64; 2]>>);
