@@ -329,29 +329,37 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     assert!((w - 0.1).abs() < 1e-4, "marker width {w}");
 }
 
+/// `detect` on the demo frames (workspace backend) into `rrd`, with `extra` arguments.
+fn detect_demo(dir: &Path, rrd: &Path, extra: &[&str]) {
+    let out_jsonl = dir.join("d.jsonl").display().to_string();
+    let mut args = vec![
+        "detect",
+        "--images",
+        "",
+        "--backend",
+        "workspace",
+        "--no-hands",
+        "--background",
+        "",
+        "--output",
+        &out_jsonl,
+    ];
+    let (images, background) = (demo(""), demo("background/empty.png"));
+    args[2] = &images;
+    args[7] = &background;
+    args.extend_from_slice(extra);
+    run_logging(rrd, &args);
+}
+
 #[test]
 fn detect_logs_jpeg_frames_with_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("detect.rrd");
-    let out_jsonl = dir.path().join("d.jsonl").display().to_string();
-    run_logging(
+    let profile = demo("profile.toml");
+    detect_demo(
+        dir.path(),
         &rrd,
-        &[
-            "detect",
-            "--images",
-            &demo(""),
-            "--backend",
-            "workspace",
-            "--no-hands",
-            "--background",
-            &demo("background/empty.png"),
-            "--profile",
-            &demo("profile.toml"),
-            "--output",
-            &out_jsonl,
-            "--rerun-images",
-            "jpeg",
-        ],
+        &["--profile", &profile, "--rerun-images", "jpeg"],
     );
     let chunks = chunks(&rrd);
     let blobs =
@@ -372,24 +380,7 @@ fn detect_logs_jpeg_frames_with_boxes() {
 fn h264_keeps_every_frame_as_a_decodable_video_stream() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("video.rrd");
-    let out_jsonl = dir.path().join("d.jsonl").display().to_string();
-    run_logging(
-        &rrd,
-        &[
-            "detect",
-            "--images",
-            &demo(""),
-            "--backend",
-            "workspace",
-            "--no-hands",
-            "--background",
-            &demo("background/empty.png"),
-            "--output",
-            &out_jsonl,
-            "--rerun-images",
-            "h264",
-        ],
-    );
+    detect_demo(dir.path(), &rrd, &["--rerun-images", "h264"]);
     let chunks = chunks(&rrd);
     let samples = rows::<rerun::components::VideoSample>(
         &chunks,
