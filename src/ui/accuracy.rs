@@ -46,16 +46,26 @@ impl SheetState {
     }
 }
 
+/// The intrinsics of the profile as typed, valid or not the rest of it.
+fn form_intrinsics(app: &super::App) -> Option<crate::solver::Intrinsics> {
+    app.work
+        .eval
+        .profile
+        .camera
+        .as_ref()
+        .and_then(|c| c.intrinsics().ok())
+}
+
 fn fit(app: &super::App) -> Option<Result<SheetPlane, String>> {
     let s = &app.work.sheet;
     let corners: [[f64; 2]; 4] = s.corners_px.clone().try_into().ok()?;
-    let k = match &app.work.eval.calibration {
-        Ok(cal) => *cal.intrinsics()?,
-        Err(_) => {
-            return Some(Err(
-                "fix the profile first: the sheet needs [camera] intrinsics".to_owned(),
-            ));
-        }
+    // The sheet needs only the intrinsics: it gives the plane a half-finished profile lacks (a
+    // first set-up, or a re-marking that cleared H).
+    let Some(k) = form_intrinsics(app) else {
+        return Some(Err(
+            "the sheet needs the camera's intrinsics: complete [camera] (3. Camera intrinsics)"
+                .to_owned(),
+        ));
     };
     let (w, d) = s.size();
     Some(plane_from_sheet(&k, corners, w, d).map_err(|e| e.to_string()))
@@ -189,10 +199,7 @@ fn find_tag(app: &mut super::App) -> Result<String, String> {
         .shown
         .clone()
         .ok_or("open a frame with the tag first")?;
-    let lens = match &app.work.eval.calibration {
-        Ok(cal) => cal.intrinsics().copied(),
-        Err(_) => None,
-    };
+    let lens = form_intrinsics(app);
     let gray = frame.gray();
     let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
         .map_err(|e| e.to_string())?;
@@ -296,6 +303,20 @@ fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
                 f.camera_tilt = format!("{:.4}", p.tilt_rad.to_degrees());
                 f.camera_roll = format!("{:.4}", p.roll_rad.to_degrees());
                 f.model = Some(DistanceModel::Plane);
+                // Without the marker's clicks W and L′ have nothing to measure (and a profile
+                // that has them needs its [marker]): the plane stands alone.
+                if f.marker_left_px.is_none()
+                    && f.marker_right_px.is_none()
+                    && f.marker_direct.is_none()
+                    && !(f.marker_width.trim().is_empty() && f.marker_distance.trim().is_empty())
+                {
+                    f.marker_width.clear();
+                    f.marker_distance.clear();
+                    app.message(
+                        super::Level::Info,
+                        "no marker clicked: W and L' cleared, the plane model needs neither",
+                    );
+                }
             }
         }
         Some(Err(e)) => {

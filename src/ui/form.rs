@@ -342,12 +342,15 @@ impl ProfileForm {
                     message: e.to_string(),
                 });
             }
-            workspace?;
+            let plane = workspace?.model == Some(crate::solver::DistanceModel::Plane);
             match (
                 self.marker_left_px,
                 self.marker_right_px,
                 self.marker_direct,
             ) {
+                // The plane model needs no marker (GEOMETRY.md: "a plane needs no marker"); the
+                // profile's own rules decide what else it needs.
+                (None, None, None) if plane => {}
                 (None, None, None) => {
                     return Err(FieldError {
                         field: "marker".to_owned(),

@@ -843,7 +843,12 @@ fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
 
 #[test]
 fn a_live_source_that_is_not_there_is_reported_and_retried() {
-    let mut h = harness(AppArgs::default(), State::default());
+    // Tall enough for the whole side panel (a clipped label is not in the tree).
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 1400.0),
+    );
     // Nothing listens on port 9 (discard) of the loopback.
     h.state_mut().start_live(
         &deskrange::live::LiveInput::Mjpeg("http://127.0.0.1:9/stream".to_owned()),
@@ -1031,6 +1036,11 @@ fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
     }
     h.state_mut().work.playback.shown = Some(std::sync::Arc::new(frame));
     h.run_steps(2);
+    // Re-marking by the tag: the table moved, so the old plane is set aside and the tag gives the
+    // new one (no marker clicked, no tape measure).
+    h.get_by_label("The table height changed…").click();
+    h.run_steps(2);
+    assert!(h.state().work.eval.calibration.is_err(), "H cleared");
     h.get_by_label("Sheet calibration (no tape measure)")
         .click();
     h.run_steps(10);
@@ -1056,4 +1066,9 @@ fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
         cal.camera_height_m()
     );
     assert!((cal.tilt_rad().to_degrees() - 35.0).abs() < 0.3);
+    // The re-marking compares the old and the new profile and keeps the new one.
+    h.get_by_label("Keep the new profile").click();
+    h.run_steps(2);
+    assert!(h.state().work.dialogs.remark.is_none());
+    assert!(h.state().work.eval.calibration.is_ok());
 }
