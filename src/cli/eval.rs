@@ -44,8 +44,9 @@ pub enum EvalCommand {
         /// A detect.toml whose `[workspace]` options are scored (default: the built-in ones).
         #[arg(long)]
         detect_settings: Option<PathBuf>,
-        /// Write `real-texture.md`, `real-texture.json` and each scene's background and frame
-        /// (PNG) here (created).
+        /// Write `real-texture.md`, `real-texture.json`, each scene's background and frame
+        /// (PNG) and a crop of each object not whole (`miss-*.png`: the frame with the truth box
+        /// green and the boxes red, the background, the foreground mask) here (created).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -187,6 +188,7 @@ fn real_texture(
                     .with_context(|| format!("writing {}", path.display()))?;
             }
         }
+        write_misses(out, &built, &options)?;
         session::write_atomic(&out.join("real-texture.md"), md.as_bytes())?;
         session::write_atomic(
             &out.join("real-texture.json"),
@@ -194,6 +196,114 @@ fn real_texture(
         )?;
     }
     write_text(None, &md)
+}
+
+/// For each object that did not come out whole under `options`, `miss-<scene>-<object>.png`: the
+/// frame around it (its truth box green, its mask's outline blue, the detector's boxes red), the
+/// background beside it and the detector's foreground mask (strong white, weak grey), all 2×.
+fn write_misses(
+    out: &Path,
+    scenes: &[crate::eval::RealScene],
+    options: &crate::detect::workspace::WorkspaceOptions,
+) -> Result<()> {
+    use crate::detect::Detector as _;
+    use crate::detect::boxes::PixelsRef;
+    use crate::detect::workspace::WorkspaceDetector;
+    for (n, scene) in scenes.iter().enumerate() {
+        let mut d = WorkspaceDetector::new(&PixelsRef::rgb(&scene.background), options.clone())?;
+        let boxes = d.detect(0, &PixelsRef::rgb(&scene.frame))?;
+        let (rows, _) = crate::eval::score_scene(scene, &boxes);
+        let (w, h) = (
+            i64::from(scene.frame.width()),
+            i64::from(scene.frame.height()),
+        );
+        for (k, (object, row)) in scene.objects.iter().zip(&rows).enumerate() {
+            if row.whole {
+                continue;
+            }
+            let t = object.bbox_xyxy_px;
+            let pad = 24.0;
+            let x0 = ((t[0] - pad).floor() as i64).clamp(0, w - 1);
+            let y0 = ((t[1] - pad).floor() as i64).clamp(0, h - 1);
+            let x1 = ((t[2] + pad).ceil() as i64).clamp(x0, w - 1);
+            let y1 = ((t[3] + pad).ceil() as i64).clamp(y0, h - 1);
+            let (cw, ch) = ((x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32);
+            let mut canvas = image::RgbImage::new(cw * 3 * 2 + 8, ch * 2);
+            let in_mask: std::collections::HashSet<usize> = object.pixels.iter().copied().collect();
+            let mut put = |panel: u32, x: i64, y: i64, c: [u8; 3]| {
+                if x < x0 || y < y0 || x > x1 || y > y1 {
+                    return;
+                }
+                let (cx, cy) = (
+                    (x - x0) as u32 * 2 + panel * (cw * 2 + 4),
+                    (y - y0) as u32 * 2,
+                );
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    if let Some(p) = canvas.get_pixel_mut_checked(cx + dx, cy + dy) {
+                        p.0 = c;
+                    }
+                }
+            };
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let i = (y * w + x) as usize;
+                    let (xu, yu) = (x as u32, y as u32);
+                    put(0, x, y, scene.frame.get_pixel(xu, yu).0);
+                    put(1, x, y, scene.background.get_pixel(xu, yu).0);
+                    let m = match (d.strong_mask().get(i), d.mask().get(i)) {
+                        (Some(1), _) => [255; 3],
+                        (_, Some(1)) => [110; 3],
+                        _ => [0; 3],
+                    };
+                    put(2, x, y, m);
+                }
+            }
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let i = (y * w + x) as usize;
+                    let on = |i: usize| in_mask.contains(&i);
+                    let edge = [
+                        i.wrapping_sub(1),
+                        i + 1,
+                        i.wrapping_sub(w as usize),
+                        i + w as usize,
+                    ]
+                    .iter()
+                    .any(|&n| !on(n));
+                    if on(i) && edge {
+                        put(0, x, y, [40, 80, 255]);
+                        put(2, x, y, [40, 80, 255]);
+                    }
+                }
+            }
+            let mut rect = |r: [f64; 4], c: [u8; 3]| {
+                let (a, b) = ((r[0] + 0.5) as i64, (r[1] + 0.5) as i64);
+                let (e, f) = ((r[2] - 0.5) as i64, (r[3] - 0.5) as i64);
+                for x in a..=e {
+                    for panel in [0, 2] {
+                        put(panel, x, b, c);
+                        put(panel, x, f, c);
+                    }
+                }
+                for y in b..=f {
+                    for panel in [0, 2] {
+                        put(panel, a, y, c);
+                        put(panel, e, y, c);
+                    }
+                }
+            };
+            for b in &boxes {
+                rect(b.bbox_xyxy_px, [255, 30, 30]);
+            }
+            rect(t, [30, 230, 30]);
+            let name = object.source.replace('/', "_");
+            let path = out.join(format!("miss-{n:03}-{k}-{name}.png"));
+            canvas
+                .save(&path)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// `deskrange eval rgbd`.

@@ -62,10 +62,21 @@ pub struct WorkspaceOptions {
     /// Fragments (20 px or more) whose boxes, grown by this, overlap are one object, pixels (0:
     /// none; applied after `merge_gap_px`).
     pub merge_box_gap_px: usize,
+    /// Fragments (20 px or more) whose box lies at least this fraction (of its area) inside
+    /// another's box are one object, for the parts of one object that its table-coloured parts
+    /// cut apart (0: none; applied with `merge_box_gap_px`). Off by default: at 0.5 it joined
+    /// neighbours on the real-texture scenes (docs/accuracy.md).
+    pub merge_inside_fraction: f64,
     /// The contact row: the lowest row of an object holding at least this fraction of its widest
     /// row's pixels (a shadow's or a reflection's thin tail below it is cut off the box; 0: the
     /// mask's lowest row).
     pub contact_row_fraction: f64,
+    /// Exposure drift: the frame's brightness relative to the background (the median ratio over
+    /// a sparse grid of pixels, most of which are table) is divided out of the difference, so that
+    /// a camera's auto-exposure step does not push the bare table towards the thresholds (false:
+    /// the background as captured). Off by default: on the real-texture scenes (± 2 % gain) it
+    /// changed one object in 400 (docs/accuracy.md).
+    pub exposure_compensation: bool,
     /// Smallest component kept, pixels.
     pub min_area_px: usize,
     /// Label of the boxes.
@@ -84,7 +95,9 @@ impl Default for WorkspaceOptions {
             seed_min_px: 20,
             chroma_gain: 0.0,
             merge_box_gap_px: 0,
+            merge_inside_fraction: 0.0,
             contact_row_fraction: 0.0,
+            exposure_compensation: false,
             min_area_px: 120,
             label: "object".to_owned(),
         }
@@ -99,6 +112,11 @@ impl WorkspaceOptions {
             diff_low: 0,
             merge_gap_px: 0,
             seed_min_px: 0,
+            chroma_gain: 0.0,
+            merge_box_gap_px: 0,
+            merge_inside_fraction: 0.0,
+            contact_row_fraction: 0.0,
+            exposure_compensation: false,
             ..Self::default()
         }
     }
@@ -204,9 +222,42 @@ impl WorkspaceDetector {
             .collect()
     }
 
+    /// The frame's brightness over the background's: the median of (r + g + b) ratios over every
+    /// 13th pixel whose background is not dark (1 when too few).
+    fn exposure_gain(&self, frame: &PixelsRef<'_>) -> f32 {
+        let c = frame.channels;
+        let mut ratios: Vec<f32> = (0..self.background.len())
+            .step_by(13)
+            .filter_map(|i| {
+                let p = frame.bytes.get(i * c..i * c + 3)?;
+                let (bsum, _, _) = *self.background_chroma.get(i)?;
+                let sum: f32 = p.iter().map(|&v| f32::from(v)).sum();
+                (bsum >= 60.0).then(|| sum / bsum)
+            })
+            .collect();
+        if ratios.len() < 32 {
+            return 1.0;
+        }
+        let mid = ratios.len() / 2;
+        let (_, median, _) = ratios.select_nth_unstable_by(mid, f32::total_cmp);
+        median.clamp(0.5, 2.0)
+    }
+
     /// The strong and the weak foreground (`strong`, `mask`): pixels differing from the background
     /// by more than `diff_min` (strong) or `diff_low` (weak), less shadows.
     fn foreground(&mut self, frame: &PixelsRef<'_>) {
+        let gain = if self.options.exposure_compensation {
+            self.exposure_gain(frame)
+        } else {
+            1.0
+        };
+        // The background as this frame's exposure would show it (itself when the gain is 1).
+        let scaled: Option<Vec<[u8; 3]>> = ((gain - 1.0).abs() > 0.002).then(|| {
+            self.background
+                .iter()
+                .map(|p| p.map(|v| (f32::from(v) * gain).round().min(255.0) as u8))
+                .collect()
+        });
         let diff_min = i16::from(self.options.diff_min);
         let diff_low = if self.options.diff_low == 0 {
             diff_min
@@ -221,7 +272,7 @@ impl WorkspaceDetector {
             .mask
             .iter_mut()
             .zip(self.strong.iter_mut())
-            .zip(&self.background)
+            .zip(scaled.as_deref().unwrap_or(&self.background))
             .zip(&self.background_chroma)
             .enumerate()
         {
@@ -251,7 +302,7 @@ impl WorkspaceDetector {
             if *m == 1 {
                 let sum = f32::from(p[0]) + f32::from(p[1]) + f32::from(p[2]);
                 let (bsum, br, bgc) = *chroma;
-                let ratio = sum / bsum;
+                let ratio = sum / (bsum * gain);
                 if (ratio_min..1.0).contains(&ratio) && sum > 0.0 {
                     let (r, g) = (f32::from(p[0]) / sum, f32::from(p[1]) / sum);
                     if (r - br).abs() <= chroma_max && (g - bgc).abs() <= chroma_max {
@@ -510,10 +561,11 @@ impl WorkspaceDetector {
     }
 }
 
-/// Components (20 px or more) whose boxes grown by `gap` overlap, joined (their boxes and counts;
-/// the pixels keep their own labels, listed in `members`).
-fn merge_boxes(comps: Vec<Component>, gap: usize) -> Vec<Component> {
-    if gap == 0 {
+/// Components (20 px or more) whose boxes grown by `gap` overlap (`gap` > 0), or one of whose
+/// boxes lies at least `inside_min` inside the other's (`inside_min` > 0), joined (their boxes and
+/// counts; the pixels keep their own labels, listed in `members`).
+fn merge_boxes(comps: Vec<Component>, gap: usize, inside_min: f64) -> Vec<Component> {
+    if gap == 0 && inside_min <= 0.0 {
         return comps;
     }
     let (mut big, small): (Vec<Component>, Vec<Component>) =
@@ -527,10 +579,12 @@ fn merge_boxes(comps: Vec<Component>, gap: usize) -> Vec<Component> {
                 let (Some(a), Some(b)) = (big.get(i), big.get(j)) else {
                     break;
                 };
-                let near = a.min[0] <= b.max[0] + gap
+                let near = gap > 0
+                    && a.min[0] <= b.max[0] + gap
                     && b.min[0] <= a.max[0] + gap
                     && a.min[1] <= b.max[1] + gap
                     && b.min[1] <= a.max[1] + gap;
+                let near = near || (inside_min > 0.0 && a.inside(b).max(b.inside(a)) >= inside_min);
                 if near {
                     let b = big.swap_remove(j);
                     if let Some(a) = big.get_mut(i) {
@@ -569,6 +623,17 @@ struct Component {
 }
 
 impl Component {
+    /// The fraction of this box's pixels inside `other`'s box.
+    fn inside(&self, other: &Self) -> f64 {
+        let span = |lo: usize, hi: usize, olo: usize, ohi: usize| {
+            (hi.min(ohi) + 1).saturating_sub(lo.max(olo))
+        };
+        let common = span(self.min[0], self.max[0], other.min[0], other.max[0])
+            * span(self.min[1], self.max[1], other.min[1], other.max[1]);
+        let area = (self.max[0] + 1 - self.min[0]) * (self.max[1] + 1 - self.min[1]);
+        common as f64 / area.max(1) as f64
+    }
+
     fn bbox(&self) -> [f64; 4] {
         [
             self.min[0] as f64 - 0.5,
@@ -635,7 +700,11 @@ impl Detector for WorkspaceDetector {
             self.grow(self.options.merge_gap_px.div_ceil(2));
         }
         let comps = self.components(merged);
-        let comps = merge_boxes(comps, self.options.merge_box_gap_px);
+        let comps = merge_boxes(
+            comps,
+            self.options.merge_box_gap_px,
+            self.options.merge_inside_fraction,
+        );
         let mut out = hands.clone();
         for comp in comps {
             let mut part = Some(comp);
