@@ -74,6 +74,12 @@ pub struct LiveArgs {
     /// ROS 2 over Zenoh.
     #[command(flatten)]
     pub zenoh: super::zenoh_args::ZenohArgs,
+    /// Serve the cell live to the Foxglove app over WebSocket (default 127.0.0.1:8765; connect
+    /// with *Open connection › Foxglove WebSocket*): the ROS 2 topics, the camera image and a
+    /// 3D scene.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = crate::sinks::foxglove_sink::DEFAULT_ADDRESS)]
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Smooth each track with a Kalman filter and predict where a moving object will stop (the
     /// results and the robot outputs carry the filtered point).
     #[arg(long)]
@@ -146,6 +152,15 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         None => {}
     }
     if let Some(sink) = args.zenoh.start(&args.mcap.cell, geometry.clone())? {
+        pipeline.add_sink(Box::new(sink));
+    }
+    if let Some(addr) = args.foxglove {
+        let sink =
+            crate::sinks::FoxgloveSink::start(addr, &args.mcap.cell, Some(geometry.clone()))?;
+        eprintln!(
+            "serving Foxglove on ws://{} (Foxglove: Open connection > Foxglove WebSocket)",
+            sink.address()
+        );
         pipeline.add_sink(Box::new(sink));
     }
     if let Some(sink) = args.mcap.start(Some(geometry), true)? {

@@ -1,9 +1,10 @@
 //! The outputs of the frame pipeline ([`crate::pipeline::Sink`]), one file each: the results
-//! file, the robots' JSON lines, Rerun, MCAP recordings, ROS 2 topics over Zenoh (`zenoh_sink`,
+//! file, the robots' JSON lines, Rerun, MCAP recordings, Foxglove's WebSocket (`foxglove_sink`), ROS 2 topics over Zenoh (`zenoh_sink`,
 //! as rmw_zenoh publishes them: `rmw_zenoh` key expressions and tokens, `type_hash` RIHS01
 //! hashes, `zenoh_pub` the session); `ros2` holds the ROS 2 message types and their CDR encoding
 //! that the robot-facing outputs share.
 
+pub mod foxglove_sink;
 pub mod jsonl;
 pub mod mcap_file;
 pub mod rerun;
@@ -14,6 +15,7 @@ pub mod type_hash;
 pub mod zenoh_pub;
 pub mod zenoh_sink;
 
+pub use foxglove_sink::FoxgloveSink;
 pub use jsonl::JsonlSink;
 pub use mcap_file::McapSink;
 pub use rerun::RerunSink;

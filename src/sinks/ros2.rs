@@ -552,6 +552,16 @@ impl CellGeometry {
         }
     }
 
+    /// The camera's position in the World frame, metres.
+    pub fn camera_in_world_m(&self) -> [f64; 3] {
+        self.camera_in_world_m
+    }
+
+    /// `world_from_camera`'s rotation (rows), the camera's axes in World coordinates as columns.
+    pub fn world_from_camera_rotation(&self) -> [[f64; 3]; 3] {
+        self.world_from_camera_rotation
+    }
+
     /// `/<cell>/detections`: one frame's results (`ok` rows only, in input order), stamped
     /// `stamp_s` (seconds since the Unix epoch).
     pub fn detections(&self, stamp_s: f64, results: &[ResultRecord]) -> Detection3DArray {

@@ -1,6 +1,7 @@
 //! The app's robot outputs (side panel, *Robot outputs*): the frames the app shows, solved, go to
-//! an MCAP recording (*Record MCAP*), to the JSON-lines TCP server robots connect to, and to ROS 2
-//! over Zenoh: the same sinks as `deskrange live --mcap / --serve-tcp / --zenoh`. A worker thread
+//! an MCAP recording (*Record MCAP*), to the JSON-lines TCP server robots connect to, to the
+//! Foxglove app over WebSocket, and to ROS 2 over Zenoh: the same sinks as `deskrange live --mcap /
+//! --serve-tcp / --foxglove / --zenoh`. A worker thread
 //! opens and feeds them through a bounded queue, so the UI never waits for a disk, a socket or a
 //! router; a frame that finds the queue full is dropped and counted.
 //!
@@ -46,6 +47,10 @@ pub struct RobotForm {
     pub zenoh: bool,
     /// The router to join (`tcp/HOST:PORT`); empty: peer mode with multicast scouting.
     pub zenoh_connect: String,
+    /// Serve the Foxglove app over WebSocket.
+    pub foxglove: bool,
+    /// On this address.
+    pub foxglove_address: String,
 }
 
 impl Default for RobotForm {
@@ -59,6 +64,8 @@ impl Default for RobotForm {
             tcp_address: "127.0.0.1:7000".to_owned(),
             zenoh: false,
             zenoh_connect: String::new(),
+            foxglove: false,
+            foxglove_address: crate::sinks::foxglove_sink::DEFAULT_ADDRESS.to_owned(),
         }
     }
 }
@@ -70,6 +77,7 @@ struct Plan {
     mcap: Option<(PathBuf, bool)>,
     tcp: Option<SocketAddr>,
     zenoh: Option<Vec<String>>,
+    foxglove: Option<SocketAddr>,
 }
 
 impl RobotForm {
@@ -108,7 +116,19 @@ impl RobotForm {
                 .map(str::to_owned)
                 .collect()
         });
-        if mcap.is_none() && tcp.is_none() && zenoh.is_none() {
+        let foxglove = if self.foxglove {
+            Some(
+                self.foxglove_address
+                    .trim()
+                    .parse::<SocketAddr>()
+                    .map_err(|e| {
+                        format!("Foxglove address \"{}\": {e}", self.foxglove_address.trim())
+                    })?,
+            )
+        } else {
+            None
+        };
+        if mcap.is_none() && tcp.is_none() && zenoh.is_none() && foxglove.is_none() {
             return Err("choose at least one output".to_owned());
         }
         Ok(Plan {
@@ -116,6 +136,7 @@ impl RobotForm {
             mcap,
             tcp,
             zenoh,
+            foxglove,
         })
     }
 }
@@ -182,6 +203,11 @@ fn open_sinks(
         } else {
             format!("ROS 2 over Zenoh (router {})", connect.join(", "))
         });
+        sinks.push(Box::new(sink));
+    }
+    if let Some(addr) = plan.foxglove {
+        let sink = crate::sinks::FoxgloveSink::start(addr, &plan.cell, geometry.cloned())?;
+        names.push(format!("Foxglove on ws://{}", sink.address()));
         sinks.push(Box::new(sink));
     }
     Ok((sinks, names))
@@ -400,6 +426,12 @@ pub fn robots_section_ui(ui: &mut Ui, app: &mut App) {
             ui.add(
                 egui::TextEdit::singleline(&mut f.tcp_address)
                     .hint_text("127.0.0.1:7000")
+                    .desired_width(180.0),
+            );
+            ui.checkbox(&mut f.foxglove, "Foxglove (WebSocket)");
+            ui.add(
+                egui::TextEdit::singleline(&mut f.foxglove_address)
+                    .hint_text("127.0.0.1:8765")
                     .desired_width(180.0),
             );
             ui.checkbox(&mut f.zenoh, "ROS 2 over Zenoh (rmw_zenoh)");

@@ -26,6 +26,7 @@ mod cli;
 mod crash_safe;
 mod detect;
 mod eval;
+mod foxglove;
 mod fuzz;
 #[cfg(feature = "gui")]
 mod live;
