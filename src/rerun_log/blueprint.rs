@@ -7,8 +7,10 @@
 
 use std::path::Path;
 
+use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, Horizontal, Spatial2DView, Spatial3DView, TextLogView, TimeSeriesView, Vertical,
+    Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView,
+    TextLogView, TimeSeriesView, Vertical,
 };
 
 use crate::rerun_log::RerunError;
@@ -34,9 +36,12 @@ pub fn default_blueprint() -> Blueprint {
         .with_contents([format!("/{EVENTS_ENTITY}/**")]);
     let right =
         Vertical::new([image.into(), depth.into(), events.into()]).with_row_shares([3.0, 2.0, 1.0]);
+    // The side panels start collapsed: the views get the window (the time panel stays, to scrub).
     Blueprint::new(Horizontal::new([world.into(), right.into()]).with_column_shares([3.0, 2.0]))
         .with_auto_layout(false)
         .with_auto_views(false)
+        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
 }
 
 /// A user's layout, saved from the viewer (*Save blueprint*, `.rbl`): its messages, to be sent
