@@ -5,6 +5,7 @@
 //! **one** time-series view with every track's depth (and its σ band), and a text log of events
 //! (desk → air, track lost, calibration changed).
 
+use super::sdk as rerun;
 use std::path::Path;
 
 use rerun::blueprint::components::PanelState;

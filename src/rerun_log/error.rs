@@ -1,5 +1,6 @@
 //! Why a Rerun log could not be opened, fed or finished.
 
+use super::sdk as rerun;
 use std::path::PathBuf;
 
 /// Why a Rerun log could not be opened, fed or finished.

@@ -6,6 +6,7 @@
 //! is the entity's `description`, shown on hover and selection. Colours come from the
 //! [`annotation_context`]: one class per state.
 
+use super::sdk as rerun;
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use crate::formats::{DetectionRecord, ResultRecord, Status, SupportRecord};
@@ -364,20 +365,8 @@ fn smoothed(
             .with_radii([rerun::Radius::new_ui_points(1.5)]),
     )?;
     if let Some(s) = scene {
-        // The camera's z of the point: (R⊤ (p − t))_z, R and t of world_from_camera.
-        let (rot, t) = (
-            &s.world_from_camera.rotation,
-            &s.world_from_camera.translation_m,
-        );
-        let depth: f64 = (0..3)
-            .map(|i| {
-                rot.get(i)
-                    .and_then(|row| row.get(2))
-                    .copied()
-                    .unwrap_or(0.0)
-                    * (p.get(i).copied().unwrap_or(0.0) - t.get(i).copied().unwrap_or(0.0))
-            })
-            .sum();
+        // The camera's z of the point.
+        let [_, _, depth] = s.world_from_camera.inverse_transform_point(p);
         rec.log(
             format!("{PLOTS_ENTITY}/depth_m/{id}/filtered").as_str(),
             &rerun::Scalars::new([depth]),

@@ -1,5 +1,5 @@
 //! Everything deskrange sends to a Rerun viewer or `.rrd` file. This is the only module that calls
-//! the Rerun SDK (rerun 0.36.3).
+//! the Rerun SDK (0.36.3: `re_sdk` and `re_sdk_types`, under the `rerun` crate's names in [`sdk`]).
 //!
 //! Logging runs on its own thread behind a bounded queue: [`RerunLogger::try_log`] never blocks
 //! (a full queue drops the frame and counts it), [`RerunLogger::log`] waits (batch runs such as
@@ -30,6 +30,7 @@
 //!
 //! A track that disappears is cleared (recursively) on the next frame.
 
+use self::sdk as rerun;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
@@ -86,6 +87,7 @@ pub enum ImageMode {
 }
 
 mod scene;
+pub mod sdk;
 mod video;
 
 pub use scene::Scene;

@@ -9,6 +9,7 @@
 //! another reads its output and splits it into access units; samples that are ready are logged
 //! before the next frame, and the rest when the recording finishes.
 
+use super::sdk as rerun;
 use std::collections::VecDeque;
 use std::io::{Read as _, Write as _};
 use std::process::{Child, ChildStdin, Command, Stdio};

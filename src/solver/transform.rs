@@ -22,6 +22,21 @@ impl RigidTransform {
         ]
     }
 
+    /// Apply the inverse (`source_from_target`) to a point: `rotation⊤ · (p − translation_m)`.
+    pub fn inverse_transform_point(&self, p: [f64; 3]) -> [f64; 3] {
+        let r = &self.rotation;
+        let d = [
+            p[0] - self.translation_m[0],
+            p[1] - self.translation_m[1],
+            p[2] - self.translation_m[2],
+        ];
+        [
+            r[0][0] * d[0] + r[1][0] * d[1] + r[2][0] * d[2],
+            r[0][1] * d[0] + r[1][1] * d[1] + r[2][1] * d[2],
+            r[0][2] * d[0] + r[1][2] * d[1] + r[2][2] * d[2],
+        ]
+    }
+
     /// As a 4×4 row-major matrix.
     pub fn to_matrix_row_major(&self) -> [f64; 16] {
         let r = &self.rotation;
@@ -92,5 +107,18 @@ mod tests {
         let m = t.to_matrix_row_major();
         assert_eq!(m[3], 0.2);
         assert_eq!(m[15], 1.0);
+    }
+
+    #[test]
+    fn the_inverse_undoes_the_transform() {
+        let t = RigidTransform::default_world_from_rolled_camera(0.6, 0.13, 0.2, 0.7);
+        let p_camera = [0.11, -0.27, 0.93];
+        let back = t.inverse_transform_point(t.transform_point(p_camera));
+        for (a, b) in back.iter().zip(p_camera) {
+            assert!((a - b).abs() < 1e-12, "{back:?} vs {p_camera:?}");
+        }
+        // The camera centre is the camera frame's origin.
+        let origin = t.inverse_transform_point(t.translation_m);
+        assert!(origin.iter().all(|v| v.abs() < 1e-15), "{origin:?}");
     }
 }

@@ -7,12 +7,13 @@
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use egui::Ui;
 
+use super::locked;
 use super::{App, Level};
 use crate::detect::{DetectSettings, Pipeline, PixelsRef};
 use crate::error_chain::ErrorChain;
@@ -168,12 +169,7 @@ impl LiveRun {
         profile: &Profile,
         calibration: Option<&crate::solver::Calibration>,
     ) -> bool {
-        let newest = self
-            .shared
-            .newest
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .take();
+        let newest = locked(&self.shared.newest).take();
         let Some(result) = newest else {
             return false;
         };
@@ -204,11 +200,7 @@ impl LiveRun {
 
     /// The worker's last error (a detector that failed), if any.
     pub fn error(&self) -> Option<String> {
-        self.shared
-            .error
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+        locked(&self.shared.error).clone()
     }
 
     /// Stop the source and the worker.
@@ -252,8 +244,7 @@ fn worker(
             match s.build_with_background(Some(wh), bg.as_ref()) {
                 Ok(d) => pipeline = Some(Pipeline::new(d, s.filter.clone(), s.tracker)),
                 Err(e) => {
-                    *shared.error.lock().unwrap_or_else(PoisonError::into_inner) =
-                        Some(format!("the detector: {}", ErrorChain(&e)));
+                    *locked(&shared.error) = Some(format!("the detector: {}", ErrorChain(&e)));
                 }
             }
         }
@@ -275,7 +266,7 @@ fn worker(
                         record
                     }
                     Err(e) => {
-                        *shared.error.lock().unwrap_or_else(PoisonError::into_inner) =
+                        *locked(&shared.error) =
                             Some(format!("frame {}: {}", frame.seq, ErrorChain(&e)));
                         empty_record(&frame)
                     }
@@ -283,11 +274,7 @@ fn worker(
             }
             None => empty_record(&frame),
         };
-        let replaced = shared
-            .newest
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .replace(LiveResult { frame, record });
+        let replaced = locked(&shared.newest).replace(LiveResult { frame, record });
         if replaced.is_some() {
             shared.dropped.fetch_add(1, Ordering::Relaxed);
         }

@@ -40,6 +40,12 @@ pub use work::{
 
 use anyhow::Result;
 
+/// The value behind a mutex shared with a worker thread, even if the worker panicked while holding
+/// it (the UI keeps showing the last value rather than panicking too).
+fn locked<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn egui_wgpu_options(no_vsync: bool) -> eframe::egui_wgpu::WgpuConfiguration {
     let mut o = eframe::egui_wgpu::WgpuConfiguration::default();
     if no_vsync {

@@ -13,12 +13,13 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 use egui::Ui;
 use serde::{Deserialize, Serialize};
 
+use super::locked;
 use crate::pipeline::{FrameOut, Sinks};
 use crate::sinks::ros2::CellGeometry;
 use crate::source::Frame;
@@ -214,11 +215,7 @@ fn open_sinks(
 }
 
 fn set_error(shared: &Shared, e: String) {
-    shared
-        .error
-        .lock()
-        .unwrap_or_else(PoisonError::into_inner)
-        .get_or_insert(e);
+    locked(&shared.error).get_or_insert(e);
 }
 
 /// The worker: open, feed until the queue closes or an output fails, finish; the summary lines.
@@ -235,7 +232,7 @@ fn work(
             return Vec::new();
         }
     };
-    *shared.opened.lock().unwrap_or_else(PoisonError::into_inner) = Some(names);
+    *locked(&shared.opened) = Some(names);
     for (out, image) in rx {
         if let Err(e) = sinks.frame(&out, image.as_ref()) {
             set_error(shared, crate::error_chain::ErrorChain(&e).to_string());
@@ -314,20 +311,12 @@ impl RobotRun {
 
     /// The outputs once open (with the TCP server's bound address).
     pub fn opened(&self) -> Option<Vec<String>> {
-        self.shared
-            .opened
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+        locked(&self.shared.opened).clone()
     }
 
     /// The first error, if any.
     pub fn error(&self) -> Option<String> {
-        self.shared
-            .error
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+        locked(&self.shared.error).clone()
     }
 
     /// Frames taken by the outputs, and frames dropped at the full queue.

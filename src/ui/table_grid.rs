@@ -14,16 +14,7 @@ const SAMPLES_PER_LINE: usize = 24;
 /// The raw pixel of a World point, when the profile has intrinsics and the point is in front.
 pub fn pixel_of(calibration: &Calibration, p: [f64; 3]) -> Option<[f64; 2]> {
     let k = calibration.intrinsics()?;
-    let wc = calibration.world_from_camera();
-    // camera_from_world = (R⊤, −R⊤ t).
-    let [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]] = wc.rotation;
-    let [t0, t1, t2] = wc.translation_m;
-    let [d0, d1, d2] = [p[0] - t0, p[1] - t1, p[2] - t2];
-    let c = [
-        r00 * d0 + r10 * d1 + r20 * d2,
-        r01 * d0 + r11 * d1 + r21 * d2,
-        r02 * d0 + r12 * d1 + r22 * d2,
-    ];
+    let c = calibration.world_from_camera().inverse_transform_point(p);
     (c[2] > 0.0).then(|| k.project_to_raw_px(c)).flatten()
 }
 

@@ -16,6 +16,7 @@ use std::path::Path;
 use std::process::Command;
 use std::sync::Arc;
 
+use deskrange::rerun_log::sdk as rerun;
 use deskrange::rerun_log::{FrameLog, ImageMode, RerunLogger, RerunTarget};
 use rerun::log::{Chunk, LogMsg};
 
@@ -42,6 +43,24 @@ fn run_logging(rrd: &Path, args: &[&str]) -> String {
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{args:?}: {stderr}");
     stderr
+}
+
+/// `deskrange solve` on the demo's profile and detections, results to `results`, logged to `rrd`
+/// with `extra` arguments; its stderr.
+fn solve_demo(rrd: &Path, results: &Path, extra: &[&str]) -> String {
+    let (profile, detections) = (demo("profile.toml"), demo("detections.jsonl"));
+    let results = results.display().to_string();
+    let mut args = vec![
+        "solve",
+        "--profile",
+        &profile,
+        "--detections",
+        &detections,
+        "--output",
+        &results,
+    ];
+    args.extend_from_slice(extra);
+    run_logging(rrd, &args)
 }
 
 /// Every data chunk of an `.rrd` file.
@@ -94,22 +113,7 @@ fn smoothed_tracks_are_logged_beside_the_raw_ones() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("smooth.rrd");
     let out_jsonl = dir.path().join("results.jsonl");
-    let out_text = out_jsonl.display().to_string();
-    run_logging(
-        &rrd,
-        &[
-            "solve",
-            "--profile",
-            &demo("profile.toml"),
-            "--detections",
-            &demo("detections.jsonl"),
-            "--smooth",
-            "--frame-rate",
-            "30",
-            "--output",
-            &out_text,
-        ],
-    );
+    solve_demo(&rrd, &out_jsonl, &["--smooth", "--frame-rate", "30"]);
     let chunks = chunks(&rrd);
     let points = rows::<rerun::components::Position3D>(
         &chunks,
@@ -175,19 +179,7 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("solve.rrd");
     let out_jsonl = dir.path().join("results.jsonl");
-    let out_text = out_jsonl.display().to_string();
-    let stderr = run_logging(
-        &rrd,
-        &[
-            "solve",
-            "--profile",
-            &demo("profile.toml"),
-            "--detections",
-            &demo("detections.jsonl"),
-            "--output",
-            &out_text,
-        ],
-    );
+    let stderr = solve_demo(&rrd, &out_jsonl, &[]);
     assert!(stderr.contains("12 frames logged, 0 dropped"), "{stderr}");
     let chunks = chunks(&rrd);
     let rows_read = results(&out_jsonl);
@@ -676,18 +668,7 @@ fn blueprint_views(path: &Path) -> Vec<String> {
 fn recordings_carry_the_cell_layout_and_events() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("solve.rrd");
-    run_logging(
-        &rrd,
-        &[
-            "solve",
-            "--profile",
-            &demo("profile.toml"),
-            "--detections",
-            &demo("detections.jsonl"),
-            "--output",
-            &dir.path().join("results.jsonl").display().to_string(),
-        ],
-    );
+    solve_demo(&rrd, &dir.path().join("results.jsonl"), &[]);
     let mut views = blueprint_views(&rrd);
     views.sort();
     assert_eq!(views, ["2D", "3D", "TextLog", "TimeSeries"], "{views:?}");
@@ -727,19 +708,10 @@ fn a_users_blueprint_replaces_the_default() {
     rec.flush_blocking().unwrap();
     drop(rec);
     let rrd = dir.path().join("solve.rrd");
-    run_logging(
+    solve_demo(
         &rrd,
-        &[
-            "solve",
-            "--profile",
-            &demo("profile.toml"),
-            "--detections",
-            &demo("detections.jsonl"),
-            "--output",
-            &dir.path().join("results.jsonl").display().to_string(),
-            "--rerun-blueprint",
-            &rbl.display().to_string(),
-        ],
+        &dir.path().join("results.jsonl"),
+        &["--rerun-blueprint", &rbl.display().to_string()],
     );
     assert_eq!(blueprint_views(&rrd), ["2D"]);
     // A file that is not a blueprint is named.
