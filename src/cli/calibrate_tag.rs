@@ -7,7 +7,7 @@ use anyhow::{Context as _, Result, bail};
 use clap::Args;
 
 use super::calibrate::parse_positive_length;
-use crate::calib::apriltag::{GrayView, TagDetection, TagFamily, TagOptions, detect_tags};
+use crate::calib::apriltag::{GrayView, TagDetection, TagFamily, TagOptions, detect_tags_seeking};
 use crate::session;
 use crate::solver::profile::{TagSection, WorkspaceSection};
 use crate::solver::validate::TAG_FAMILIES;
@@ -148,7 +148,7 @@ pub(super) fn run(args: &TagArgs) -> Result<()> {
     let gray = frame.gray();
     let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
         .with_context(|| format!("{name}: the decoded frame"))?;
-    let found = detect_tags(view, family, &TagOptions::default(), Some(&lens));
+    let found = detect_tags_seeking(view, family, &TagOptions::default(), Some(&lens), args.id);
     let tag = choose_tag(&found, family, args.id, &name)?;
     let sigma_px = corner_sigma_px(&tag);
     eprintln!(

@@ -151,10 +151,9 @@ fn real_objects_on_real_tables_come_out_whole() {
     let legacy = eval::eval_real_texture(&scenes, &WorkspaceOptions::legacy(), "legacy");
     let md = eval::real_texture_markdown(&[figure.clone(), legacy.clone()]);
     assert!(figure.scenes >= 45 && figure.objects >= 125, "{md}");
-    // Measured: 92.5 % whole (124 of 134) against the legacy detector's 76.1 %, with the
-    // fringe of each cut-out's own table peeled against the table next to it (docs/accuracy.md).
-    // The goal, 97 %, is not reached yet; this holds the gain and the level reached.
-    assert!(figure.whole_percent >= 92.0, "{md}");
+    // Measured: 98.5 % whole (132 of 134) against the legacy detector's 76.1 %
+    // (docs/accuracy.md; seeds 2 and 3: 99.2 %). The goal is 97 %.
+    assert!(figure.whole_percent >= 97.0, "{md}");
     assert!(figure.whole_percent >= legacy.whole_percent + 3.0, "{md}");
     assert!(figure.largest_false_box_percent <= 2.0, "{md}");
     // The truth is the pasted mask: its box bottom is its lowest row.

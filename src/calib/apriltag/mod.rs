@@ -1,13 +1,16 @@
 //! AprilTag detection (tag36h11, tag25h9, tag16h5): the printed tag that gives the table plane
 //! (`[tag]` in the profile, `deskrange calibrate tag`).
 //!
-//! Pipeline, as AprilTag 3 does it in outline: a tile min/max adaptive threshold →
-//! 4-connected dark components → the convex hull of each, and the largest quadrilateral inside
-//! it → the four edges refined to sub-pixel (an area-integral edge locator along each edge's
-//! normal, lines fitted in undistorted pixels when the lens is known, corners where they meet) →
-//! the cells sampled through the homography against a black/white model fitted to the border
-//! and the white margin → the code matched against the family under four rotations, within a
-//! Hamming distance.
+//! Pipeline, as AprilTag 3 does it in outline: the image decimated 2× (AprilTag's
+//! `quad_decimate`) → a tile min/max adaptive threshold → 4-connected dark and light components
+//! → the convex hull of each dark/light boundary, and the largest quadrilateral inside it → the
+//! four edges refined to sub-pixel in the full-resolution image (an area-integral edge locator
+//! along each edge's normal, lines fitted in undistorted pixels when the lens is known, corners
+//! where they meet) → the cells sampled through the homography against a black/white model
+//! fitted to the border and the white margin → the code matched against the family under four
+//! rotations, within a Hamming distance. Where the decimated segmentation gives no tag (one too
+//! small or too thin for half the resolution: a 34 px tag seen at 60° is 17 px deep), the whole
+//! pipeline runs again segmenting at full resolution.
 //!
 //! Corners are returned in AprilTag's order: the printed tag's bottom-left, bottom-right,
 //! top-right, top-left (counter-clockwise on screen), the tag upright as AprilTag's own images
@@ -20,6 +23,7 @@ mod codes;
 mod decode;
 mod quads;
 mod refine;
+mod segment;
 
 use crate::solver::Intrinsics;
 
@@ -183,17 +187,67 @@ pub struct TagDetection {
 
 /// Every tag of `family` in `image`, best first (fewest bit errors, then most contrast). With
 /// `lens`, the edges are straightened through its distortion before the corners are intersected.
+/// The image is segmented decimated 2× first, and at full resolution only where that finds no
+/// tag (so a small tag beside a big one may be missed: [`detect_tags_seeking`] looks for one id).
 pub fn detect_tags(
     image: GrayView<'_>,
     family: TagFamily,
     options: &TagOptions,
     lens: Option<&Intrinsics>,
 ) -> Vec<TagDetection> {
+    detect_tags_seeking(image, family, options, lens, None)
+}
+
+/// As [`detect_tags`], and at full resolution as well when the decimated segmentation found tags
+/// but not `id` (a small or thin tag beside a bigger one): what `calibrate tag --id N` needs.
+pub fn detect_tags_seeking(
+    image: GrayView<'_>,
+    family: TagFamily,
+    options: &TagOptions,
+    lens: Option<&Intrinsics>,
+    id: Option<u32>,
+) -> Vec<TagDetection> {
+    // Segmented on the image decimated 2× first (a quarter of the pixels); where that finds no
+    // tag (one too small or too thin for half the resolution), or not the one sought, at full
+    // resolution (which finds the bigger ones too).
+    let decimated = image.width >= DECIMATE_FROM_PX && image.height >= DECIMATE_FROM_PX;
+    let mut found = if decimated {
+        detect_in(image, family, options, lens, true)
+    } else {
+        Vec::new()
+    };
+    let sought_missing = id.is_some_and(|id| !found.iter().any(|t| t.id == id));
+    if found.is_empty() || sought_missing {
+        found = detect_in(image, family, options, lens, false);
+    }
+    found.sort_by(|a, b| {
+        a.hamming
+            .cmp(&b.hamming)
+            .then(b.contrast.total_cmp(&a.contrast))
+            .then(a.id.cmp(&b.id))
+    });
+    found
+}
+
+/// Images at least this many pixels each way are segmented decimated first.
+const DECIMATE_FROM_PX: usize = 64;
+
+/// The tags of one segmentation (decimated or not), unsorted.
+fn detect_in(
+    image: GrayView<'_>,
+    family: TagFamily,
+    options: &TagOptions,
+    lens: Option<&Intrinsics>,
+    decimate: bool,
+) -> Vec<TagDetection> {
     let spec = family.spec();
     let max_hamming = options.max_hamming.min(family.max_safe_hamming());
     let mut found: Vec<TagDetection> = Vec::new();
-    for quad in quads::candidate_quads(image, options) {
-        let Some(edges) = refine::refine_quad(image, &quad, spec.width_at_border, options, lens)
+    // A decimated candidate starts a pixel or two off: one more pass recentres it.
+    let passes = refine::PASSES + usize::from(decimate);
+    for quad in quads::candidate_quads(image, options, decimate) {
+        let Some(edges) =
+            refine::refine_quad(image, &quad, spec.width_at_border, passes, options, lens)
         else {
             continue;
         };
@@ -213,12 +267,6 @@ pub fn detect_tags(
         };
         push_unique(&mut found, detection);
     }
-    found.sort_by(|a, b| {
-        a.hamming
-            .cmp(&b.hamming)
-            .then(b.contrast.total_cmp(&a.contrast))
-            .then(a.id.cmp(&b.id))
-    });
     found
 }
 

@@ -1,198 +1,14 @@
-//! Candidate quadrilaterals: a tile min/max adaptive threshold, 4-connected dark components,
-//! and the largest quadrilateral inside each component's convex hull.
+//! Candidate quadrilaterals: the largest quadrilateral inside the convex hull of each
+//! dark/light boundary the segmentation gives, at full resolution or on the image decimated 2×.
 
+use super::segment::{self, Plane};
 use super::{GrayView, TagOptions};
 
-/// Tile side of the threshold, pixels (AprilTag's 4).
-const TILE_PX: usize = 4;
 /// Smallest share of its hull's area the quadrilateral must cover.
 const MIN_HULL_FILL: f64 = 0.88;
 
 /// A quadrilateral in raw pixels, clockwise on screen (x right, y down).
 pub(super) type Quad = [[f64; 2]; 4];
-
-/// Pixel classes of the threshold.
-const DARK: u8 = 0;
-const LIGHT: u8 = 1;
-const FLAT: u8 = 2;
-
-/// Dark/light/flat per pixel: dark below the midpoint of the min and max over the 3x3 tiles
-/// around it, flat where those differ by less than the contrast asked for.
-fn threshold(image: GrayView<'_>, min_contrast: f64) -> Vec<u8> {
-    let (w, h) = (image.width, image.height);
-    let (tw, th) = (w.div_ceil(TILE_PX), h.div_ceil(TILE_PX));
-    let mut lo = vec![255u8; tw * th];
-    let mut hi = vec![0u8; tw * th];
-    for (y, row) in image.data.chunks_exact(w).enumerate() {
-        let t_row = (y / TILE_PX) * tw;
-        for (x, &v) in row.iter().enumerate() {
-            let t = t_row + x / TILE_PX;
-            if let (Some(l), Some(u)) = (lo.get_mut(t), hi.get_mut(t)) {
-                *l = (*l).min(v);
-                *u = (*u).max(v);
-            }
-        }
-    }
-    // 3x3 tile neighbourhood.
-    let mut lo3 = vec![255u8; tw * th];
-    let mut hi3 = vec![0u8; tw * th];
-    for ty in 0..th {
-        for tx in 0..tw {
-            let (mut l, mut u) = (255u8, 0u8);
-            for ny in ty.saturating_sub(1)..(ty + 2).min(th) {
-                for nx in tx.saturating_sub(1)..(tx + 2).min(tw) {
-                    if let (Some(&a), Some(&b)) = (lo.get(ny * tw + nx), hi.get(ny * tw + nx)) {
-                        l = l.min(a);
-                        u = u.max(b);
-                    }
-                }
-            }
-            if let (Some(a), Some(b)) = (lo3.get_mut(ty * tw + tx), hi3.get_mut(ty * tw + tx)) {
-                *a = l;
-                *b = u;
-            }
-        }
-    }
-    let mut class = vec![FLAT; w * h];
-    for (y, (row, out)) in image
-        .data
-        .chunks_exact(w)
-        .zip(class.chunks_exact_mut(w))
-        .enumerate()
-    {
-        let t_row = (y / TILE_PX) * tw;
-        for (x, (&v, c)) in row.iter().zip(out.iter_mut()).enumerate() {
-            let t = t_row + x / TILE_PX;
-            let (Some(&l), Some(&u)) = (lo3.get(t), hi3.get(t)) else {
-                continue;
-            };
-            if f64::from(u) - f64::from(l) < min_contrast {
-                continue;
-            }
-            let mid = (u16::from(l) + u16::from(u)) / 2;
-            *c = if u16::from(v) > mid { LIGHT } else { DARK };
-        }
-    }
-    class
-}
-
-/// Union-find root with path halving.
-fn root(parent: &mut [u32], mut i: u32) -> u32 {
-    loop {
-        let Some(&p) = parent.get(i as usize) else {
-            return i;
-        };
-        if p == i {
-            return i;
-        }
-        let gp = parent.get(p as usize).copied().unwrap_or(p);
-        if let Some(slot) = parent.get_mut(i as usize) {
-            *slot = gp;
-        }
-        i = gp;
-    }
-}
-
-fn union(parent: &mut [u32], a: u32, b: u32) {
-    let (ra, rb) = (root(parent, a), root(parent, b));
-    if ra != rb {
-        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-        if let Some(slot) = parent.get_mut(hi as usize) {
-            *slot = lo;
-        }
-    }
-}
-
-/// The boundaries between each dark 4-connected component and each light one it touches (the
-/// dark pixels on them), large enough to be a tag's border. Pairing by the light component
-/// keeps a tag's black square apart from a mid-grey table that thresholds dark around its white
-/// margin, as AprilTag's black/white component pairs do.
-fn dark_light_boundaries(
-    image: GrayView<'_>,
-    class: &[u8],
-    min_side_px: f64,
-) -> Vec<Vec<[f64; 2]>> {
-    let (w, h) = (image.width, image.height);
-    let n = w * h;
-    let Ok(n_u32) = u32::try_from(n) else {
-        return Vec::new();
-    };
-    let Ok(w_u32) = u32::try_from(w) else {
-        return Vec::new();
-    };
-    let mut parent: Vec<u32> = (0..n_u32).collect();
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            let c = class.get(i).copied().unwrap_or(FLAT);
-            if c == FLAT {
-                continue;
-            }
-            let iu = u32::try_from(i).unwrap_or(0);
-            if x > 0 && class.get(i - 1) == Some(&c) {
-                union(&mut parent, iu, iu - 1);
-            }
-            if y > 0 && class.get(i - w) == Some(&c) {
-                union(&mut parent, iu, iu - w_u32);
-            }
-        }
-    }
-    let mut index = std::collections::HashMap::<(u32, u32), usize>::new();
-    let mut boxes: Vec<[usize; 4]> = Vec::new();
-    let mut points: Vec<Vec<[f64; 2]>> = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            if class.get(i) != Some(&DARK) {
-                continue;
-            }
-            let mut light = [None; 4];
-            for (slot, (ok, j)) in light.iter_mut().zip([
-                (x > 0, i.wrapping_sub(1)),
-                (x + 1 < w, i + 1),
-                (y > 0, i.wrapping_sub(w)),
-                (y + 1 < h, i + w),
-            ]) {
-                if ok && class.get(j) == Some(&LIGHT) {
-                    *slot = u32::try_from(j).ok();
-                }
-            }
-            if light.iter().all(Option::is_none) {
-                continue;
-            }
-            let dark = root(&mut parent, u32::try_from(i).unwrap_or(0));
-            let mut seen: [Option<u32>; 4] = [None; 4];
-            for (k, j) in light.into_iter().enumerate() {
-                let Some(j) = j else { continue };
-                let lr = root(&mut parent, j);
-                if seen.iter().take(k).any(|s| *s == Some(lr)) {
-                    continue;
-                }
-                if let Some(s) = seen.get_mut(k) {
-                    *s = Some(lr);
-                }
-                let slot = *index.entry((dark, lr)).or_insert_with(|| {
-                    boxes.push([x, y, x, y]);
-                    points.push(Vec::new());
-                    boxes.len() - 1
-                });
-                if let (Some(b), Some(p)) = (boxes.get_mut(slot), points.get_mut(slot)) {
-                    *b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
-                    p.push([x as f64, y as f64]);
-                }
-            }
-        }
-    }
-    boxes
-        .into_iter()
-        .zip(points)
-        .filter(|(b, p)| {
-            let side = ((b[2] - b[0]).min(b[3] - b[1]) + 1) as f64;
-            side >= 0.5 * min_side_px && p.len() >= 16
-        })
-        .map(|(_, p)| p)
-        .collect()
-}
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -200,7 +16,8 @@ fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// Convex hull (Andrew's monotone chain), clockwise on screen (positive shoelace with y down).
 fn convex_hull(mut p: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
-    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    // Row-major order (the boundaries come in it, so the sort only checks).
+    p.sort_by(|a, b| a[1].total_cmp(&b[1]).then(a[0].total_cmp(&b[0])));
     p.dedup();
     if p.len() < 3 {
         return p;
@@ -308,11 +125,31 @@ fn largest_quad(hull: &[[f64; 2]]) -> Option<[usize; 4]> {
     Some(q)
 }
 
-/// Quadrilaterals worth decoding, clockwise on screen.
-pub(super) fn candidate_quads(image: GrayView<'_>, options: &TagOptions) -> Vec<Quad> {
-    let class = threshold(image, options.min_contrast);
+/// Quadrilaterals worth decoding, clockwise on screen, in full-resolution raw pixels. With
+/// `decimate`, segmented on the image halved each way (corners good to a pixel or two, which
+/// the refinement at full resolution absorbs).
+pub(super) fn candidate_quads(
+    image: GrayView<'_>,
+    options: &TagOptions,
+    decimate: bool,
+) -> Vec<Quad> {
+    let half: Plane;
+    let (data, width, scale) = if decimate {
+        half = segment::decimate2(image.data, image.width, image.height);
+        (half.data.as_slice(), half.width, 2.0)
+    } else {
+        (image.data, image.width, 1.0)
+    };
+    let boundaries = segment::dark_light_boundaries(
+        data,
+        width,
+        options.min_contrast,
+        0.5 * options.min_side_px / scale,
+    );
+    // A segmented pixel's centre in full-resolution pixels.
+    let offset = 0.5 * (scale - 1.0);
     let mut out = Vec::new();
-    for boundary in dark_light_boundaries(image, &class, options.min_side_px) {
+    for boundary in boundaries {
         let hull = convex_hull(boundary);
         let Some(q) = largest_quad(&hull) else {
             continue;
@@ -322,13 +159,14 @@ pub(super) fn candidate_quads(image: GrayView<'_>, options: &TagOptions) -> Vec<
         if quad_area < MIN_HULL_FILL * hull_area {
             continue;
         }
+        let quad = quad.map(|p| [scale * p[0] + offset, scale * p[1] + offset]);
         #[allow(clippy::indexing_slicing, reason = "k < 4 on a [_; 4]")]
         let sides = (0..4).map(|k| {
             let (a, b) = (quad[k], quad[(k + 1) % 4]);
             (a[0] - b[0]).hypot(a[1] - b[1])
         });
-        // The hull runs through dark pixel centres, half a pixel inside the true edge.
-        if sides.fold(f64::INFINITY, f64::min) + 1.0 < options.min_side_px {
+        // The hull runs through dark pixel centres, half a segmented pixel inside the true edge.
+        if sides.fold(f64::INFINITY, f64::min) + scale < options.min_side_px {
             continue;
         }
         #[allow(clippy::indexing_slicing, reason = "constant indices on a [_; 4]")]

@@ -17,7 +17,7 @@ use crate::solver::Intrinsics;
 /// Profile step, pixels.
 const STEP_PX: f64 = 0.25;
 /// Refinement passes (the first recentres the windows, the later ones measure).
-const PASSES: usize = 3;
+pub(super) const PASSES: usize = 3;
 
 /// A quadrilateral refined to sub-pixel.
 #[derive(Debug, Clone, PartialEq)]
@@ -180,12 +180,13 @@ fn locate(
     Some([p[0] + e * n[0], p[1] + e * n[1]])
 }
 
-/// Refines `quad` (raw pixels, clockwise on screen); `None` when an edge is not seen whole
-/// enough, or the corners run away from the candidate.
+/// Refines `quad` (raw pixels, clockwise on screen) in `passes` passes; `None` when an edge is
+/// not seen whole enough, or the corners run away from the candidate.
 pub(super) fn refine_quad(
     image: GrayView<'_>,
     quad: &[[f64; 2]; 4],
     cells: usize,
+    passes: usize,
     options: &TagOptions,
     lens: Option<&Intrinsics>,
 ) -> Option<Edges> {
@@ -197,7 +198,7 @@ pub(super) fn refine_quad(
     let start = ideal;
     let mut rms_px = 0.0;
     let mut coverage: f64 = 1.0;
-    for pass in 0..PASSES {
+    for pass in 0..passes {
         let centre = ideal
             .iter()
             .fold([0.0, 0.0], |c, p| [c[0] + p[0] / 4.0, c[1] + p[1] / 4.0]);
@@ -229,8 +230,7 @@ pub(super) fn refine_quad(
                 (0.45 * cell).clamp(0.8, 3.0)
             };
             let m = ((0.76 * len).round() as usize).max(8);
-            let mut pts = Vec::with_capacity(m);
-            for i in 0..m {
+            let sample = |i: usize| {
                 let t = 0.12 + 0.76 * (i as f64 + 0.5) / m as f64;
                 let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
                 // Sample in the raw image across the (distorted) edge.
@@ -240,15 +240,24 @@ pub(super) fn refine_quad(
                 );
                 let nl = dist(qa, qb);
                 if !(nl > 1e-9) {
-                    continue;
+                    return None;
                 }
                 let n_raw = [(qb[0] - qa[0]) / nl, (qb[1] - qa[1]) / nl];
-                let Some(p) = locate(image, lens.raw(q), n_raw, r, 0.5 * options.min_contrast)
-                else {
-                    continue;
-                };
-                if let Some(pi) = lens.ideal(p) {
-                    pts.push(pi);
+                let p = locate(image, lens.raw(q), n_raw, r, 0.5 * options.min_contrast)?;
+                lens.ideal(p)
+            };
+            // The coverage only falls: stop as soon as this edge cannot reach the share asked.
+            let mut pts = Vec::with_capacity(m);
+            let mut missed = 0;
+            for i in 0..m {
+                match sample(i) {
+                    Some(p) => pts.push(p),
+                    None => {
+                        missed += 1;
+                        if ((m - missed) as f64 / m as f64) < options.min_edge_coverage {
+                            return None;
+                        }
+                    }
                 }
             }
             let share = pts.len() as f64 / m as f64;
@@ -261,6 +270,9 @@ pub(super) fn refine_quad(
                 .collect();
             let kept_share = kept.len() as f64 / m as f64;
             coverage = coverage.min(kept_share);
+            if coverage < options.min_edge_coverage {
+                return None;
+            }
             let (line, rms) = fit_line(&kept)?;
             ss += rms * rms * kept.len() as f64;
             count += kept.len();

@@ -199,3 +199,75 @@ fn an_empty_or_flat_image_has_no_tag() {
     let noise: Vec<u8> = (0..64 * 48).map(|i| ((i * 7919) % 251) as u8).collect();
     assert!(detect(&noise, size, TagFamily::Tag36h11).is_empty());
 }
+
+#[test]
+fn a_large_frame_is_segmented_decimated_and_small_tags_still_found() {
+    let size = (1280, 800);
+    for (id, half, roll, tilt) in [
+        (17, 45.0, 17.0, 0.0004),
+        (300, 30.0, 62.0, -0.0008),
+        (5, 17.0, 8.0, 0.0),
+    ] {
+        let h = view([701.3, 452.8], half, roll, tilt);
+        let img = render(TagFamily::Tag36h11, id, &h, size, false);
+        let want = corners_of(&h);
+        // The decimated segmentation puts a candidate within a couple of pixels of a big tag.
+        let near = |q: &quads::Quad| {
+            want.iter()
+                .all(|w| q.iter().any(|p| (p[0] - w[0]).hypot(p[1] - w[1]) < 2.5))
+        };
+        let image = GrayView::new(size.0, size.1, &img).unwrap();
+        let coarse = quads::candidate_quads(image, &TagOptions::default(), true);
+        if half >= 30.0 {
+            assert!(coarse.iter().any(near), "{id}: {coarse:?}");
+        }
+        // Decimated or not, the tag is found with exact corners.
+        let found = detect(&img, size, TagFamily::Tag36h11);
+        assert_eq!(found.len(), 1, "{id}: {found:?}");
+        assert_eq!((found[0].id, found[0].hamming), (id, 0));
+        for (got, want) in found[0].corners_px.iter().zip(want) {
+            let e = (got[0] - want[0]).hypot(got[1] - want[1]);
+            assert!(e < 0.05, "{id}: corner {got:?} vs {want:?} ({e:.3} px)");
+        }
+    }
+}
+
+#[test]
+fn a_small_tag_beside_a_big_one_is_found_when_sought() {
+    let size = (1280, 800);
+    let big_h = view([900.0, 450.0], 45.0, 17.0, 0.0004);
+    let small_h = view([300.0, 400.0], 9.0, 8.0, 0.0);
+    let big = render(TagFamily::Tag36h11, 17, &big_h, size, false);
+    let small = render(TagFamily::Tag36h11, 5, &small_h, size, false);
+    // The two renders share the table; the left half is the small tag's.
+    let img: Vec<u8> = big
+        .iter()
+        .zip(&small)
+        .enumerate()
+        .map(|(i, (b, s))| if i % size.0 < 600 { *s } else { *b })
+        .collect();
+    let image = GrayView::new(size.0, size.1, &img).unwrap();
+    let ids = |found: &[TagDetection]| found.iter().map(|t| t.id).collect::<Vec<_>>();
+    let plain = detect_tags(image, TagFamily::Tag36h11, &TagOptions::default(), None);
+    assert_eq!(
+        ids(&plain),
+        [17],
+        "the decimated pass alone sees the big tag only"
+    );
+    let sought = detect_tags_seeking(
+        image,
+        TagFamily::Tag36h11,
+        &TagOptions::default(),
+        None,
+        Some(5),
+    );
+    let mut got = ids(&sought);
+    got.sort_unstable();
+    assert_eq!(got, [5, 17], "{sought:?}");
+    let small_tag = sought.iter().find(|t| t.id == 5).unwrap();
+    for (got, want) in small_tag.corners_px.iter().zip(corners_of(&small_h)) {
+        let e = (got[0] - want[0]).hypot(got[1] - want[1]);
+        // An 18 px tag (2 px cells): its corners are less exact than a 34 px one's 0.05 px.
+        assert!(e < 0.15, "corner {got:?} vs {want:?} ({e:.3} px)");
+    }
+}
