@@ -476,7 +476,13 @@ impl Model {
                 reason: e.to_string(),
             };
             let builder = ort::session::Session::builder(env).map_err(|e| refuse(&e))?;
-            let mut builder = builder.with_intra_threads(2).map_err(|e| refuse(&e))?;
+            // Two threads that block when idle instead of spinning: on two cores shared with
+            // decoding, the UI and the outputs, spinning threads cost the palm + hand landmark
+            // models 3× their time (102 ms per frame against 31 ms).
+            let builder = builder.with_intra_threads(2).map_err(|e| refuse(&e))?;
+            let mut builder = builder
+                .with_intra_op_spinning(false)
+                .map_err(|e| refuse(&e))?;
             let session = builder.commit_from_file(path).map_err(|e| refuse(&e))?;
             (Inner::Ort(Box::new(session)), name.clone())
         } else {

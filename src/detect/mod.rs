@@ -2,6 +2,8 @@
 //!
 //! - [`yolo`]: any Ultralytics-style YOLOv5 or YOLOv8/11 ONNX export;
 //! - [`palm`]: MediaPipe's palm detector (shipped in `assets/models/`), palms expanded to hands;
+//!   [`hand_landmarks`] runs MediaPipe's hand landmark model on each palm (21 keypoints, the grasp
+//!   point between thumb and index tips, open or closed);
 //! - [`workspace`]: a background model of the fixed workspace, no weights at all;
 //! - [`external`]: boxes from another program (JSONL, MOTChallenge, YOLO txt; stdin or TCP);
 //!
@@ -14,6 +16,7 @@ pub mod engine;
 pub mod external;
 mod external_error;
 pub mod filter;
+pub mod hand_landmarks;
 pub mod palm;
 pub mod tracker;
 pub mod workspace;

@@ -465,6 +465,35 @@ fn heading(n: V3) -> V3 {
     scale(f, 1.0 / norm(f).max(1e-300))
 }
 
+/// A fitted sheet's (or tag's) centre and the tips of its axes in the camera frame, metres:
+/// `[centre, x tip, y tip, z tip]`, x along the near edge (near-left → near-right), y along its
+/// side (near-left → far-left), z the table's upward normal, each `length_m` long — what the app
+/// draws over the tag. The corners (raw pixels, `[sheet] corners_px`'s order) are undistorted and
+/// their rays met with the fitted plane. `None` where a corner cannot be undistorted or its ray
+/// does not meet the plane.
+pub fn sheet_axes_in_camera(
+    k: &Intrinsics,
+    corners_px: [[f64; 2]; 4],
+    plane: &SheetPlane,
+    length_m: f64,
+) -> Option<[V3; 4]> {
+    let n = plane.normal_in_camera;
+    let hit = |raw: [f64; 2]| -> Option<V3> {
+        let r = k.back_project(k.undistort_pixel(raw).ok()?.pixel_px, 1.0);
+        ray_plane_scale(r, n, plane.camera_height_m).map(|t| scale(r, t))
+    };
+    let [nl, nr, fr, fl] = corners_px;
+    let [a, b, c, d] = [hit(nl)?, hit(nr)?, hit(fr)?, hit(fl)?];
+    let centre = scale(add(add(a, b), add(c, d)), 0.25);
+    let tip = |dir: V3| add(centre, scale(dir, length_m / norm(dir).max(1e-300)));
+    Some([
+        centre,
+        tip(sub(add(b, c), add(a, d))),
+        tip(sub(add(c, d), add(a, b))),
+        tip(n),
+    ])
+}
+
 /// Residuals of the marker constraints at θ, φ (`None` when an end is above the horizon).
 pub fn marker_residuals(
     k: &Intrinsics,
@@ -574,6 +603,48 @@ mod tests {
             for (a, b) in w.iter().zip(back) {
                 assert!((a - b).abs() < 1e-9, "{w:?} -> {back:?}");
             }
+        }
+    }
+
+    #[test]
+    fn the_axes_of_a_sheet_are_its_edges_and_the_table_normal() {
+        use crate::solver::transform::RigidTransform;
+        let k = Intrinsics {
+            width_px: 1280,
+            height_px: 800,
+            fx_px: 910.0,
+            fy_px: 905.0,
+            cx_px: 641.0,
+            cy_px: 399.0,
+            distortion: crate::solver::camera::Distortion::from_array([
+                -0.08, 0.02, 0.001, -0.0005, 0.0,
+            ]),
+        };
+        let (tilt, roll, height_m) = (0.7, 0.05, 0.62);
+        let world_from_camera =
+            RigidTransform::default_world_from_rolled_camera(tilt, roll, 0.0, height_m);
+        let to_camera = |p: V3| world_from_camera.inverse_transform_point(p);
+        let (near_m, side_m) = (0.55, 0.10);
+        let world = [
+            [near_m, 0.5 * side_m, 0.0],
+            [near_m, -0.5 * side_m, 0.0],
+            [near_m + side_m, -0.5 * side_m, 0.0],
+            [near_m + side_m, 0.5 * side_m, 0.0],
+        ];
+        let corners = world.map(|p| k.project_to_raw_px(to_camera(p)).unwrap());
+        let plane = plane_from_sheet(&k, corners, side_m, side_m).unwrap();
+        let got = sheet_axes_in_camera(&k, corners, &plane, 0.05).unwrap();
+        // In the world: the centre, then x towards the right (−Y), y away (+X), z up, 5 cm each.
+        let c = [near_m + 0.5 * side_m, 0.0, 0.0];
+        let want = [
+            c,
+            [c[0], -0.05, 0.0],
+            [c[0] + 0.05, 0.0, 0.0],
+            [c[0], 0.0, 0.05],
+        ]
+        .map(to_camera);
+        for (g, w) in got.iter().zip(want) {
+            assert!(norm(sub(*g, w)) < 1e-9, "{g:?} vs {w:?}");
         }
     }
 

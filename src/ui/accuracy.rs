@@ -8,7 +8,9 @@ use egui::{Color32, Ui};
 use crate::solver::DistanceModel;
 use crate::solver::health::health_check;
 use crate::solver::paper::{A4, PAPER_SIZES, parse_paper_size};
-use crate::solver::sheet::{HEALTH_WARN_PERCENT, SheetPlane, plane_from_sheet};
+use crate::solver::sheet::{
+    HEALTH_WARN_PERCENT, SheetPlane, plane_from_sheet, sheet_axes_in_camera,
+};
 
 /// Corner names in clicking order.
 pub const CORNERS: [&str; 4] = ["near-left", "near-right", "far-right", "far-left"];
@@ -326,8 +328,43 @@ fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
     }
 }
 
-/// The clicked sheet corners on the image.
+/// The fitted sheet's or tag's axes on the image, as OpenCV's `drawFrameAxes` draws them (x red
+/// along the near edge, y green along the side, z blue up, each half the near edge long).
+fn sheet_axes_ui(painter: &egui::Painter, app: &super::App) {
+    let Some(Ok(plane)) = fit(app) else {
+        return;
+    };
+    let (Some(k), Ok(corners)) = (
+        form_intrinsics(app),
+        <[[f64; 2]; 4]>::try_from(app.work.sheet.corners_px.clone()),
+    ) else {
+        return;
+    };
+    let length_m = 0.5 * app.work.sheet.size().0;
+    let Some(axes) = sheet_axes_in_camera(&k, corners, &plane, length_m) else {
+        return;
+    };
+    let [centre, tips @ ..] = axes.map(|p| k.project_to_raw_px(p));
+    let Some(centre) = centre else {
+        return;
+    };
+    let from = app.work.view.screen_from_image(centre);
+    let colours = [
+        Color32::from_rgb(230, 50, 50),
+        Color32::from_rgb(50, 200, 70),
+        Color32::from_rgb(60, 110, 255),
+    ];
+    for (tip, colour) in tips.iter().zip(colours) {
+        if let Some(tip) = tip {
+            let to = app.work.view.screen_from_image(*tip);
+            painter.line_segment([from, to], egui::Stroke::new(2.5, colour));
+        }
+    }
+}
+
+/// The clicked sheet corners on the image, and the axes of the plane they give.
 pub fn sheet_overlay_ui(painter: &egui::Painter, app: &super::App) {
+    sheet_axes_ui(painter, app);
     let pts: Vec<egui::Pos2> = app
         .work
         .sheet

@@ -28,6 +28,7 @@ mod detect;
 mod eval;
 mod foxglove;
 mod fuzz;
+mod hand_landmarks;
 #[cfg(feature = "gui")]
 mod live;
 mod mcap;

@@ -6,35 +6,13 @@ use super::WorkspaceDetector;
 impl WorkspaceDetector {
     /// `grown` = `mask` dilated by a square of radius `r` (rows into `scratch`, then columns).
     pub(super) fn grow(&mut self, r: usize) {
-        let (w, h) = (self.width_px as usize, self.height_px as usize);
         if r == 0 {
             self.grown.copy_from_slice(&self.mask);
             return;
         }
-        for y in 0..h {
-            let (Some(src), Some(dst)) = (
-                self.mask.get(y * w..(y + 1) * w),
-                self.scratch.get_mut(y * w..(y + 1) * w),
-            ) else {
-                continue;
-            };
-            sweep(src, dst, r, false);
-        }
-        for y in 0..h {
-            let lo = y.saturating_sub(r);
-            let hi = (y + r).min(h - 1);
-            let Some(dst) = self.grown.get_mut(y * w..(y + 1) * w) else {
-                continue;
-            };
-            if let Some(first) = self.scratch.get(lo * w..(lo + 1) * w) {
-                dst.copy_from_slice(first);
-            }
-            for yy in lo + 1..=hi {
-                if let Some(src) = self.scratch.get(yy * w..(yy + 1) * w) {
-                    dst.iter_mut().zip(src).for_each(|(d, s)| *d |= *s);
-                }
-            }
-        }
+        let w = self.width_px as usize;
+        rows(&self.mask, &mut self.scratch, w, r, false);
+        columns(&self.scratch, &mut self.grown, w, r, false);
     }
 
     /// Erosion then dilation with a square of radius `r`, separable (rows, then columns).
@@ -43,40 +21,10 @@ impl WorkspaceDetector {
         if r == 0 {
             return;
         }
-        let (w, h) = (self.width_px as usize, self.height_px as usize);
+        let w = self.width_px as usize;
         for keep_if_all in [true, false] {
-            // Rows: mask → scratch.
-            for y in 0..h {
-                let (Some(src), Some(dst)) = (
-                    self.mask.get(y * w..(y + 1) * w),
-                    self.scratch.get_mut(y * w..(y + 1) * w),
-                ) else {
-                    continue;
-                };
-                sweep(src, dst, r, keep_if_all);
-            }
-            // Columns: scratch → mask, whole rows at a time (cache-friendly, vectorised): row y
-            // is the AND (erosion) or OR (dilation) of rows y − r ..= y + r.
-            for y in 0..h {
-                let lo = y.saturating_sub(r);
-                let hi = (y + r).min(h - 1);
-                let Some(dst) = self.mask.get_mut(y * w..(y + 1) * w) else {
-                    continue;
-                };
-                if let Some(first) = self.scratch.get(lo * w..(lo + 1) * w) {
-                    dst.copy_from_slice(first);
-                }
-                for yy in lo + 1..=hi {
-                    let Some(src) = self.scratch.get(yy * w..(yy + 1) * w) else {
-                        continue;
-                    };
-                    if keep_if_all {
-                        dst.iter_mut().zip(src).for_each(|(d, s)| *d &= *s);
-                    } else {
-                        dst.iter_mut().zip(src).for_each(|(d, s)| *d |= *s);
-                    }
-                }
-            }
+            rows(&self.mask, &mut self.scratch, w, r, keep_if_all);
+            columns(&self.scratch, &mut self.mask, w, r, keep_if_all);
         }
     }
 
@@ -145,16 +93,42 @@ impl WorkspaceDetector {
     }
 }
 
+/// Each row of `src` (rows `w` wide) swept into `dst`: see [`sweep`].
+fn rows(src: &[u8], dst: &mut [u8], w: usize, r: usize, all: bool) {
+    for (s, d) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
+        sweep(s, d, r, all);
+    }
+}
+
+/// The columns' pass: row y of `dst` is the AND (`all`, erosion) or OR (dilation) of rows
+/// y − r ..= y + r of `src` (clipped at the image's ends), whole rows at a time (cache-friendly,
+/// vectorised).
+fn columns(src: &[u8], dst: &mut [u8], w: usize, r: usize, all: bool) {
+    let h = src.len() / w.max(1);
+    for (y, d) in dst.chunks_exact_mut(w).enumerate() {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r).min(h.saturating_sub(1));
+        if let Some(first) = src.get(lo * w..(lo + 1) * w) {
+            d.copy_from_slice(first);
+        }
+        for s in (lo + 1..=hi).filter_map(|yy| src.get(yy * w..(yy + 1) * w)) {
+            combine(d, s, all);
+        }
+    }
+}
+
+/// `dst[i] &= src[i]` (`all`) or `dst[i] |= src[i]`.
+fn combine(dst: &mut [u8], src: &[u8], all: bool) {
+    if all {
+        dst.iter_mut().zip(src).for_each(|(d, s)| *d &= *s);
+    } else {
+        dst.iter_mut().zip(src).for_each(|(d, s)| *d |= *s);
+    }
+}
+
 /// 1D erosion (`all`) or dilation (any) of a 0/1 row with a window of radius `r` (clipped at the
 /// row's ends): the AND or OR of the row shifted by −r ..= r, whole slices at a time (vectorised).
 pub(super) fn sweep(src: &[u8], dst: &mut [u8], r: usize, all: bool) {
-    fn combine(dst: &mut [u8], src: &[u8], all: bool) {
-        if all {
-            dst.iter_mut().zip(src).for_each(|(d, s)| *d &= *s);
-        } else {
-            dst.iter_mut().zip(src).for_each(|(d, s)| *d |= *s);
-        }
-    }
     dst.copy_from_slice(src);
     let n = src.len();
     for k in 1..=r.min(n.saturating_sub(1)) {

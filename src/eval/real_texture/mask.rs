@@ -43,13 +43,7 @@ pub(super) fn components(mask: &[bool], w: usize, h: usize) -> Vec<Region> {
                 region.bbox[2].max(x),
                 region.bbox[3].max(y),
             ];
-            let next = [
-                (x > 0).then(|| i - 1),
-                (x + 1 < w).then_some(i + 1),
-                (y > 0).then(|| i - w),
-                (y + 1 < h).then_some(i + w),
-            ];
-            for n in next.into_iter().flatten() {
+            for n in neighbours4(i, w, h).into_iter().flatten() {
                 if mask.get(n).copied().unwrap_or(false) && !seen.get(n).copied().unwrap_or(true) {
                     if let Some(s) = seen.get_mut(n) {
                         *s = true;
@@ -61,6 +55,17 @@ pub(super) fn components(mask: &[bool], w: usize, h: usize) -> Vec<Region> {
         out.push(region);
     }
     out
+}
+
+/// The 4-neighbours of pixel `i` of a `w` × `h` image (`None` beyond its edges).
+fn neighbours4(i: usize, w: usize, h: usize) -> [Option<usize>; 4] {
+    let (x, y) = (i % w, i / w);
+    [
+        (x > 0).then(|| i - 1),
+        (x + 1 < w).then_some(i + 1),
+        (y > 0).then(|| i - w),
+        (y + 1 < h).then_some(i + w),
+    ]
 }
 
 /// The pixels not in `mask` reachable from the crop's border through pixels not in `mask`.
@@ -78,14 +83,7 @@ pub(super) fn reach_from_border(mask: &[bool], w: usize, h: usize) -> Vec<bool> 
         }
     }
     while let Some(i) = stack.pop() {
-        let (x, y) = (i % w, i / w);
-        let next = [
-            (x > 0).then(|| i - 1),
-            (x + 1 < w).then_some(i + 1),
-            (y > 0).then(|| i - w),
-            (y + 1 < h).then_some(i + w),
-        ];
-        for n in next.into_iter().flatten() {
+        for n in neighbours4(i, w, h).into_iter().flatten() {
             if !mask.get(n).copied().unwrap_or(true) && !reached.get(n).copied().unwrap_or(true) {
                 if let Some(r) = reached.get_mut(n) {
                     *r = true;
