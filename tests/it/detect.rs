@@ -21,13 +21,13 @@ use deskrange::detect::{Detector, FilterOptions, Pipeline, Tracker, TrackerOptio
 use deskrange::formats::FrameRecord;
 use deskrange::synth::{Noise, Scene, render};
 
-fn root() -> PathBuf {
+pub(crate) fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 /// ONNX Runtime's library, which the `#[ignore = "needs the onnxruntime library …"]` tests need:
 /// they fail with the reason when run (`--include-ignored`) without it.
-fn require_ort() -> EngineChoice {
+pub(crate) fn require_ort() -> EngineChoice {
     if let Err(e) = find_ort_library() {
         panic!(
             "{e} (pip install onnxruntime==1.32.0 into ~/.cache/deskrange/py/<venv>, or set ORT_DYLIB_PATH)"

@@ -25,27 +25,12 @@
     missing_docs
 )]
 
-use std::path::PathBuf;
-
 use deskrange::detect::boxes::PixelsRef;
-use deskrange::detect::engine::{EngineChoice, find_ort_library};
+use deskrange::detect::engine::EngineChoice;
 use deskrange::detect::hand_landmarks::{Hand, HandLandmarker, HandOptions, landmark};
 use deskrange::detect::palm::PalmDetector;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// ONNX Runtime's library, which the `#[ignore = "needs the onnxruntime library …"]` tests need:
-/// they fail with the reason when run (`--include-ignored`) without it.
-fn require_ort() -> EngineChoice {
-    if let Err(e) = find_ort_library() {
-        panic!(
-            "{e} (pip install onnxruntime==1.32.0 into ~/.cache/deskrange/py/<venv>, or set ORT_DYLIB_PATH)"
-        );
-    }
-    EngineChoice::Ort
-}
+use crate::detect::{require_ort, root};
 
 /// How far a landmark may be from the hand-set position, image pixels: about one finger's width
 /// in these 480×640 photos (a finger is ~40 px wide, the hand ~200 px), since the hidden
