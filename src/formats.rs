@@ -123,6 +123,52 @@ pub struct DetectionRecord {
     /// Desk/air hint.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub support: Option<SupportRecord>,
+    /// A `hand` box's landmarks (the palm detector with the hand landmark model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<HandRecord>,
+}
+
+/// The hand landmark model's reading of a `hand` box, as a detections file carries it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandRecord {
+    /// The grasp point, halfway between the thumb tip and the index tip, raw image pixels.
+    pub grasp_point_px: [f64; 2],
+    /// Open (some fingertip far from the wrist) or closed.
+    pub open: bool,
+    /// The 21 landmarks in MediaPipe's order (wrist, thumb ×4, index ×4, …), raw image pixels.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub landmarks_px: Vec<[f64; 2]>,
+    /// How open: the farthest fingertip from the wrist, in palm sizes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub openness: Option<f64>,
+    /// `left` or `right` (the person's hand).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub handedness: Option<String>,
+    /// The model's hand presence, 0–1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub presence: Option<f64>,
+}
+
+/// What a hand row's hand does ([`crate::solver::handover`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HandResultRecord {
+    /// Open or closed, as detected.
+    pub open: bool,
+    /// The grasp point, raw image pixels.
+    pub grasp_point_px: [f64; 2],
+    /// The grasp point in the World frame, metres: at the held object's depth, else the hand's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp_point_in_world_m: Option<[f64; 3]>,
+    /// The track this hand holds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub holding_track_id: Option<u64>,
+    /// Holding an object carried towards the robot, or held still within its reach.
+    pub handover_ready: bool,
+    /// When ready: where the robot should take it (the predicted end of its motion with
+    /// `--smooth`, else where it is), World metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub handover_point_in_world_m: Option<[f64; 3]>,
 }
 
 impl DetectionRecord {
@@ -133,6 +179,11 @@ impl DetectionRecord {
             bbox_xyxy_px: self.bbox_xyxy_px,
             support: self.support.map(Support::from),
         }
+    }
+
+    /// Whether this is a hand (a `hand` label, or hand landmarks).
+    pub fn is_hand(&self) -> bool {
+        self.hand.is_some() || self.label.as_deref() == Some("hand")
     }
 }
 
@@ -207,6 +258,12 @@ pub struct ResultRecord {
     /// `--smooth`: σ of the predicted end time, seconds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sigma_motion_end_time_s: Option<f64>,
+    /// A hand row with landmarks: what the hand does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<HandResultRecord>,
+    /// An object row: the track id of the hand that holds it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_by_track_id: Option<u64>,
     /// Why this detection has no result (error rows).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -240,6 +297,8 @@ impl ResultRecord {
             motion_end_time_s: None,
             sigma_motion_end_m: None,
             sigma_motion_end_time_s: None,
+            hand: None,
+            held_by_track_id: None,
             error: None,
         };
         match outcome {
@@ -264,11 +323,87 @@ impl ResultRecord {
 
 /// Solve one frame's detections in order, one result row each.
 pub fn solve_record(solver: &mut Solver, frame: &FrameRecord) -> Vec<ResultRecord> {
-    frame
+    solve_record_with_outcomes(solver, frame).0
+}
+
+/// As [`solve_record`], with the solver's outcome of each detection.
+pub fn solve_record_with_outcomes(
+    solver: &mut Solver,
+    frame: &FrameRecord,
+) -> (Vec<ResultRecord>, FrameOutcomes) {
+    let (mut rows, outcomes): (Vec<_>, Vec<_>) = frame
         .detections
         .iter()
-        .map(|d| solve_detection(solver, frame, d).0)
-        .collect()
+        .map(|d| solve_detection(solver, frame, d))
+        .unzip();
+    apply_hands(solver, frame, &mut rows);
+    (rows, outcomes)
+}
+
+/// The hands of a solved frame ([`crate::solver::handover`]): each hand row's state, and on each
+/// held object's row the hand holding it. Hands without a track id get no hold state.
+pub fn apply_hands(solver: &mut Solver, frame: &FrameRecord, rows: &mut [ResultRecord]) {
+    use crate::solver::handover::{HandSeen, ObjectSeen};
+    let mut hands = Vec::new();
+    for (i, (d, r)) in frame.detections.iter().zip(rows.iter_mut()).enumerate() {
+        let Some(h) = &d.hand else { continue };
+        r.hand = Some(HandResultRecord {
+            open: h.open,
+            grasp_point_px: h.grasp_point_px,
+            grasp_point_in_world_m: None,
+            holding_track_id: None,
+            handover_ready: false,
+            handover_point_in_world_m: None,
+        });
+        if let Some(id) = d.track_id {
+            let seen = HandSeen {
+                hand_track_id: id,
+                grasp_point_px: h.grasp_point_px,
+                open: h.open,
+                depth_m: r.depth_m,
+            };
+            hands.push((i, seen));
+        }
+    }
+    if hands.is_empty() {
+        return;
+    }
+    let objects: Vec<ObjectSeen> = frame
+        .detections
+        .iter()
+        .zip(rows.iter())
+        .filter(|(d, _)| !d.is_hand())
+        .filter_map(|(d, r)| {
+            Some(ObjectSeen {
+                track_id: d.track_id?,
+                bbox_xyxy_px: d.bbox_xyxy_px,
+                depth_m: r.depth_m,
+                point_in_world_m: r.filtered_point_in_world_m.or(r.point_in_world_m),
+                velocity_in_world_m_s: r.velocity_in_world_m_s,
+                motion_end_in_world_m: r.motion_end_in_world_m,
+            })
+        })
+        .collect();
+    let t_s = solver.frame_time_s(frame.frame, frame.time_s);
+    let (calibration, handover) = solver.handover_mut();
+    let seen: Vec<HandSeen> = hands.iter().map(|(_, h)| *h).collect();
+    let states = handover.update(calibration, t_s, &seen, &objects);
+    for ((i, hand), state) in hands.iter().zip(states) {
+        if let Some(r) = rows.get_mut(*i).and_then(|r| r.hand.as_mut()) {
+            r.grasp_point_in_world_m = state.grasp_point_in_world_m;
+            r.holding_track_id = state.holding_track_id;
+            r.handover_ready = state.handover_ready;
+            r.handover_point_in_world_m = state.handover_point_in_world_m;
+        }
+        let Some(held) = state.holding_track_id else {
+            continue;
+        };
+        for (d, r) in frame.detections.iter().zip(rows.iter_mut()) {
+            if d.track_id == Some(held) && !d.is_hand() {
+                r.held_by_track_id = Some(hand.hand_track_id);
+            }
+        }
+    }
 }
 
 /// Solve one detection into its result row (smoothed, with `--smooth`), and the solver's outcome.
@@ -403,9 +538,8 @@ where
         }
         let frame = parse_frame_line(&line, line_number)?;
         summary.frames += 1;
-        let mut rows = Vec::with_capacity(frame.detections.len());
-        for detection in &frame.detections {
-            let (row, outcome) = solve_detection(solver, &frame, detection);
+        let (rows, outcomes) = solve_record_with_outcomes(solver, &frame);
+        for (row, outcome) in rows.iter().zip(&outcomes) {
             summary.detections += 1;
             if outcome.is_ok() {
                 summary.ok += 1;
@@ -413,10 +547,9 @@ where
                 summary.errors += 1;
             }
             out.clear();
-            serde_json::to_writer(&mut out, &row)?;
+            serde_json::to_writer(&mut out, row)?;
             out.push(b'\n');
             output.write_all(&out).map_err(FormatError::Write)?;
-            rows.push(row);
         }
         on_frame(frame, rows).map_err(|e| FormatError::Observer(e.into()))?;
         on_progress(bytes);

@@ -40,6 +40,11 @@ pub(super) fn parse_rect(text: &str) -> Result<[f64; 4], String> {
     Ok(r)
 }
 
+/// A point `x,y,z`, metres.
+pub(super) fn parse_point(text: &str) -> Result<[f64; 3], String> {
+    parse_numbers::<3>(text)
+}
+
 /// Two numbers `a,b`.
 pub(super) fn parse_pair(text: &str) -> Result<[f64; 2], String> {
     parse_numbers::<2>(text)

@@ -50,6 +50,9 @@ pub struct DetectArgs {
     /// Workspace: do not run the palm detector.
     #[arg(long)]
     pub no_hands: bool,
+    /// Do not run the hand landmark model on the palms (no `hand` landmarks in the boxes file).
+    #[arg(long)]
+    pub no_landmarks: bool,
     /// External: boxes from a detections JSONL, a MOTChallenge `.txt` or a folder of YOLO txt.
     #[arg(long)]
     pub boxes: Option<PathBuf>,
@@ -133,6 +136,9 @@ fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
     if args.no_hands {
         s.workspace.hands = false;
     }
+    if args.no_landmarks {
+        s.palm.landmarks = Some(false);
+    }
     s.external.path = args.boxes.clone().or(s.external.path);
     for (i, r) in args.exclude.iter().enumerate() {
         s.filter
@@ -177,20 +183,23 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
     // (constant memory) instead of being loaded as a detector.
     let streaming_boxes =
         images.is_none() && settings.backend == crate::detect::BackendKind::External;
-    let detector: Box<dyn crate::detect::Detector> = if streaming_boxes {
+    let mut pipeline = if streaming_boxes {
         let path =
             settings.external.path.clone().context(
                 "give --images, or --backend external --boxes FILE to convert boxes alone",
             )?;
-        Box::new(external::ExternalDetector::new(
-            &[],
-            format!("external boxes streamed from {}", path.display()),
-        ))
+        Pipeline::new(
+            Box::new(external::ExternalDetector::new(
+                &[],
+                format!("external boxes streamed from {}", path.display()),
+            )),
+            settings.filter.clone(),
+            settings.tracker,
+        )
     } else {
-        settings.build(first_wh.map(|(w, h)| [w, h]))?
+        settings.build_pipeline(first_wh.map(|(w, h)| [w, h]), None)?
     };
-    eprintln!("detector: {}", detector.describe());
-    let mut pipeline = Pipeline::new(detector, settings.filter.clone(), settings.tracker);
+    eprintln!("detector: {}", pipeline.describe());
     let time_of = |frame: u64| (args.frame_rate > 0.0).then(|| frame as f64 / args.frame_rate);
     // The outputs beside the boxes file, the same sinks `solve` and `live` use: Rerun (waited
     // for: nothing is dropped) and MCAP. With a profile the boxes are solved for them (the 3D

@@ -56,6 +56,9 @@ pub struct LiveArgs {
     /// Workspace: do not run the palm detector.
     #[arg(long)]
     pub no_hands: bool,
+    /// Do not run the hand landmark model on the palms (no grasp point, hold or handover state).
+    #[arg(long)]
+    pub no_landmarks: bool,
     /// The model: YOLO's (`--backend yolo`), else the palm detector's (as for `detect`).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -84,6 +87,10 @@ pub struct LiveArgs {
     /// results and the robot outputs carry the filtered point).
     #[arg(long)]
     pub smooth: bool,
+    /// Where the robot is, World metres `x,y,z`, for the hands' *handover ready* state (default:
+    /// the camera's foot on the table).
+    #[arg(long, value_parser = super::args::parse_point)]
+    pub robot_at: Option<[f64; 3]>,
     /// Stop after this many processed frames (0: run until interrupted).
     #[arg(long, default_value_t = 0)]
     pub frames: u64,
@@ -99,7 +106,7 @@ pub struct LiveArgs {
 /// `--seconds`, Ctrl-C or SIGTERM; then every sink is finished (results flushed, `.rrd` and MCAP
 /// closed) and the summary printed.
 pub(super) fn run(args: &LiveArgs) -> Result<()> {
-    use crate::detect::{DetectSettings, Pipeline, PixelsRef};
+    use crate::detect::{DetectSettings, PixelsRef};
     use crate::live::{LiveStatus, robot};
     use crate::pipeline::{FrameIn, PipelineError};
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -116,17 +123,24 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     if args.no_hands {
         settings.workspace.hands = false;
     }
+    if args.no_landmarks {
+        settings.palm.landmarks = Some(false);
+    }
     super::detect::route_model(&mut settings, args.model.clone());
-    let detector = settings.build(None)?;
-    eprintln!("detector: {}", detector.describe());
+    let detect = settings.build_pipeline(None, None)?;
+    eprintln!("detector: {}", detect.describe());
     let geometry = crate::sinks::ros2::CellGeometry::from_calibration(&calibration);
     let scene = crate::rerun_log::Scene::from_calibration(&calibration);
     let mut pipeline = FramePipeline::new(
-        Pipeline::new(detector, settings.filter.clone(), settings.tracker),
-        Some(if args.smooth {
-            Solver::new(calibration).with_smoothing(SmoothConfig::default(), args.replay_fps)
-        } else {
-            Solver::new(calibration)
+        detect,
+        Some({
+            let solver = Solver::new(calibration)
+                .with_handover(super::solve::handover_config(args.robot_at));
+            if args.smooth {
+                solver.with_smoothing(SmoothConfig::default(), args.replay_fps)
+            } else {
+                solver
+            }
         }),
     );
     let mut outputs = Vec::new();

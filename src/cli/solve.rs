@@ -17,6 +17,17 @@ use crate::session;
 use crate::solver::Solver;
 use crate::solver::smooth::SmoothConfig;
 
+/// The hold and handover rules with the robot at `robot_at` (World metres; `None`: the camera's
+/// foot on the table).
+pub(super) fn handover_config(
+    robot_at: Option<[f64; 3]>,
+) -> crate::solver::handover::HandoverConfig {
+    crate::solver::handover::HandoverConfig {
+        robot_in_world_m: robot_at,
+        ..Default::default()
+    }
+}
+
 /// `deskrange solve`.
 #[derive(Debug, Args)]
 pub struct SolveArgs {
@@ -43,13 +54,17 @@ pub struct SolveArgs {
     /// Frames per second, for `--smooth` where a frame has no `time_s`.
     #[arg(long, default_value_t = 30.0, value_parser = super::args::positive_rate)]
     pub frame_rate: f64,
+    /// Where the robot is, World metres `x,y,z`, for the hands' *handover ready* state (default:
+    /// the camera's foot on the table).
+    #[arg(long, value_parser = super::args::parse_point)]
+    pub robot_at: Option<[f64; 3]>,
 }
 
 /// `deskrange solve`.
 pub(super) fn run(args: &SolveArgs) -> Result<()> {
     args.mcap.refuse_images("solve")?;
     let (_, calibration) = session::load_profile(&args.profile)?;
-    let mut solver = Solver::new(calibration);
+    let mut solver = Solver::new(calibration).with_handover(handover_config(args.robot_at));
     if args.smooth {
         solver = solver.with_smoothing(SmoothConfig::default(), args.frame_rate);
     }

@@ -62,6 +62,7 @@ fn record_of(b: &BoxDetection, track_id: Option<u64>) -> DetectionRecord {
         score: Some(b.score),
         bbox_xyxy_px: b.bbox_xyxy_px,
         support: None,
+        hand: None,
     }
 }
 
@@ -183,6 +184,7 @@ pub fn read_mot(reader: impl BufRead, name: &str) -> Result<Vec<FrameRecord>, Ex
                 score: Some(conf),
                 bbox_xyxy_px: [x0, y0, x0 + w, y0 + h],
                 support: None,
+                hand: None,
             });
     }
     Ok(frames
@@ -320,6 +322,7 @@ pub fn parse_yolo_txt(
             score: Some(conf),
             bbox_xyxy_px,
             support: None,
+            hand: None,
         });
     }
     Ok(detections)

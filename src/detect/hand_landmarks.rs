@@ -43,6 +43,30 @@ pub mod landmark {
     pub const FINGERTIPS: [usize; 4] = [INDEX_TIP, MIDDLE_TIP, RING_TIP, PINKY_TIP];
     /// How many landmarks the model gives.
     pub const COUNT: usize = 21;
+    /// The skeleton's bones as landmark pairs (MediaPipe's `HAND_CONNECTIONS`).
+    pub const CONNECTIONS: [(usize, usize); 21] = [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (3, 4),
+        (0, 5),
+        (5, 6),
+        (6, 7),
+        (7, 8),
+        (5, 9),
+        (9, 10),
+        (10, 11),
+        (11, 12),
+        (9, 13),
+        (13, 14),
+        (14, 15),
+        (15, 16),
+        (13, 17),
+        (0, 17),
+        (17, 18),
+        (18, 19),
+        (19, 20),
+    ];
 }
 
 /// Why the landmark model was refused or a frame could not go through it.

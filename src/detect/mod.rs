@@ -124,6 +124,9 @@ pub enum DetectError {
     /// The external backend's error.
     #[error(transparent)]
     External(#[from] ExternalError),
+    /// The hand landmark model's error.
+    #[error(transparent)]
+    HandLandmarks(#[from] hand_landmarks::HandLandmarkError),
 }
 
 /// Something that finds boxes in a frame.
@@ -141,6 +144,12 @@ pub trait Detector: Send {
         frame: u64,
         image: &PixelsRef<'_>,
     ) -> Result<Vec<BoxDetection>, DetectError>;
+
+    /// The palms the last [`Self::detect`] found, for the hand landmark model: the palm detector's
+    /// own, or those of the palm detector a backend runs beside its own; none for the others.
+    fn last_palms(&self) -> &[palm::Palm] {
+        &[]
+    }
 }
 
 /// Schema tag of detector settings files.
@@ -186,6 +195,11 @@ pub struct PalmSettings {
     pub model: Option<PathBuf>,
     /// Minimum score.
     pub score_min: Option<f64>,
+    /// Run the hand landmark model on each palm (21 keypoints, grasp point, open or closed, what
+    /// the hand holds); default on.
+    pub landmarks: Option<bool>,
+    /// A replacement landmark model (default: the shipped `assets/models/hand_landmark_full.onnx`).
+    pub landmark_model: Option<PathBuf>,
 }
 
 /// `[workspace]`.
@@ -292,6 +306,43 @@ impl DetectSettings {
     /// A missing model, background or file; anything the backends refuse.
     pub fn build(&self, image_wh: Option<[u32; 2]>) -> Result<Box<dyn Detector>, DetectError> {
         self.build_with_background(image_wh, None)
+    }
+
+    /// Whether these settings run the palm detector (the palm backend, or the workspace's hands).
+    pub fn runs_palms(&self) -> bool {
+        match self.backend {
+            BackendKind::Palm => true,
+            BackendKind::Workspace => self.workspace.hands,
+            BackendKind::Yolo | BackendKind::External => false,
+        }
+    }
+
+    /// Whether the hand landmark model runs: on the palms, unless `[palm] landmarks = false`.
+    pub fn runs_landmarks(&self) -> bool {
+        self.runs_palms() && self.palm.landmarks.unwrap_or(true)
+    }
+
+    /// The whole detection pipeline: the detector ([`Self::build_with_background`]), the filter,
+    /// the tracker, and the hand landmark model when [`Self::runs_landmarks`].
+    ///
+    /// # Errors
+    /// As [`Self::build`], or a landmark model that cannot be loaded.
+    pub fn build_pipeline(
+        &self,
+        image_wh: Option<[u32; 2]>,
+        captured: Option<&PixelsRef<'_>>,
+    ) -> Result<Pipeline, DetectError> {
+        let detector = self.build_with_background(image_wh, captured)?;
+        let pipeline = Pipeline::new(detector, self.filter.clone(), self.tracker);
+        Ok(if self.runs_landmarks() {
+            pipeline.with_landmarks(hand_landmarks::HandLandmarker::load(
+                self.palm.landmark_model.as_deref(),
+                self.engine,
+                hand_landmarks::HandOptions::default(),
+            )?)
+        } else {
+            pipeline
+        })
     }
 
     /// As [`Self::build`], with the empty workspace given as pixels (captured in the app) for
@@ -407,22 +458,58 @@ pub struct PipelineFrame {
     pub track_ids: Vec<u64>,
     /// Boxes the filter dropped, with the reason.
     pub dropped: Vec<(BoxDetection, Rejection)>,
-    /// Time spent in the detector.
+    /// Each kept box's hand landmarks (`hand` boxes, with the landmark model), in box order.
+    pub hands: Vec<Option<hand_landmarks::Hand>>,
+    /// Time spent in the detector (the landmark model included).
     pub detect_time: Duration,
 }
 
 impl PipelineFrame {
     /// As a detections-file record.
     pub fn record(&self, time_s: Option<f64>) -> crate::formats::FrameRecord {
-        external::frame_record(self.frame, time_s, &self.boxes, &self.track_ids)
+        let mut record = external::frame_record(self.frame, time_s, &self.boxes, &self.track_ids);
+        for (d, h) in record.detections.iter_mut().zip(&self.hands) {
+            d.hand = h.as_ref().map(hand_landmarks::Hand::to_record);
+        }
+        record
     }
 }
 
-/// Detector, filter and tracker in a row.
+/// Give each hand to the kept `hand` box that holds most of its landmarks (at least half of
+/// them; each box one hand, the hand with the most landmarks in it first).
+pub fn attach_hands(
+    boxes: &[BoxDetection],
+    hands: Vec<hand_landmarks::Hand>,
+) -> Vec<Option<hand_landmarks::Hand>> {
+    let mut pairs: Vec<(usize, usize, usize)> = Vec::new();
+    for (h, hand) in hands.iter().enumerate() {
+        for (b, bx) in boxes.iter().enumerate() {
+            let n = hand.landmarks_in(bx.bbox_xyxy_px);
+            if bx.label == "hand" && 2 * n >= hand_landmarks::landmark::COUNT {
+                pairs.push((n, h, b));
+            }
+        }
+    }
+    pairs.sort_by_key(|p| std::cmp::Reverse(p.0));
+    let mut hands: Vec<Option<hand_landmarks::Hand>> = hands.into_iter().map(Some).collect();
+    let mut out: Vec<Option<hand_landmarks::Hand>> = vec![None; boxes.len()];
+    for (_, h, b) in pairs {
+        if let Some(slot) = out.get_mut(b)
+            && slot.is_none()
+            && let Some(hand) = hands.get_mut(h).and_then(Option::take)
+        {
+            *slot = Some(hand);
+        }
+    }
+    out
+}
+
+/// Detector, filter and tracker in a row, and the hand landmark model on the detector's palms.
 pub struct Pipeline {
     detector: Box<dyn Detector>,
     filter: FilterOptions,
     tracker: Tracker,
+    landmarker: Option<hand_landmarks::HandLandmarker>,
 }
 
 impl std::fmt::Debug for Pipeline {
@@ -445,12 +532,23 @@ impl Pipeline {
             detector,
             filter,
             tracker: Tracker::new(tracker),
+            landmarker: None,
         }
     }
 
-    /// The detector's description.
+    /// Run the hand landmark model on each palm the detector finds (the palm and workspace
+    /// backends), giving each `hand` box its landmarks.
+    pub fn with_landmarks(mut self, landmarker: hand_landmarks::HandLandmarker) -> Self {
+        self.landmarker = Some(landmarker);
+        self
+    }
+
+    /// The detector's description (and the landmark model's).
     pub fn describe(&self) -> String {
-        self.detector.describe()
+        match &self.landmarker {
+            Some(l) => format!("{}, {}", self.detector.describe(), l.describe()),
+            None => self.detector.describe(),
+        }
     }
 
     /// Detect, filter, track one frame.
@@ -464,8 +562,18 @@ impl Pipeline {
     ) -> Result<PipelineFrame, DetectError> {
         let start = Instant::now();
         let boxes = self.detector.detect(frame, image)?;
+        let hands = match self.landmarker.as_mut() {
+            Some(l) if !self.detector.last_palms().is_empty() => {
+                l.hands(image, self.detector.last_palms())?
+            }
+            _ => Vec::new(),
+        };
         let detect_time = start.elapsed();
-        Ok(self.filter_and_track(frame, boxes, detect_time))
+        let mut out = self.filter_and_track(frame, boxes, detect_time);
+        if !hands.is_empty() {
+            out.hands = attach_hands(&out.boxes, hands);
+        }
+        Ok(out)
     }
 
     /// Filter and track boxes found elsewhere (a detections file streamed line by line).
@@ -479,6 +587,7 @@ impl Pipeline {
         let track_ids = self.tracker.update(&boxes);
         PipelineFrame {
             frame,
+            hands: vec![None; boxes.len()],
             boxes,
             track_ids,
             dropped,

@@ -265,6 +265,7 @@ pub struct PalmDetector {
     anchors: Vec<Anchor>,
     options: PalmOptions,
     description: String,
+    last: Vec<Palm>,
 }
 
 impl PalmDetector {
@@ -296,6 +297,7 @@ impl PalmDetector {
             anchors,
             options,
             description,
+            last: Vec::new(),
         })
     }
 
@@ -364,8 +366,9 @@ impl Detector for PalmDetector {
         image: &PixelsRef<'_>,
     ) -> Result<Vec<BoxDetection>, DetectError> {
         let (w, h) = (f64::from(image.width_px), f64::from(image.height_px));
+        self.last = self.palms(image)?;
         Ok(self
-            .palms(image)?
+            .last
             .iter()
             .map(|p| {
                 let b = hand_box(p, &self.options);
@@ -381,6 +384,10 @@ impl Detector for PalmDetector {
                 }
             })
             .collect())
+    }
+
+    fn last_palms(&self) -> &[Palm] {
+        &self.last
     }
 }
 

@@ -104,6 +104,8 @@ pub(super) struct TrackState {
     seen_last_frame: HashSet<u64>,
     /// Each track's last support, for the desk ↔ air events.
     support: HashMap<u64, Option<SupportRecord>>,
+    /// The hands' last states.
+    hands: super::hands::HandLog,
 }
 
 /// `cup #3` (label and track id).
@@ -231,6 +233,7 @@ pub(super) fn log_frame(
             .with_show_labels(true),
     )?;
     rec.log("world/camera/image/detections", &description(full.clone()))?;
+    super::hands::log_hands(rec, f, &mut tracks.hands)?;
 
     let mut seen = HashSet::new();
     let mut untracked = Vec::new();

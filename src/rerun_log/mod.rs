@@ -53,6 +53,7 @@ pub const JPEG_QUALITY: u8 = 85;
 mod blueprint;
 mod error;
 mod frame;
+mod hands;
 mod target;
 
 pub use blueprint::{default_blueprint, read_blueprint_file};

@@ -53,6 +53,9 @@ pub struct FoxgloveSink {
     camera_info: Arc<RawChannel>,
     tf_static: Arc<RawChannel>,
     motion_end: Arc<RawChannel>,
+    hands: Arc<RawChannel>,
+    handover: Arc<RawChannel>,
+    hands_gate: crate::sinks::ros2::HandsGate,
     image: Arc<RawChannel>,
     scene: Channel<SceneUpdate>,
     geometry: Option<CellGeometry>,
@@ -229,6 +232,10 @@ impl FoxgloveSink {
         let tf_static = ros_channel::<TfMessage>(&ctx, "/tf_static").map_err(err)?;
         let motion_end =
             ros_channel::<PointStamped>(&ctx, &format!("/{cell}/motion_end")).map_err(err)?;
+        let hands =
+            ros_channel::<Detection3DArray>(&ctx, &format!("/{cell}/hands")).map_err(err)?;
+        let handover =
+            ros_channel::<PointStamped>(&ctx, &format!("/{cell}/handover")).map_err(err)?;
         let image = ros_channel::<CompressedImage>(&ctx, &format!("/{cell}/image_raw/compressed"))
             .map_err(err)?;
         let scene = ChannelBuilder::new(format!("/{cell}/scene"))
@@ -248,6 +255,9 @@ impl FoxgloveSink {
             camera_info,
             tf_static,
             motion_end,
+            hands,
+            handover,
+            hands_gate: crate::sinks::ros2::HandsGate::default(),
             image,
             scene,
             geometry,
@@ -328,6 +338,14 @@ impl FoxgloveSink {
         }
         for end in motion_ends(stamp_s, &out.results) {
             Self::send(&self.motion_end, end.header.stamp.as_unix_s(), &end)?;
+        }
+        if self.hands_gate.send(&out.results)
+            && let Some(g) = &self.geometry
+        {
+            Self::send(&self.hands, stamp_s, &g.hands(stamp_s, &out.results))?;
+        }
+        for handover in crate::sinks::ros2::handovers(stamp_s, &out.results) {
+            Self::send(&self.handover, stamp_s, &handover)?;
         }
         // The JPEG only when someone is watching: it costs the pipeline ~10 ms a frame.
         if let Some(frame) = image

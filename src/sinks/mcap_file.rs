@@ -77,6 +77,10 @@ pub struct Topics {
     pub tf_static: String,
     /// `/<cell>/motion_end` (PointStamped, with `--smooth`).
     pub motion_end: String,
+    /// `/<cell>/hands` (Detection3DArray: grasp points, what each hand holds).
+    pub hands: String,
+    /// `/<cell>/handover` (PointStamped: where to take an object being handed over).
+    pub handover: String,
     /// `/<cell>/image_raw/compressed` (CompressedImage, with `--mcap-images`).
     pub image: String,
 }
@@ -89,6 +93,8 @@ impl Topics {
             camera_info: format!("/{cell}/camera_info"),
             tf_static: "/tf_static".to_owned(),
             motion_end: format!("/{cell}/motion_end"),
+            hands: format!("/{cell}/hands"),
+            handover: format!("/{cell}/handover"),
             image: format!("/{cell}/image_raw/compressed"),
         }
     }
@@ -98,6 +104,8 @@ struct Channels {
     /// Only with images.
     image: Option<u16>,
     motion_end: u16,
+    hands: u16,
+    handover: u16,
     detections: u16,
     camera_info: u16,
     tf_static: u16,
@@ -109,6 +117,7 @@ pub struct McapSink {
     writer: Option<mcap::Writer<BufWriter<File>>>,
     channels: Channels,
     geometry: Option<CellGeometry>,
+    hands_gate: crate::sinks::ros2::HandsGate,
     statics_written: bool,
     /// Live: finish the chunk at least this often.
     flush_every: Option<Duration>,
@@ -195,12 +204,23 @@ impl McapSink {
                 crate::sinks::ros2::PointStamped::TYPE_NAME,
                 crate::sinks::ros2::PointStamped::schema(),
             )?,
+            hands: channel(
+                &topics.hands,
+                crate::sinks::ros2::Detection3DArray::TYPE_NAME,
+                crate::sinks::ros2::Detection3DArray::schema(),
+            )?,
+            handover: channel(
+                &topics.handover,
+                crate::sinks::ros2::PointStamped::TYPE_NAME,
+                crate::sinks::ros2::PointStamped::schema(),
+            )?,
         };
         Ok(Self {
             path: path.to_owned(),
             writer: Some(writer),
             channels,
             geometry,
+            hands_gate: crate::sinks::ros2::HandsGate::default(),
             statics_written: false,
             flush_every: live.then_some(Duration::from_secs(1)),
             last_flush: Instant::now(),
@@ -283,6 +303,15 @@ impl McapSink {
         for end in crate::sinks::ros2::motion_ends(stamp_s, &out.results) {
             let t = end.header.stamp.as_unix_s();
             self.write(self.channels.motion_end, t, &end)?;
+        }
+        if self.hands_gate.send(&out.results)
+            && let Some(g) = &self.geometry
+        {
+            let hands = g.hands(stamp_s, &out.results);
+            self.write(self.channels.hands, stamp_s, &hands)?;
+        }
+        for handover in crate::sinks::ros2::handovers(stamp_s, &out.results) {
+            self.write(self.channels.handover, stamp_s, &handover)?;
         }
         self.frames += 1;
         if let Some(every) = self.flush_every

@@ -454,6 +454,51 @@ pub fn motion_ends(stamp_s: f64, results: &[ResultRecord]) -> Vec<PointStamped> 
         .collect()
 }
 
+/// `/<cell>/handover`: one message per hand whose held object is ready to be handed over, in
+/// input order, stamped `stamp_s` (the frame's capture time): where the robot should take it.
+pub fn handovers(stamp_s: f64, results: &[ResultRecord]) -> Vec<PointStamped> {
+    results
+        .iter()
+        .filter_map(|r| {
+            let h = r.hand.as_ref().filter(|h| h.handover_ready)?;
+            Some(PointStamped {
+                header: Header {
+                    stamp: Time::from_unix_s(stamp_s),
+                    frame_id: WORLD_FRAME_ID.to_owned(),
+                },
+                point: h.handover_point_in_world_m?.into(),
+            })
+        })
+        .collect()
+}
+
+/// When `/<cell>/hands` is sent: on frames with hands (landmarks), and on the first frame after
+/// they are gone (an empty array: no hand any more).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HandsGate {
+    had_hands: bool,
+}
+
+impl HandsGate {
+    /// Whether to send `/<cell>/hands` for this frame's rows.
+    pub fn send(&mut self, results: &[ResultRecord]) -> bool {
+        let has = results.iter().any(|r| r.hand.is_some());
+        let send = has || self.had_hands;
+        self.had_hands = has;
+        send
+    }
+}
+
+/// What a hand does, as `/<cell>/hands` names it in `results[0].hypothesis.class_id`.
+pub fn hand_class_id(h: &crate::formats::HandResultRecord) -> &'static str {
+    match (h.handover_ready, h.holding_track_id, h.open) {
+        (true, _, _) => "handover_ready",
+        (false, Some(_), _) => "holding",
+        (false, None, true) => "hand_open",
+        (false, None, false) => "hand_closed",
+    }
+}
+
 impl RosMessage for CameraInfo {
     const TYPE_NAME: &'static str = "sensor_msgs/msg/CameraInfo";
     fn schema() -> String {
@@ -602,6 +647,63 @@ impl CellGeometry {
         Detection3DArray { header, detections }
     }
 
+    /// `/<cell>/hands`: one `Detection3D` per hand with landmarks and a grasp point in 3D, in
+    /// input order, stamped `stamp_s`. `id` = the hand's track id; `results[0]`: class
+    /// [`hand_class_id`] (`hand_open`, `hand_closed`, `holding`, `handover_ready`), score = the
+    /// detector's, pose = the grasp point with the hand row's covariance; while holding,
+    /// `results[1]`: class `track:<id>` of the held object, score 1, pose = where to take it when
+    /// ready, else the grasp point.
+    pub fn hands(&self, stamp_s: f64, results: &[ResultRecord]) -> Detection3DArray {
+        let header = Header {
+            stamp: Time::from_unix_s(stamp_s),
+            frame_id: WORLD_FRAME_ID.to_owned(),
+        };
+        let pose_at = |p: [f64; 3]| Pose {
+            position: p.into(),
+            orientation: Quaternion::default(),
+        };
+        let detections = results
+            .iter()
+            .filter_map(|r| {
+                let h = r.hand.as_ref()?;
+                let grasp = pose_at(h.grasp_point_in_world_m?);
+                let covariance = F64Array(self.covariance(r));
+                let mut hypotheses = vec![ObjectHypothesisWithPose {
+                    hypothesis: ObjectHypothesis {
+                        class_id: hand_class_id(h).to_owned(),
+                        score: r.score.unwrap_or(1.0),
+                    },
+                    pose: PoseWithCovariance {
+                        pose: grasp,
+                        covariance,
+                    },
+                }];
+                if let Some(held) = h.holding_track_id {
+                    hypotheses.push(ObjectHypothesisWithPose {
+                        hypothesis: ObjectHypothesis {
+                            class_id: format!("track:{held}"),
+                            score: 1.0,
+                        },
+                        pose: PoseWithCovariance {
+                            pose: h.handover_point_in_world_m.map_or(grasp, pose_at),
+                            covariance,
+                        },
+                    });
+                }
+                Some(Detection3D {
+                    header: header.clone(),
+                    results: hypotheses,
+                    bbox: BoundingBox3D {
+                        center: grasp,
+                        size: Xyz::default(),
+                    },
+                    id: r.track_id.map(|t| t.to_string()).unwrap_or_default(),
+                })
+            })
+            .collect();
+        Detection3DArray { header, detections }
+    }
+
     /// The 6×6 covariance of a result: the point's 3×3 in the top-left block — σ_depth along
     /// the pixel ray (the distance's uncertainty moves the point along it) and one box edge's
     /// pixel noise across it — and −1 on the rotation diagonal (unknown).
@@ -712,6 +814,8 @@ mod tests {
             motion_end_time_s: end.map(|e| e.1),
             sigma_motion_end_m: None,
             sigma_motion_end_time_s: None,
+            hand: None,
+            held_by_track_id: None,
             error: None,
         };
         let rows = [

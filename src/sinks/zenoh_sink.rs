@@ -52,6 +52,9 @@ pub struct ZenohSink {
     camera_info: TopicHandle,
     tf_static: TopicHandle,
     motion_end: TopicHandle,
+    hands: TopicHandle,
+    handover: TopicHandle,
+    hands_gate: crate::sinks::ros2::HandsGate,
     geometry: Option<CellGeometry>,
     statics_sent: bool,
     frames: u64,
@@ -91,12 +94,17 @@ impl ZenohSink {
         let camera_info = declare(&camera_info_topic, CAMERA_INFO, Qos::LATCHED)?;
         let tf_static = declare("/tf_static", TF_MESSAGE, Qos::LATCHED)?;
         let motion_end = declare(&format!("/{cell}/motion_end"), POINT_STAMPED, Qos::STREAM)?;
+        let hands = declare(&format!("/{cell}/hands"), DETECTION_3D_ARRAY, Qos::STREAM)?;
+        let handover = declare(&format!("/{cell}/handover"), POINT_STAMPED, Qos::STREAM)?;
         Ok(Self {
             publisher,
             detections,
             camera_info,
             tf_static,
             motion_end,
+            hands,
+            handover,
+            hands_gate: crate::sinks::ros2::HandsGate::default(),
             geometry,
             statics_sent: false,
             frames: 0,
@@ -158,6 +166,14 @@ impl ZenohSink {
         self.send(&self.detections, &array)?;
         for end in crate::sinks::ros2::motion_ends(stamp_s, &out.results) {
             self.send(&self.motion_end, &end)?;
+        }
+        if self.hands_gate.send(&out.results)
+            && let Some(g) = &self.geometry
+        {
+            self.send(&self.hands, &g.hands(stamp_s, &out.results))?;
+        }
+        for handover in crate::sinks::ros2::handovers(stamp_s, &out.results) {
+            self.send(&self.handover, &handover)?;
         }
         self.frames += 1;
         Ok(())

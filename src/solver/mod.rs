@@ -21,12 +21,15 @@
 //!   estimate from the marker).
 //! - [`smooth`]: a constant-velocity Kalman filter per track in the World frame (`--smooth`), and
 //!   [`motion_end`]: where and when a moving object's current reach will end (minimum jerk).
+//! - [`handover`]: which tracked object each hand holds, the hand's grasp point in 3D, and when a
+//!   held object is ready to be handed over to the robot.
 //! - [`track`]: the per-track desk/air state and the stateful [`track::Solver`] that turns one
 //!   detection box into one result.
 
 pub mod calibration;
 pub mod camera;
 pub mod error;
+pub mod handover;
 pub mod health;
 pub mod motion_end;
 pub mod paper;

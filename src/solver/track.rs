@@ -20,6 +20,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::solver::calibration::Calibration;
 use crate::solver::error::DetectionError;
+use crate::solver::handover::{Handover, HandoverConfig};
 use crate::solver::plane::Position;
 use crate::solver::smooth::{Filtered, SmoothConfig, SmoothError, Smoother};
 use crate::solver::uncertainty::{DepthReading, point_covariance_in_world_m2};
@@ -146,6 +147,8 @@ pub struct Solver {
     references: HashMap<u64, DeskReference, BuildHasherDefault<TrackIdHasher>>,
     /// `--smooth`: the tracks' filters, and the frame period used where a frame has no time.
     smoothing: Option<(Smoother, f64)>,
+    /// What the hands hold.
+    handover: Handover,
 }
 
 impl Solver {
@@ -155,7 +158,26 @@ impl Solver {
             calibration,
             references: HashMap::default(),
             smoothing: None,
+            handover: Handover::default(),
         }
+    }
+
+    /// The same solver with these hold and handover rules (default: [`HandoverConfig::default`]).
+    pub fn with_handover(mut self, config: HandoverConfig) -> Self {
+        self.handover = Handover::new(config);
+        self
+    }
+
+    /// The hands' state: give it each frame's hands and objects ([`Handover::update`]).
+    pub fn handover_mut(&mut self) -> (&Calibration, &mut Handover) {
+        (&self.calibration, &mut self.handover)
+    }
+
+    /// The time of a frame: `time_s`, else `frame` × the frame period (`--smooth`'s frame rate,
+    /// else 30 frames/s).
+    pub fn frame_time_s(&self, frame: u64, time_s: Option<f64>) -> f64 {
+        let period_s = self.smoothing.as_ref().map_or(1.0 / 30.0, |(_, p)| *p);
+        time_s.unwrap_or(frame as f64 * period_s)
     }
 
     /// The same solver with a Kalman filter per track (`--smooth`); `frame_rate_hz` turns frame
@@ -226,6 +248,7 @@ impl Solver {
     /// Forget every track (a new sequence starts).
     pub fn reset(&mut self) {
         self.references.clear();
+        self.handover.reset();
         if let Some((smoother, _)) = self.smoothing.as_mut() {
             smoother.reset();
         }

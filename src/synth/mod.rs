@@ -560,6 +560,7 @@ impl Scene {
                     score: None,
                     bbox_xyxy_px: noisy,
                     support: hints.then_some(support),
+                    hand: None,
                 });
                 truth.push(TruthRecord {
                     frame: frame as u64,

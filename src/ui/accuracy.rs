@@ -49,7 +49,7 @@ impl SheetState {
 }
 
 /// The intrinsics of the profile as typed, valid or not the rest of it.
-fn form_intrinsics(app: &super::App) -> Option<crate::solver::Intrinsics> {
+pub(super) fn form_intrinsics(app: &super::App) -> Option<crate::solver::Intrinsics> {
     app.work
         .eval
         .profile
@@ -176,6 +176,11 @@ fn tag_ui(ui: &mut Ui, app: &mut super::App) {
             app.work.sheet.tag_message = Some(find_tag(app));
         }
     });
+    ui.checkbox(
+        &mut app.work.tag_finder.live,
+        "Keep finding it on each new frame (live)",
+    )
+    .on_hover_text("the tag detector on a worker thread, on the newest frame each time it is free");
     match &app.work.sheet.tag_message {
         Some(Ok(m)) => {
             ui.label(m);
@@ -188,13 +193,7 @@ fn tag_ui(ui: &mut Ui, app: &mut super::App) {
 }
 
 fn find_tag(app: &mut super::App) -> Result<String, String> {
-    use crate::calib::apriltag::{GrayView, TagFamily, TagOptions, detect_tags};
-    let text = app.work.sheet.tag_size.trim();
-    let size_m = crate::solver::paper::parse_length_m(if text.is_empty() { "10cm" } else { text })
-        .map_err(|e| format!("tag size: {e}"))?;
-    if !(size_m > 0.0) {
-        return Err(format!("tag size must be > 0, got {size_m} m"));
-    }
+    tag_size_m(app)?;
     let frame = app
         .work
         .playback
@@ -202,18 +201,30 @@ fn find_tag(app: &mut super::App) -> Result<String, String> {
         .clone()
         .ok_or("open a frame with the tag first")?;
     let lens = form_intrinsics(app);
-    let gray = frame.gray();
-    let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
-        .map_err(|e| e.to_string())?;
-    let found = detect_tags(
-        view,
-        TagFamily::Tag36h11,
-        &TagOptions::default(),
-        lens.as_ref(),
-    );
-    let tag = found.first().ok_or(
+    let tag = super::tag_live::find_in(&frame, lens.as_ref()).ok_or(
         "no tag36h11 tag found in this frame (the whole tag and its white margin must show)",
     )?;
+    use_tag(app, &tag)
+}
+
+/// The tag's size as typed (empty: 10 cm).
+fn tag_size_m(app: &super::App) -> Result<f64, String> {
+    let text = app.work.sheet.tag_size.trim();
+    let size_m = crate::solver::paper::parse_length_m(if text.is_empty() { "10cm" } else { text })
+        .map_err(|e| format!("tag size: {e}"))?;
+    if !(size_m > 0.0) {
+        return Err(format!("tag size must be > 0, got {size_m} m"));
+    }
+    Ok(size_m)
+}
+
+/// A tag found becomes the sheet: its corners near edge first, its size as typed.
+pub(super) fn use_tag(
+    app: &mut super::App,
+    tag: &super::tag_live::TagSeen,
+) -> Result<String, String> {
+    let size_m = tag_size_m(app)?;
+    let lens = form_intrinsics(app);
     let corners = crate::solver::sheet::near_edge_first(tag.corners_px);
     let sheet = &mut app.work.sheet;
     sheet.corners_px = corners.to_vec();

@@ -277,6 +277,7 @@ impl eframe::App for App {
         self.refresh_smoothed();
         self.refresh_table_grid();
         self.feed_camera_calib();
+        self.feed_tag_finder();
         self.log_to_rerun();
         self.feed_robots();
         self.finish_measure(now);

@@ -8,7 +8,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use super::{App, Level};
-use crate::detect::{DetectSettings, Pipeline, PixelsRef, Zone};
+use crate::detect::{DetectSettings, PixelsRef, Zone};
 use crate::error_chain::ErrorChain;
 use crate::formats::FrameRecord;
 use crate::source::{Frame, FrameSource};
@@ -91,17 +91,15 @@ impl DetectJob {
                 let bg = background
                     .as_deref()
                     .map(|f| PixelsRef::rgba(f.width_px, f.height_px, &f.rgba));
-                let detector = match settings.build_with_background(None, bg.as_ref()) {
-                    Ok(d) => d,
+                let mut pipeline = match settings.build_pipeline(None, bg.as_ref()) {
+                    Ok(p) => p,
                     Err(e) => {
                         send(JobEvent::Failed(ErrorChain(&e).to_string()));
                         send(JobEvent::Finished);
                         return;
                     }
                 };
-                send(JobEvent::Started(detector.describe()));
-                let mut pipeline =
-                    Pipeline::new(detector, settings.filter.clone(), settings.tracker);
+                send(JobEvent::Started(pipeline.describe()));
                 for index in 0..total {
                     if stop.load(Ordering::Relaxed) {
                         break;

@@ -94,6 +94,8 @@ pub struct LiveRun {
     picked_at: Option<Instant>,
     /// The frame on screen, its detections and their results.
     pub current: Option<(LiveResult, FrameOutcomes)>,
+    /// The result rows of the frame on screen (hands' hold and handover state included).
+    pub rows: Vec<crate::formats::ResultRecord>,
     /// Whether the frame on screen still needs its latency taken.
     pub latency_pending: bool,
     solver: Option<(Profile, Solver)>,
@@ -143,6 +145,7 @@ impl LiveRun {
             overlay: LatencyMeter::default(),
             picked_at: None,
             current: None,
+            rows: Vec::new(),
             latency_pending: false,
             solver: None,
             shown: 0,
@@ -174,23 +177,21 @@ impl LiveRun {
             return false;
         };
         self.picked_at = Some(Instant::now());
-        let outcomes = match calibration {
+        let (rows, outcomes) = match calibration {
             Some(cal) => {
                 if self.solver.as_ref().is_none_or(|(p, _)| p != profile) {
                     self.solver = Some((profile.clone(), Solver::new(cal.clone())));
                 }
                 match self.solver.as_mut() {
-                    Some((_, solver)) => result
-                        .record
-                        .detections
-                        .iter()
-                        .map(|d| solver.solve(&d.to_detection()))
-                        .collect(),
-                    None => Vec::new(),
+                    Some((_, solver)) => {
+                        crate::formats::solve_record_with_outcomes(solver, &result.record)
+                    }
+                    None => (Vec::new(), Vec::new()),
                 }
             }
-            None => Vec::new(),
+            None => (Vec::new(), Vec::new()),
         };
+        self.rows = rows;
         self.current = Some((result, outcomes));
         self.latency_pending = true;
         self.shown += 1;
@@ -241,8 +242,8 @@ fn worker(
             let bg = background
                 .as_deref()
                 .map(|b| PixelsRef::rgba(b.width_px, b.height_px, &b.rgba));
-            match s.build_with_background(Some(wh), bg.as_ref()) {
-                Ok(d) => pipeline = Some(Pipeline::new(d, s.filter.clone(), s.tracker)),
+            match s.build_pipeline(Some(wh), bg.as_ref()) {
+                Ok(p) => pipeline = Some(p),
                 Err(e) => {
                     *locked(&shared.error) = Some(format!("the detector: {}", ErrorChain(&e)));
                 }
@@ -440,9 +441,16 @@ impl App {
         &self,
     ) -> Option<(crate::pipeline::FrameOut, Option<Arc<crate::source::Frame>>)> {
         let frame = self.work.playback.shown.clone()?;
-        let (mut record, results) = match self.current_detections() {
-            Some((record, outcomes)) => {
-                let results = match outcomes {
+        let live_rows = self
+            .work
+            .live
+            .as_ref()
+            .filter(|run| !run.rows.is_empty())
+            .map(|run| run.rows.clone());
+        let (mut record, results) = match (self.current_detections(), live_rows) {
+            (Some((record, _)), Some(rows)) => (record.clone(), rows),
+            (Some((record, outcomes)), None) => {
+                let mut results = match outcomes {
                     Some(o) if o.len() == record.detections.len() => {
                         crate::formats::result_records(
                             std::slice::from_ref(record),
@@ -451,9 +459,15 @@ impl App {
                     }
                     _ => Vec::new(),
                 };
+                if let Some(states) = self
+                    .current_record_index()
+                    .and_then(|i| self.work.hand_states.get(i))
+                {
+                    crate::ui::hands::merge_hand_states(&mut results, record, states);
+                }
                 (record.clone(), results)
             }
-            None => (
+            (None, _) => (
                 FrameRecord {
                     frame: self.work.playback.shown_seq.unwrap_or(frame.index as u64),
                     time_s: None,

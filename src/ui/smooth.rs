@@ -132,6 +132,12 @@ impl App {
             (Ok(cal), true) => smooth_frames(cal, &self.work.detections, self.state.playback_fps),
             _ => Vec::new(),
         };
+        self.work.hand_states = match &self.work.eval.calibration {
+            Ok(cal) => {
+                crate::ui::hands::hand_states(cal, &self.work.detections, self.state.playback_fps)
+            }
+            Err(_) => Vec::new(),
+        };
         self.work.smoothed_for = Some(key);
     }
 }

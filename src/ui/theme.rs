@@ -20,6 +20,10 @@ pub const UNSOLVED: Color32 = Color32::LIGHT_GRAY;
 pub const SMOOTHED: Color32 = Color32::from_rgb(235, 235, 255);
 /// The table grid (View › Table grid).
 pub const TABLE_GRID: Color32 = Color32::from_rgba_premultiplied(90, 200, 255, 160);
+/// Hand skeletons and grasp points.
+pub const HAND: Color32 = Color32::from_rgb(120, 220, 255);
+/// A hand whose object is ready to be handed over.
+pub const HANDOVER: Color32 = Color32::from_rgb(255, 230, 40);
 /// Where a moving track is predicted to stop.
 pub const MOTION_END: Color32 = Color32::from_rgb(200, 90, 255);
 /// Behind the image, and the window's clear colour.

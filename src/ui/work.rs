@@ -276,6 +276,10 @@ pub struct Work {
     pub camera_calib: super::camera_calib::CameraCalib,
     /// The open sequence smoothed (View › Smoothed tracks), per detections record.
     pub smoothed: super::smooth::Smoothed,
+    /// The open sequence's hand states (hold, handover), per detections record.
+    pub hand_states: super::hands::HandStates,
+    /// *Find the tag* on each new frame.
+    pub tag_finder: super::tag_live::TagFinder,
     pub(super) smoothed_for: Option<(bool, Profile, usize)>,
     /// The robot outputs, when started.
     pub robots: Option<super::robots::RobotRun>,
@@ -337,6 +341,8 @@ impl Work {
             table_grid: None,
             camera_calib: super::camera_calib::CameraCalib::default(),
             smoothed: Vec::new(),
+            hand_states: Vec::new(),
+            tag_finder: super::tag_live::TagFinder::default(),
             smoothed_for: None,
             robots: None,
             rerun_scene_for: None,

@@ -1071,4 +1071,25 @@ fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
     h.run_steps(2);
     assert!(h.state().work.dialogs.remark.is_none());
     assert!(h.state().work.eval.calibration.is_ok());
+
+    // Live: the finder looks at each new frame on a worker thread; the frame on screen is one.
+    h.state_mut().work.sheet.corners_px.clear();
+    h.get_by_label("Keep finding it on each new frame (live)")
+        .click();
+    let start = std::time::Instant::now();
+    while h.state().work.tag_finder.counts.0 == 0 || h.state().work.tag_finder.is_busy() {
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "the live finder never answered"
+        );
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert_eq!(h.state().work.tag_finder.counts, (1, 1));
+    assert_eq!(h.state().work.sheet.corners_px.len(), 4);
+    h.run_steps(2);
+    h.get_by_label_contains("tag id 17 found");
+    // The same frame is not looked at again.
+    h.run_steps(5);
+    assert_eq!(h.state().work.tag_finder.counts.0, 1);
 }

@@ -290,3 +290,53 @@ fn the_landmarks_agree_with_mediapipes_own_pipeline() {
         }
     }
 }
+
+/// The palm backend's pipeline (`build_pipeline`) gives the hand box its landmarks, and the
+/// detections line carries them; `[palm] landmarks = false` leaves them out.
+#[test]
+fn the_pipeline_gives_each_hand_box_its_landmarks_on_tract() {
+    use deskrange::detect::{BackendKind, DetectSettings};
+    let image = image::open(root().join("tests/data/hands/nocurl.jpg"))
+        .unwrap()
+        .to_rgb8();
+    let pixels = PixelsRef::rgb(&image);
+    let mut settings = DetectSettings {
+        backend: BackendKind::Palm,
+        engine: EngineChoice::Tract,
+        ..DetectSettings::default()
+    };
+    let mut pipeline = settings.build_pipeline(None, None).unwrap();
+    assert!(
+        pipeline.describe().contains("hand landmarks"),
+        "{}",
+        pipeline.describe()
+    );
+    let frame = pipeline.process(0, &pixels).unwrap();
+    assert_eq!(frame.boxes.len(), 1, "{:?}", frame.boxes);
+    let record = frame.record(Some(0.0));
+    let d = &record.detections[0];
+    assert_eq!(d.label.as_deref(), Some("hand"));
+    let hand = d.hand.as_ref().expect("the hand box has landmarks");
+    assert_eq!(hand.landmarks_px.len(), landmark::COUNT);
+    assert!(hand.open, "the pointing hand is open");
+    let b = d.bbox_xyxy_px;
+    let inside = |p: &[f64; 2]| b[0] <= p[0] && p[0] <= b[2] && b[1] <= p[1] && p[1] <= b[3];
+    assert!(
+        inside(&hand.grasp_point_px),
+        "{:?} outside {b:?}",
+        hand.grasp_point_px
+    );
+    // The line round-trips through the detections format.
+    let line = serde_json::to_string(&record).unwrap();
+    let back = deskrange::formats::parse_frame_line(&line, 1).unwrap();
+    let back_hand = back.detections[0].hand.as_ref().unwrap();
+    assert_eq!(back_hand.landmarks_px.len(), landmark::COUNT);
+    assert!(distance(back_hand.grasp_point_px, hand.grasp_point_px) < 1e-9);
+    assert_eq!(back_hand.open, hand.open);
+
+    settings.palm.landmarks = Some(false);
+    let mut plain = settings.build_pipeline(None, None).unwrap();
+    let frame = plain.process(0, &pixels).unwrap();
+    assert_eq!(frame.boxes.len(), 1);
+    assert!(frame.record(None).detections[0].hand.is_none());
+}

@@ -29,6 +29,7 @@ mod eval;
 mod foxglove;
 mod fuzz;
 mod hand_landmarks;
+mod handover;
 #[cfg(feature = "gui")]
 mod live;
 mod mcap;

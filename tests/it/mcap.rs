@@ -96,6 +96,8 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
         serde_json::json!([
             "/deskrange/camera_info",
             "/deskrange/detections",
+            "/deskrange/handover",
+            "/deskrange/hands",
             "/deskrange/motion_end",
             "/tf_static"
         ])
@@ -371,6 +373,8 @@ fn detect_with_a_profile_records_the_solved_boxes() {
         serde_json::json!([
             "/bench2/camera_info",
             "/bench2/detections",
+            "/bench2/handover",
+            "/bench2/hands",
             "/bench2/motion_end",
             "/tf_static"
         ])
@@ -403,6 +407,8 @@ fn mcap_images_records_every_frame_as_a_compressed_jpeg() {
         serde_json::json!([
             "/bench2/camera_info",
             "/bench2/detections",
+            "/bench2/handover",
+            "/bench2/hands",
             "/bench2/image_raw/compressed",
             "/bench2/motion_end",
             "/tf_static"

@@ -58,6 +58,18 @@ def message_fields(schema_name, m):
                         d.results[0].pose.pose.position.z,
                     ],
                     "orientation_w": d.results[0].pose.pose.orientation.w,
+                    "hypotheses": [
+                        {
+                            "class_id": r.hypothesis.class_id,
+                            "score": r.hypothesis.score,
+                            "position": [
+                                r.pose.pose.position.x,
+                                r.pose.pose.position.y,
+                                r.pose.pose.position.z,
+                            ],
+                        }
+                        for r in d.results
+                    ],
                     "covariance": list(d.results[0].pose.covariance),
                     "bbox_center": [
                         d.bbox.center.position.x,
@@ -67,6 +79,12 @@ def message_fields(schema_name, m):
                 }
                 for d in m.detections
             ],
+        }
+    if schema_name == "geometry_msgs/msg/PointStamped":
+        return {
+            "stamp": [m.header.stamp.sec, m.header.stamp.nanosec],
+            "frame_id": m.header.frame_id,
+            "point": [m.point.x, m.point.y, m.point.z],
         }
     if schema_name == "sensor_msgs/msg/CameraInfo":
         return {

@@ -64,7 +64,7 @@ fn solve_demo(rrd: &Path, results: &Path, extra: &[&str]) -> String {
 }
 
 /// Every data chunk of an `.rrd` file.
-fn chunks(path: &Path) -> Vec<Chunk> {
+pub(crate) fn chunks(path: &Path) -> Vec<Chunk> {
     let file = std::fs::File::open(path).unwrap();
     let decoder = re_log_encoding::DecoderApp::decode_eager(BufReader::new(file)).unwrap();
     decoder
@@ -76,10 +76,10 @@ fn chunks(path: &Path) -> Vec<Chunk> {
 }
 
 /// The rows of one component: `entity → [(frame, or None when static; the row's values)]`.
-type Rows<C> = HashMap<String, Vec<(Option<i64>, Vec<C>)>>;
+pub(crate) type Rows<C> = HashMap<String, Vec<(Option<i64>, Vec<C>)>>;
 
 /// The rows of one component in every chunk.
-fn rows<C: rerun::Component + Clone>(
+pub(crate) fn rows<C: rerun::Component + Clone>(
     chunks: &[Chunk],
     component: rerun::ComponentIdentifier,
 ) -> Rows<C> {

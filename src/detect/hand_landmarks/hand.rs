@@ -47,6 +47,35 @@ pub struct Hand {
     pub roi: HandRoi,
 }
 
+impl Hand {
+    /// As a detections file carries it.
+    pub fn to_record(&self) -> crate::formats::HandRecord {
+        crate::formats::HandRecord {
+            grasp_point_px: self.grasp_point_px,
+            open: self.open,
+            landmarks_px: self.landmarks_px.to_vec(),
+            openness: Some(self.openness),
+            handedness: Some(
+                match self.handedness {
+                    Handedness::Left => "left",
+                    Handedness::Right => "right",
+                }
+                .to_owned(),
+            ),
+            presence: Some(self.score),
+        }
+    }
+
+    /// How many of its landmarks lie in `bbox_xyxy_px`.
+    pub fn landmarks_in(&self, bbox_xyxy_px: [f64; 4]) -> usize {
+        let b = bbox_xyxy_px;
+        self.landmarks_px
+            .iter()
+            .filter(|p| p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3])
+            .count()
+    }
+}
+
 /// The hand openness of [`Hand::openness`] from 3D landmarks (any unit).
 pub fn openness(landmarks: &[[f64; 3]; 21]) -> f64 {
     let d = |a: &[f64; 3], b: &[f64; 3]| {

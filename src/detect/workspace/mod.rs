@@ -270,6 +270,10 @@ impl Detector for WorkspaceDetector {
         )
     }
 
+    fn last_palms(&self) -> &[crate::detect::palm::Palm] {
+        self.hands.as_ref().map_or(&[], |h| h.last_palms())
+    }
+
     fn detect(
         &mut self,
         frame: u64,

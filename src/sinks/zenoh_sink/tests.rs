@@ -112,6 +112,8 @@ fn row(k: u64, i: u64, point_in_world_m: Option<[f64; 3]>) -> ResultRecord {
         motion_end_time_s: None,
         sigma_motion_end_m: None,
         sigma_motion_end_time_s: None,
+        hand: None,
+        held_by_track_id: None,
         error: point_in_world_m.is_none().then(|| "no solution".to_owned()),
     }
 }
@@ -416,7 +418,7 @@ fn a_router_carries_every_topic_to_an_independent_subscriber() {
     );
 
     let tokens = liveliness_tokens(&sub);
-    assert_eq!(tokens.len(), 5, "{tokens:?}");
+    assert_eq!(tokens.len(), 7, "{tokens:?}");
     assert!(
         tokens[0].ends_with("/NN/%/%/deskrange_cell_t"),
         "{tokens:?}"
@@ -426,6 +428,8 @@ fn a_router_carries_every_topic_to_an_independent_subscriber() {
         "/MP/%/%/deskrange_cell_t/%cell_t%camera_info/sensor_msgs::msg::dds_::CameraInfo_/",
         "/MP/%/%/deskrange_cell_t/%tf_static/tf2_msgs::msg::dds_::TFMessage_/",
         "/MP/%/%/deskrange_cell_t/%cell_t%motion_end/geometry_msgs::msg::dds_::PointStamped_/",
+        "/MP/%/%/deskrange_cell_t/%cell_t%hands/vision_msgs::msg::dds_::Detection3DArray_/",
+        "/MP/%/%/deskrange_cell_t/%cell_t%handover/geometry_msgs::msg::dds_::PointStamped_/",
     ]) {
         assert!(token.contains(part), "{token} lacks {part}");
     }

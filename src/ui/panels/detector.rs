@@ -64,6 +64,7 @@ pub(super) fn detector_section_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec
                 &mut s.palm.model,
                 "shipped palm_detection_full.onnx",
             );
+            landmarks_checkbox(ui, s);
         }
         BackendKind::Workspace => {
             path_field(
@@ -99,6 +100,9 @@ pub(super) fn detector_section_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec
                 ));
             }
             ui.checkbox(&mut s.workspace.hands, "cut out hands (palm detector)");
+            if s.workspace.hands {
+                landmarks_checkbox(ui, s);
+            }
             let mut diff = s.workspace.options.diff_min;
             if ui
                 .add(egui::Slider::new(&mut diff, 5..=120).text("difference threshold"))
@@ -230,5 +234,20 @@ pub(super) fn detector_section_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec
             line.push_str(&format!(", {} frames skipped", job.skipped));
         }
         ui.label(line);
+    }
+}
+
+/// `[palm] landmarks`: the hand landmark model on each palm (skeleton, grasp point, hold and
+/// handover state).
+fn landmarks_checkbox(ui: &mut egui::Ui, s: &mut crate::detect::DetectSettings) {
+    let mut on = s.palm.landmarks.unwrap_or(true);
+    if ui
+        .checkbox(
+            &mut on,
+            "hand landmarks (grasp point, what each hand holds)",
+        )
+        .changed()
+    {
+        s.palm.landmarks = Some(on);
     }
 }

@@ -177,6 +177,9 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
         }
         if let Some((record, outcomes)) = app.current_detections() {
             overlay_ui(&painter, app, record, outcomes);
+            if app.state.overlay.boxes {
+                crate::ui::hands::hands_overlay_ui(&painter, app, record);
+            }
         }
         crate::ui::table_grid::table_grid_overlay_ui(&painter, app);
         crate::ui::camera_calib::corners_overlay_ui(&painter, app);
