@@ -77,6 +77,37 @@ fn palm(c: &mut Criterion) {
     }
 }
 
+/// Palm detector + hand landmarks for one hand in a 1280×800 frame (the photo pasted on grey), the
+/// whole detection pipeline as `live` runs it (goal ≤ 30 ms on ONNX Runtime).
+fn hands(c: &mut Criterion) {
+    use deskrange::detect::{BackendKind, DetectSettings};
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let photo = image::open(root.join("tests/data/hands/nocurl.jpg"))
+        .unwrap()
+        .to_rgb8();
+    let mut frame = image::RgbImage::from_pixel(1280, 800, image::Rgb([128, 128, 128]));
+    image::imageops::replace(&mut frame, &photo, 400, 80);
+    for (engine, name) in engines() {
+        let settings = DetectSettings {
+            backend: BackendKind::Palm,
+            engine,
+            ..DetectSettings::default()
+        };
+        let mut p = settings.build_pipeline(None, None).unwrap();
+        let found = p.process(0, &PixelsRef::rgb(&frame)).unwrap();
+        assert_eq!(found.hands.iter().flatten().count(), 1, "one hand");
+        let mut group = c.benchmark_group("hands");
+        group.sample_size(20);
+        group.bench_function(
+            format!("palm + landmarks, one hand, 1280x800 {name}"),
+            |b| {
+                b.iter(|| p.process(0, &PixelsRef::rgb(&frame)).unwrap());
+            },
+        );
+        group.finish();
+    }
+}
+
 fn yolo(c: &mut Criterion) {
     let path = std::env::var_os("DESKRANGE_BENCH_YOLO")
         .map(PathBuf::from)
@@ -136,5 +167,5 @@ fn tracking(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, workspace, palm, yolo, tracking);
+criterion_group!(benches, workspace, palm, hands, yolo, tracking);
 criterion_main!(benches);

@@ -5,7 +5,7 @@ use anyhow::{Context as _, Result};
 use clap::{Args, ValueEnum};
 
 use crate::sinks::ZenohSink;
-use crate::sinks::rmw_zenoh::RosDistro;
+use crate::sinks::rmw_zenoh::{KeyScheme, RosDistro};
 use crate::sinks::ros2::CellGeometry;
 use crate::sinks::zenoh_pub::ZenohConfig;
 use crate::sinks::zenoh_sink::default_node_name;
@@ -17,6 +17,15 @@ pub enum DistroArg {
     Humble,
     /// Jazzy and later (RIHS01 type hashes).
     Jazzy,
+}
+
+/// Whose key expressions the topics go under.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KeysArg {
+    /// rmw_zenoh's: a ROS 2 node on `rmw_zenoh_cpp` receives them.
+    RmwZenoh,
+    /// zenoh-bridge-ros2dds's: the bridge puts them on DDS for a ROS 2 on Fast DDS or Cyclone.
+    Ros2dds,
 }
 
 /// The Zenoh output's flags.
@@ -36,6 +45,10 @@ pub struct ZenohArgs {
     /// The robot's ROS 2 release.
     #[arg(long, value_enum, default_value_t = DistroArg::Jazzy)]
     pub ros_distro: DistroArg,
+    /// The key expressions: rmw_zenoh's (`<domain>/<topic>/<type>/<hash>`), or those of
+    /// zenoh-bridge-ros2dds (`<topic>`), for a robot whose ROS 2 runs on DDS behind the bridge.
+    #[arg(long, value_enum, default_value_t = KeysArg::RmwZenoh)]
+    pub zenoh_keys: KeysArg,
 }
 
 impl ZenohArgs {
@@ -54,6 +67,10 @@ impl ZenohArgs {
             DistroArg::Humble => RosDistro::Humble,
             DistroArg::Jazzy => RosDistro::Jazzy,
         };
+        config.keys = match self.zenoh_keys {
+            KeysArg::RmwZenoh => KeyScheme::RmwZenoh,
+            KeysArg::Ros2dds => KeyScheme::Ros2Dds,
+        };
         let sink = ZenohSink::open(config, cell, Some(geometry)).with_context(|| {
             if self.zenoh_connect.is_empty() {
                 "joining Zenoh (peer mode)".to_owned()
@@ -62,11 +79,16 @@ impl ZenohArgs {
             }
         })?;
         eprintln!(
-            "publishing /{cell}/detections, /{cell}/camera_info and /tf_static over Zenoh ({})",
+            "publishing /{cell}/detections, /{cell}/camera_info, /tf_static, /{cell}/motion_end, \
+             /{cell}/hands and /{cell}/handover over Zenoh ({}, {} keys)",
             if self.zenoh_connect.is_empty() {
                 "peer mode".to_owned()
             } else {
                 format!("router {}", self.zenoh_connect.join(", "))
+            },
+            match self.zenoh_keys {
+                KeysArg::RmwZenoh => "rmw_zenoh",
+                KeysArg::Ros2dds => "zenoh-bridge-ros2dds",
             }
         );
         Ok(Some(sink))

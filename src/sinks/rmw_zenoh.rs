@@ -194,6 +194,65 @@ pub fn data_key_expr(domain_id: u32, topic: &str, dds_type_name: &str, type_hash
     )
 }
 
+/// Which key expressions and liveliness tokens the topics go under.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum KeyScheme {
+    /// rmw_zenoh's (`<domain>/<topic>/<type>/<hash>`, `@ros2_lv/<domain>/…` tokens): a ROS 2
+    /// node on `rmw_zenoh_cpp` receives them directly.
+    #[default]
+    RmwZenoh,
+    /// zenoh-bridge-ros2dds's (`<topic>` without its leading `/`, `@ros2_lv/<zid>/MP/…`
+    /// tokens): a bridge beside a DDS-based ROS 2 (Fast DDS, Cyclone) routes them onto DDS.
+    Ros2Dds,
+}
+
+/// zenoh-bridge-ros2dds's data key of a topic (its default namespace `/`): the topic without
+/// its leading `/` (`/deskrange/detections` → `deskrange/detections`).
+pub fn bridge_key_expr(topic: &str) -> String {
+    topic.trim_matches('/').to_owned()
+}
+
+/// The ROS type of a DDS type name (`vision_msgs::msg::dds_::Detection3DArray_` →
+/// `vision_msgs/msg/Detection3DArray`); `None` when it is not one.
+pub fn ros2_type_of_dds(dds_type_name: &str) -> Option<String> {
+    let inner = dds_type_name.strip_suffix('_')?;
+    let (package_kind, name) = inner.rsplit_once("::dds_::")?;
+    let (package, kind) = package_kind.split_once("::")?;
+    (!package.is_empty() && !kind.is_empty() && !name.is_empty())
+        .then(|| format!("{package}/{kind}/{name}"))
+}
+
+/// The QoS part of a zenoh-bridge-ros2dds token: `<keyless>:<reliability>:<durability>:<history
+/// kind>,<depth>` with Cyclone DDS's enum values (best effort 0, reliable 1; volatile 0,
+/// transient local 1; keep last 0, keep all 1) and an empty keyless flag (ROS topics are
+/// keyless).
+pub fn bridge_qos(qos: &Qos) -> String {
+    let reliability = match qos.reliability {
+        Reliability::BestEffort => 0,
+        Reliability::Reliable => 1,
+    };
+    let durability = match qos.durability {
+        Durability::Volatile => 0,
+        Durability::TransientLocal => 1,
+    };
+    let (kind, depth) = match qos.history {
+        History::KeepAll => (1, qos.depth()),
+        History::KeepLast(_) => (0, qos.depth()),
+    };
+    format!(":{reliability}:{durability}:{kind},{depth}")
+}
+
+/// zenoh-bridge-ros2dds's token of a publisher: `@ros2_lv/<zid>/MP/<key>/<type>/<qos>`, the key
+/// and the ROS type with every `/` as `§`.
+pub fn bridge_publisher_token(zid: &str, topic: &str, ros2_type: &str, qos: &Qos) -> String {
+    format!(
+        "{ADMIN_SPACE}/{zid}/MP/{}/{}/{}",
+        bridge_key_expr(topic).replace('/', "§"),
+        ros2_type.replace('/', "§"),
+        bridge_qos(qos)
+    )
+}
+
 /// A name as rmw_zenoh writes it inside a token: every `/` as `%` (so `/` is `%`).
 pub fn mangle(name: &str) -> String {
     name.replace('/', "%")
@@ -371,6 +430,31 @@ mod tests {
         name: "talker",
     };
     const TALKER_ZID: &str = "78cf7f7f723020cd89f943acf3eb2710";
+
+    /// zenoh-bridge-ros2dds's key and token (its `liveliness_mgt.rs`: `ke_liveliness_pub`,
+    /// `qos_to_key_expr`, slashes as `§`).
+    #[test]
+    fn bridge_keys_and_tokens_are_the_bridges() {
+        assert_eq!(bridge_key_expr("/bench/detections"), "bench/detections");
+        assert_eq!(
+            ros2_type_of_dds("vision_msgs::msg::dds_::Detection3DArray_").as_deref(),
+            Some("vision_msgs/msg/Detection3DArray")
+        );
+        assert_eq!(ros2_type_of_dds("Detection3DArray"), None);
+        assert_eq!(ros2_type_of_dds("::dds_::X_"), None);
+        assert_eq!(bridge_qos(&Qos::STREAM), ":1:0:0,10");
+        assert_eq!(bridge_qos(&Qos::LATCHED), ":1:1:0,1");
+        assert_eq!(
+            bridge_publisher_token(
+                TALKER_ZID,
+                "/bench/detections",
+                "vision_msgs/msg/Detection3DArray",
+                &Qos::STREAM
+            ),
+            "@ros2_lv/78cf7f7f723020cd89f943acf3eb2710/MP/bench§detections/\
+             vision_msgs§msg§Detection3DArray/:1:0:0,10"
+        );
+    }
 
     fn talker_chatter() -> String {
         let topic = TopicInfo {

@@ -24,9 +24,10 @@ use zenoh::Wait as _;
 use zenoh_ext::AdvancedPublisherBuilderExt as _;
 
 use super::rmw_zenoh::{
-    Durability, GID_LEN, History, InvalidName, NodeInfo, Qos, Reliability, RosDistro, TopicInfo,
-    attachment, data_key_expr, gid_of_token, node_token, publisher_token, validate_namespace,
-    validate_node_name, validate_topic, validate_type_part,
+    Durability, GID_LEN, History, InvalidName, KeyScheme, NodeInfo, Qos, Reliability, RosDistro,
+    TopicInfo, attachment, bridge_key_expr, bridge_publisher_token, data_key_expr, gid_of_token,
+    node_token, publisher_token, ros2_type_of_dds, validate_namespace, validate_node_name,
+    validate_topic, validate_type_part,
 };
 
 /// Heartbeat period of a reliable transient-local publisher (rmw_zenoh's
@@ -107,6 +108,8 @@ pub struct ZenohConfig {
     pub namespace: String,
     /// Which rmw_zenoh the key expressions are for.
     pub distro: RosDistro,
+    /// rmw_zenoh's keys and tokens, or zenoh-bridge-ros2dds's.
+    pub keys: KeyScheme,
 }
 
 impl ZenohConfig {
@@ -128,6 +131,7 @@ impl ZenohConfig {
             node_name: node_name.to_owned(),
             namespace: "/".to_owned(),
             distro: RosDistro::Jazzy,
+            keys: KeyScheme::RmwZenoh,
         }
     }
 
@@ -251,20 +255,27 @@ impl ZenohPublisher {
             .wait()
             .map_err(|source| ZenohError::Open { source })?;
         let zid = session.zid().to_string();
-        let node_token_key = node_token(&config.node_info(), &zid, NODE_ID);
-        let node_token = session
-            .liveliness()
-            .declare_token(node_token_key.clone())
-            .wait()
-            .map_err(|source| ZenohError::Declare {
-                key: node_token_key.clone(),
-                source,
-            })?;
+        // The bridge's scheme has no node tokens: a bridge announces publishers only.
+        let (node_token_key, node_token) = match config.keys {
+            KeyScheme::RmwZenoh => {
+                let key = node_token(&config.node_info(), &zid, NODE_ID);
+                let token = session
+                    .liveliness()
+                    .declare_token(key.clone())
+                    .wait()
+                    .map_err(|source| ZenohError::Declare {
+                        key: key.clone(),
+                        source,
+                    })?;
+                (key, Some(token))
+            }
+            KeyScheme::Ros2Dds => (String::new(), None),
+        };
         Ok(Self {
             session: Some(session),
             config,
             zid,
-            node_token: Some(node_token),
+            node_token,
             node_token_key,
             topics: Vec::new(),
             next_entity_id: NODE_ID + 1,
@@ -319,20 +330,35 @@ impl ZenohPublisher {
                 topic: topic.to_owned(),
             });
         };
-        let key_expr = data_key_expr(self.config.domain_id, topic, dds_type_name, type_hash);
         let entity_id = self.next_entity_id;
-        let token_key = publisher_token(
-            &self.config.node_info(),
-            &self.zid,
-            NODE_ID,
-            entity_id,
-            &TopicInfo {
-                topic,
-                dds_type_name,
-                type_hash,
-                qos,
-            },
-        );
+        let (key_expr, token_key) = match self.config.keys {
+            KeyScheme::RmwZenoh => (
+                data_key_expr(self.config.domain_id, topic, dds_type_name, type_hash),
+                publisher_token(
+                    &self.config.node_info(),
+                    &self.zid,
+                    NODE_ID,
+                    entity_id,
+                    &TopicInfo {
+                        topic,
+                        dds_type_name,
+                        type_hash,
+                        qos,
+                    },
+                ),
+            ),
+            KeyScheme::Ros2Dds => {
+                let ros2_type = ros2_type_of_dds(dds_type_name).ok_or_else(|| InvalidName {
+                    what: "DDS type name",
+                    name: dds_type_name.to_owned(),
+                    why: "is not <package>::msg::dds_::<Type>_",
+                })?;
+                (
+                    bridge_key_expr(topic),
+                    bridge_publisher_token(&self.zid, topic, &ros2_type, &qos),
+                )
+            }
+        };
         let declare_err = |key: &str| {
             let key = key.to_owned();
             move |source| ZenohError::Declare { key, source }
@@ -598,6 +624,68 @@ mod tests {
             Err(ZenohError::UnknownTopic { .. })
         ));
         wait_for(|| tokens(&router).is_empty());
+    }
+
+    /// zenoh-bridge-ros2dds's scheme: the samples on the plain topic key, no node token, and
+    /// the bridge's publisher token (which a bridge reads to route the topic onto DDS).
+    #[test]
+    fn the_bridge_scheme_publishes_on_the_topic_key_with_the_bridges_token() {
+        let port = free_port();
+        let mut sub_config = zenoh::Config::default();
+        sub_config.insert_json5("mode", "\"router\"").unwrap();
+        sub_config
+            .insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+            .unwrap();
+        sub_config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        let router = zenoh::open(sub_config).wait().unwrap();
+        let subscriber = router
+            .declare_subscriber("cell_b/**")
+            .with(zenoh::handlers::FifoChannel::default())
+            .wait()
+            .unwrap();
+        let config = ZenohConfig {
+            keys: KeyScheme::Ros2Dds,
+            ..ZenohConfig::new("deskrange_test", vec![format!("tcp/127.0.0.1:{port}")])
+        };
+        let mut publisher = ZenohPublisher::open(config).unwrap();
+        let handle = publisher
+            .declare(
+                "/cell_b/detections",
+                "std_msgs::msg::dds_::String_",
+                STRING_HASH,
+            )
+            .unwrap();
+        assert_eq!(handle.key_expr(), "cell_b/detections");
+        wait_for(|| publisher.has_subscribers(&handle).unwrap());
+        publisher.publish(&handle, &[0, 1, 0, 0, 9], 5).unwrap();
+        let sample = subscriber
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .expect("a sample");
+        assert_eq!(sample.key_expr().as_str(), "cell_b/detections");
+        assert_eq!(sample.payload().to_bytes().as_ref(), &[0, 1, 0, 0, 9]);
+        let replies = router.liveliness().get("@ros2_lv/**").wait().unwrap();
+        let mut keys = Vec::new();
+        while let Ok(Some(reply)) = replies.recv_timeout(Duration::from_secs(2)) {
+            if let Ok(sample) = reply.result() {
+                keys.push(sample.key_expr().as_str().to_owned());
+            }
+        }
+        let zid = publisher.zid().to_owned();
+        assert_eq!(
+            keys,
+            vec![format!(
+                "@ros2_lv/{zid}/MP/cell_b§detections/std_msgs§msg§String/:1:0:0,10"
+            )]
+        );
+        // A type that is not a ROS one is refused, naming it.
+        assert!(matches!(
+            publisher.declare("/cell_b/x", "NotAType", STRING_HASH),
+            Err(ZenohError::InvalidName(_))
+        ));
+        publisher.close().unwrap();
     }
 
     fn free_port() -> u16 {

@@ -48,6 +48,8 @@ pub struct RobotForm {
     pub zenoh: bool,
     /// The router to join (`tcp/HOST:PORT`); empty: peer mode with multicast scouting.
     pub zenoh_connect: String,
+    /// zenoh-bridge-ros2dds's keys instead of rmw_zenoh's (a robot on DDS behind the bridge).
+    pub zenoh_bridge: bool,
     /// Serve the Foxglove app over WebSocket.
     pub foxglove: bool,
     /// On this address.
@@ -65,6 +67,7 @@ impl Default for RobotForm {
             tcp_address: "127.0.0.1:7000".to_owned(),
             zenoh: false,
             zenoh_connect: String::new(),
+            zenoh_bridge: false,
             foxglove: false,
             foxglove_address: crate::sinks::foxglove_sink::DEFAULT_ADDRESS.to_owned(),
         }
@@ -77,7 +80,7 @@ struct Plan {
     cell: String,
     mcap: Option<(PathBuf, bool)>,
     tcp: Option<SocketAddr>,
-    zenoh: Option<Vec<String>>,
+    zenoh: Option<(Vec<String>, bool)>,
     foxglove: Option<SocketAddr>,
 }
 
@@ -110,12 +113,14 @@ impl RobotForm {
             None
         };
         let zenoh = self.zenoh.then(|| {
-            self.zenoh_connect
+            let connect = self
+                .zenoh_connect
                 .split([',', ' '])
                 .map(str::trim)
                 .filter(|s| !s.is_empty())
                 .map(str::to_owned)
-                .collect()
+                .collect();
+            (connect, self.zenoh_bridge)
         });
         let foxglove = if self.foxglove {
             Some(
@@ -193,16 +198,24 @@ fn open_sinks(
         }
         sinks.push(Box::new(crate::sinks::RobotSink::new(vec![output])));
     }
-    if let Some(connect) = &plan.zenoh {
-        let config = crate::sinks::zenoh_pub::ZenohConfig::new(
+    if let Some((connect, bridge)) = &plan.zenoh {
+        let mut config = crate::sinks::zenoh_pub::ZenohConfig::new(
             &crate::sinks::zenoh_sink::default_node_name(&plan.cell),
             connect.clone(),
         );
+        if *bridge {
+            config.keys = crate::sinks::rmw_zenoh::KeyScheme::Ros2Dds;
+        }
         let sink = crate::sinks::ZenohSink::open(config, &plan.cell, geometry.cloned())?;
-        names.push(if connect.is_empty() {
-            "ROS 2 over Zenoh (peer mode)".to_owned()
+        let keys = if *bridge {
+            ", zenoh-bridge-ros2dds keys"
         } else {
-            format!("ROS 2 over Zenoh (router {})", connect.join(", "))
+            ""
+        };
+        names.push(if connect.is_empty() {
+            format!("ROS 2 over Zenoh (peer mode{keys})")
+        } else {
+            format!("ROS 2 over Zenoh (router {}{keys})", connect.join(", "))
         });
         sinks.push(Box::new(sink));
     }
@@ -429,6 +442,10 @@ pub fn robots_section_ui(ui: &mut Ui, app: &mut App) {
                     .hint_text("router tcp/HOST:7447, or empty: peer")
                     .desired_width(220.0),
             );
+            ui.checkbox(
+                &mut f.zenoh_bridge,
+                "zenoh-bridge-ros2dds keys (ROS 2 on DDS)",
+            );
         });
         let stopping = app.work.robots.as_ref().is_some_and(RobotRun::is_stopping);
         if !running {
@@ -510,10 +527,13 @@ mod tests {
         .plan();
         assert_eq!(
             zenoh.ok().and_then(|p| p.zenoh),
-            Some(vec![
-                "tcp/10.0.0.2:7447".to_owned(),
-                "tcp/10.0.0.3:7447".to_owned()
-            ])
+            Some((
+                vec![
+                    "tcp/10.0.0.2:7447".to_owned(),
+                    "tcp/10.0.0.3:7447".to_owned()
+                ],
+                false
+            ))
         );
     }
 }
