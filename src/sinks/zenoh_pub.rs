@@ -548,15 +548,7 @@ mod tests {
     #[test]
     fn a_subscriber_gets_samples_tokens_and_their_end() {
         let port = free_port();
-        let mut sub_config = zenoh::Config::default();
-        sub_config.insert_json5("mode", "\"router\"").unwrap();
-        sub_config
-            .insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
-            .unwrap();
-        sub_config
-            .insert_json5("scouting/multicast/enabled", "false")
-            .unwrap();
-        let router = zenoh::open(sub_config).wait().unwrap();
+        let router = router_on(port);
         let subscriber = router
             .declare_subscriber("7/**")
             .with(zenoh::handlers::FifoChannel::default())
@@ -631,15 +623,7 @@ mod tests {
     #[test]
     fn the_bridge_scheme_publishes_on_the_topic_key_with_the_bridges_token() {
         let port = free_port();
-        let mut sub_config = zenoh::Config::default();
-        sub_config.insert_json5("mode", "\"router\"").unwrap();
-        sub_config
-            .insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
-            .unwrap();
-        sub_config
-            .insert_json5("scouting/multicast/enabled", "false")
-            .unwrap();
-        let router = zenoh::open(sub_config).wait().unwrap();
+        let router = router_on(port);
         let subscriber = router
             .declare_subscriber("cell_b/**")
             .with(zenoh::handlers::FifoChannel::default())
@@ -686,6 +670,19 @@ mod tests {
             Err(ZenohError::InvalidName(_))
         ));
         publisher.close().unwrap();
+    }
+
+    /// A Zenoh session in router mode listening on loopback `port`.
+    fn router_on(port: u16) -> zenoh::Session {
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"router\"").unwrap();
+        config
+            .insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+            .unwrap();
+        config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        zenoh::open(config).wait().unwrap()
     }
 
     fn free_port() -> u16 {

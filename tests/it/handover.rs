@@ -14,8 +14,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use deskrange::formats::{DetectionRecord, FrameRecord, HandRecord, SupportRecord};
-use deskrange::solver::{Calibration, Profile};
 use serde_json::Value;
+
+use crate::common::TestCamera;
 
 const FPS: f64 = 30.0;
 /// Frames: 0.2 s of the hand closing on the cup, a 1 s carry from 0.95 m to 0.40 m (towards the
@@ -30,15 +31,17 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn calibration() -> Calibration {
-    let text = std::fs::read_to_string(root().join("assets/demo/profile.toml")).unwrap();
-    Profile::from_toml_str(&text).unwrap().validate().unwrap()
-}
-
-/// The raw pixel of a World point.
-fn pixel(cal: &Calibration, p: [f64; 3]) -> [f64; 2] {
-    let c = cal.world_from_camera().inverse_transform_point(p);
-    cal.intrinsics().unwrap().project_to_raw_px(c).unwrap()
+/// The demo profile's camera (1280×800, f 900 px, 0.6 m up, 35° down, at the World origin's
+/// x), built by the tests' own look-at model, not the solver's.
+fn camera() -> TestCamera {
+    TestCamera::new(
+        (1280, 800),
+        (900.0, 900.0, 639.5, 399.5),
+        [0.0; 5],
+        0.6,
+        35.0,
+        0.0,
+    )
 }
 
 /// Where the cup is at frame `i` (on the table, World metres): a minimum-jerk slide, as a hand
@@ -50,13 +53,13 @@ fn cup_at(i: usize) -> [f64; 3] {
 }
 
 /// The detections lines: the cup (track 1, on the desk) and the hand (track 2) on it.
-fn frames(cal: &Calibration) -> Vec<FrameRecord> {
+fn frames(cam: &TestCamera) -> Vec<FrameRecord> {
     (0..CLOSING + CARRY + STILL + OPEN)
         .map(|i| {
             let p = cup_at(i);
             // The cup's box: 8 cm wide at its contact point, 60 px tall.
-            let left = pixel(cal, [p[0], p[1] + 0.04, 0.0]);
-            let right = pixel(cal, [p[0], p[1] - 0.04, 0.0]);
+            let left = cam.project([p[0], p[1] + 0.04, 0.0]);
+            let right = cam.project([p[0], p[1] - 0.04, 0.0]);
             let bottom = 0.5 * (left[1] + right[1]);
             let cup = [left[0], bottom - 60.0, right[0], bottom];
             let grasp = [0.5 * (cup[0] + cup[2]), cup[1] + 20.0];
@@ -97,7 +100,7 @@ fn frames(cal: &Calibration) -> Vec<FrameRecord> {
 
 fn write_detections(dir: &Path) -> PathBuf {
     let path = dir.join("detections.jsonl");
-    let text: String = frames(&calibration())
+    let text: String = frames(&camera())
         .iter()
         .map(|f| serde_json::to_string(f).unwrap() + "\n")
         .collect();
