@@ -171,6 +171,44 @@ pub struct HandResultRecord {
     pub handover_point_in_world_m: Option<[f64; 3]>,
 }
 
+/// What a hand does, strongest first: ready to hand over the track it holds, holding one, or
+/// holding nothing, open or closed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HandActivity {
+    /// Holding this track, ready for the robot to take it.
+    HandoverReady(u64),
+    /// Holding this track.
+    Holding(u64),
+    /// Holding nothing, open.
+    Open,
+    /// Holding nothing, closed.
+    Closed,
+}
+
+impl HandResultRecord {
+    /// A hand as detected, before the hold rules: holding nothing, not ready, no 3D point.
+    pub fn detected(h: &HandRecord) -> Self {
+        Self {
+            open: h.open,
+            grasp_point_px: h.grasp_point_px,
+            grasp_point_in_world_m: None,
+            holding_track_id: None,
+            handover_ready: false,
+            handover_point_in_world_m: None,
+        }
+    }
+
+    /// What the hand does (readiness needs a held track).
+    pub fn activity(&self) -> HandActivity {
+        match (self.holding_track_id, self.handover_ready, self.open) {
+            (Some(t), true, _) => HandActivity::HandoverReady(t),
+            (Some(t), false, _) => HandActivity::Holding(t),
+            (None, _, true) => HandActivity::Open,
+            (None, _, false) => HandActivity::Closed,
+        }
+    }
+}
+
 impl DetectionRecord {
     /// The solver's view of this box.
     pub fn to_detection(&self) -> Detection {
@@ -347,14 +385,7 @@ pub fn apply_hands(solver: &mut Solver, frame: &FrameRecord, rows: &mut [ResultR
     let mut hands = Vec::new();
     for (i, (d, r)) in frame.detections.iter().zip(rows.iter_mut()).enumerate() {
         let Some(h) = &d.hand else { continue };
-        r.hand = Some(HandResultRecord {
-            open: h.open,
-            grasp_point_px: h.grasp_point_px,
-            grasp_point_in_world_m: None,
-            holding_track_id: None,
-            handover_ready: false,
-            handover_point_in_world_m: None,
-        });
+        r.hand = Some(HandResultRecord::detected(h));
         if let Some(id) = d.track_id {
             let seen = HandSeen {
                 hand_track_id: id,

@@ -7,7 +7,7 @@ use super::sdk as rerun;
 use std::collections::{HashMap, HashSet};
 
 use crate::detect::hand_landmarks::landmark::CONNECTIONS;
-use crate::formats::HandResultRecord;
+use crate::formats::{HandActivity, HandResultRecord};
 use crate::rerun_log::blueprint::EVENTS_ENTITY;
 use crate::rerun_log::{FrameLog, RerunError, f32x3};
 
@@ -28,11 +28,11 @@ pub(super) struct HandLog {
 /// `hand #5 holding #7`, `hand #5 open`, …
 fn state_text(id: Option<u64>, h: &HandResultRecord) -> String {
     let who = id.map_or_else(|| "hand".to_owned(), |id| format!("hand #{id}"));
-    match (h.handover_ready, h.holding_track_id) {
-        (true, Some(t)) => format!("{who}: #{t} ready for handover"),
-        (_, Some(t)) => format!("{who} holding #{t}"),
-        _ if h.open => format!("{who} open"),
-        _ => format!("{who} closed"),
+    match h.activity() {
+        HandActivity::HandoverReady(t) => format!("{who}: #{t} ready for handover"),
+        HandActivity::Holding(t) => format!("{who} holding #{t}"),
+        HandActivity::Open => format!("{who} open"),
+        HandActivity::Closed => format!("{who} closed"),
     }
 }
 
@@ -59,17 +59,7 @@ pub(super) fn log_hands(
         grasps.push(px(&hand.grasp_point_px));
         labels.push(match state {
             Some(s) => state_text(d.track_id, s),
-            None => state_text(
-                d.track_id,
-                &HandResultRecord {
-                    open: hand.open,
-                    grasp_point_px: hand.grasp_point_px,
-                    grasp_point_in_world_m: None,
-                    holding_track_id: None,
-                    handover_ready: false,
-                    handover_point_in_world_m: None,
-                },
-            ),
+            None => state_text(d.track_id, &HandResultRecord::detected(hand)),
         });
         colors.push(if ready { HANDOVER_COLOR } else { HAND_COLOR });
         let (Some(id), Some(s)) = (d.track_id, state) else {

@@ -339,10 +339,11 @@ impl FoxgloveSink {
         for end in motion_ends(stamp_s, &out.results) {
             Self::send(&self.motion_end, end.header.stamp.as_unix_s(), &end)?;
         }
-        if self.hands_gate.send(&out.results)
-            && let Some(g) = &self.geometry
+        if let Some(hands) = self
+            .hands_gate
+            .array(self.geometry.as_ref(), stamp_s, &out.results)
         {
-            Self::send(&self.hands, stamp_s, &g.hands(stamp_s, &out.results))?;
+            Self::send(&self.hands, stamp_s, &hands)?;
         }
         for handover in crate::sinks::ros2::handovers(stamp_s, &out.results) {
             Self::send(&self.handover, stamp_s, &handover)?;

@@ -304,10 +304,10 @@ impl McapSink {
             let t = end.header.stamp.as_unix_s();
             self.write(self.channels.motion_end, t, &end)?;
         }
-        if self.hands_gate.send(&out.results)
-            && let Some(g) = &self.geometry
+        if let Some(hands) = self
+            .hands_gate
+            .array(self.geometry.as_ref(), stamp_s, &out.results)
         {
-            let hands = g.hands(stamp_s, &out.results);
             self.write(self.channels.hands, stamp_s, &hands)?;
         }
         for handover in crate::sinks::ros2::handovers(stamp_s, &out.results) {

@@ -487,15 +487,28 @@ impl HandsGate {
         self.had_hands = has;
         send
     }
+
+    /// This frame's `/<cell>/hands` array when [`Self::send`] says so and there is a geometry
+    /// (the positions need the profile).
+    pub fn array(
+        &mut self,
+        geometry: Option<&CellGeometry>,
+        stamp_s: f64,
+        results: &[ResultRecord],
+    ) -> Option<Detection3DArray> {
+        let send = self.send(results);
+        geometry.filter(|_| send).map(|g| g.hands(stamp_s, results))
+    }
 }
 
 /// What a hand does, as `/<cell>/hands` names it in `results[0].hypothesis.class_id`.
 pub fn hand_class_id(h: &crate::formats::HandResultRecord) -> &'static str {
-    match (h.handover_ready, h.holding_track_id, h.open) {
-        (true, _, _) => "handover_ready",
-        (false, Some(_), _) => "holding",
-        (false, None, true) => "hand_open",
-        (false, None, false) => "hand_closed",
+    use crate::formats::HandActivity;
+    match h.activity() {
+        HandActivity::HandoverReady(_) => "handover_ready",
+        HandActivity::Holding(_) => "holding",
+        HandActivity::Open => "hand_open",
+        HandActivity::Closed => "hand_closed",
     }
 }
 

@@ -167,10 +167,11 @@ impl ZenohSink {
         for end in crate::sinks::ros2::motion_ends(stamp_s, &out.results) {
             self.send(&self.motion_end, &end)?;
         }
-        if self.hands_gate.send(&out.results)
-            && let Some(g) = &self.geometry
+        if let Some(hands) = self
+            .hands_gate
+            .array(self.geometry.as_ref(), stamp_s, &out.results)
         {
-            self.send(&self.hands, &g.hands(stamp_s, &out.results))?;
+            self.send(&self.hands, &hands)?;
         }
         for handover in crate::sinks::ros2::handovers(stamp_s, &out.results) {
             self.send(&self.handover, &handover)?;

@@ -5,12 +5,30 @@
 use egui::{Painter, Stroke};
 
 use crate::detect::hand_landmarks::landmark::CONNECTIONS;
-use crate::formats::{FrameRecord, HandResultRecord, ResultRecord};
+use crate::formats::{FrameRecord, HandActivity, HandResultRecord, ResultRecord};
 use crate::solver::Solver;
 use crate::ui::{App, theme};
 
-/// Every frame's hand states, in detection order (`None`: not a hand with landmarks).
-pub type HandStates = Vec<Vec<Option<HandResultRecord>>>;
+/// One row's part of the hold rules, as the results rows carry it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HandRow {
+    /// A hand row's state (`None`: not a hand with landmarks).
+    pub hand: Option<HandResultRecord>,
+    /// An object row: the hand holding it.
+    pub held_by_track_id: Option<u64>,
+}
+
+impl HandRow {
+    fn of(row: &ResultRecord) -> Self {
+        Self {
+            hand: row.hand.clone(),
+            held_by_track_id: row.held_by_track_id,
+        }
+    }
+}
+
+/// Every frame's hand rows, in detection order.
+pub type HandStates = Vec<Vec<HandRow>>;
 
 /// The hold and handover rules over `frames` in order (`fps` gives the time of a frame without
 /// `time_s`); empty when no frame has a hand with landmarks.
@@ -34,8 +52,8 @@ pub fn hand_states(
                 f.time_s = Some(f.frame as f64 / fps);
             }
             crate::formats::solve_record(&mut solver, &f)
-                .into_iter()
-                .map(|r| r.hand)
+                .iter()
+                .map(HandRow::of)
                 .collect()
         })
         .collect()
@@ -43,37 +61,36 @@ pub fn hand_states(
 
 /// What the label under a hand says.
 pub fn hand_text(open: bool, state: Option<&HandResultRecord>) -> String {
-    match state {
-        Some(s) if s.handover_ready => format!(
-            "handover ready (#{})",
-            s.holding_track_id.map_or("—".to_owned(), |t| t.to_string())
-        ),
-        Some(HandResultRecord {
-            holding_track_id: Some(t),
-            ..
-        }) => format!("holding #{t}"),
-        _ if open => "open".to_owned(),
-        _ => "closed".to_owned(),
+    let activity = match state {
+        Some(s) => s.activity(),
+        None if open => HandActivity::Open,
+        None => HandActivity::Closed,
+    };
+    match activity {
+        HandActivity::HandoverReady(t) => format!("handover ready (#{t})"),
+        HandActivity::Holding(t) => format!("holding #{t}"),
+        HandActivity::Open => "open".to_owned(),
+        HandActivity::Closed => "closed".to_owned(),
     }
 }
 
 /// Draw the hands of the frame on screen: skeletons, grasp points, states.
 pub(crate) fn hands_overlay_ui(painter: &Painter, app: &App, record: &FrameRecord) {
-    let states: Option<Vec<Option<HandResultRecord>>> = match &app.work.live {
-        Some(run) => Some(rows_hands(&run.rows)),
-        None => app
-            .current_record_index()
-            .and_then(|i| app.work.hand_states.get(i))
-            .cloned(),
+    // The rows of the frame on screen: the live run's, or the open sequence's (not copied).
+    let offline = app
+        .current_record_index()
+        .and_then(|i| app.work.hand_states.get(i));
+    let state_of = |i: usize| -> Option<&HandResultRecord> {
+        match &app.work.live {
+            Some(run) => run.rows.get(i).and_then(|r| r.hand.as_ref()),
+            None => offline.and_then(|s| s.get(i)).and_then(|r| r.hand.as_ref()),
+        }
     };
     let v = &app.work.view;
     let bone = Stroke::new(theme::THIN_STROKE_WIDTH * 2.0, theme::HAND);
     for (i, d) in record.detections.iter().enumerate() {
         let Some(hand) = &d.hand else { continue };
-        let state = states
-            .as_ref()
-            .and_then(|s| s.get(i))
-            .and_then(Option::as_ref);
+        let state = state_of(i);
         for &(a, b) in &CONNECTIONS {
             if let (Some(pa), Some(pb)) = (hand.landmarks_px.get(a), hand.landmarks_px.get(b)) {
                 painter.line_segment([v.screen_from_image(*pa), v.screen_from_image(*pb)], bone);
@@ -104,36 +121,15 @@ pub(crate) fn hands_overlay_ui(painter: &Painter, app: &App, record: &FrameRecor
     }
 }
 
-/// Put a frame's hand states (from [`hand_states`]) on its result rows, and on each held object's
-/// row the hand holding it, as `solve` writes them.
-pub fn merge_hand_states(
-    rows: &mut [ResultRecord],
-    record: &FrameRecord,
-    states: &[Option<HandResultRecord>],
-) {
-    if rows.len() != record.detections.len() {
+/// Put a frame's hand rows (from [`hand_states`]) on its result rows, as `solve` writes them.
+pub fn merge_hand_states(rows: &mut [ResultRecord], states: &[HandRow]) {
+    if rows.len() != states.len() {
         return;
     }
     for (row, state) in rows.iter_mut().zip(states) {
-        row.hand.clone_from(state);
+        row.hand.clone_from(&state.hand);
+        row.held_by_track_id = state.held_by_track_id;
     }
-    for (d, state) in record.detections.iter().zip(states) {
-        let (Some(hand_id), Some(held)) =
-            (d.track_id, state.as_ref().and_then(|s| s.holding_track_id))
-        else {
-            continue;
-        };
-        for (od, row) in record.detections.iter().zip(rows.iter_mut()) {
-            if od.track_id == Some(held) && !od.is_hand() {
-                row.held_by_track_id = Some(hand_id);
-            }
-        }
-    }
-}
-
-/// The hand states of one frame's rows.
-fn rows_hands(rows: &[ResultRecord]) -> Vec<Option<HandResultRecord>> {
-    rows.iter().map(|r| r.hand.clone()).collect()
 }
 
 #[cfg(test)]

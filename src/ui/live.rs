@@ -463,7 +463,7 @@ impl App {
                     .current_record_index()
                     .and_then(|i| self.work.hand_states.get(i))
                 {
-                    crate::ui::hands::merge_hand_states(&mut results, record, states);
+                    crate::ui::hands::merge_hand_states(&mut results, states);
                 }
                 (record.clone(), results)
             }
