@@ -3,7 +3,9 @@
 //! The default: a large 3D view of the world (table, camera frustum, objects with their
 //! trajectories) on the left; on the right the camera image with its boxes and the marker or tag,
 //! **one** time-series view with every track's depth (and its σ band), and a text log of events
-//! (desk → air, track lost, calibration changed).
+//! (desk → air, track lost, calibration changed). The depth plot's legend is off: with a ±2σ
+//! band per track it listed three series per track and covered the plot; the series carry their
+//! names (`#3`, `#3 +2σ`) for hovering, and the view's selection panel turns the legend back on.
 
 use super::sdk as rerun;
 use std::path::Path;
@@ -45,8 +47,91 @@ pub fn default_blueprint() -> Blueprint {
         .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
 }
 
+/// The default layout as the messages of one blueprint store: [`default_blueprint`] and the
+/// depth plot's legend, hidden (in its top-left corner when turned on).
+///
+/// The Rust SDK (0.36.3) has no setter for a time-series view's properties (Python's
+/// `plot_legend=`), so the property is logged into the same blueprint store at the path the
+/// viewer reads it from, `view/<id>/PlotLegend`, the view's id read back from the blueprint's own
+/// messages.
+///
+/// # Errors
+/// The SDK could not record into memory.
+pub fn default_layout() -> Result<Vec<rerun::log::LogMsg>, RerunError> {
+    use re_sdk_types::blueprint::archetypes::PlotLegend;
+    use rerun::blueprint::components::{Corner2D, ViewClass};
+    use rerun::external::re_log_types::StoreKind;
+    use rerun::log::{Chunk, LogMsg};
+    let recording = |error| RerunError::Recording { error };
+    let (scratch, storage) = rerun::RecordingStreamBuilder::new(super::APPLICATION_ID)
+        .memory()
+        .map_err(recording)?;
+    default_blueprint()
+        .send(
+            &scratch,
+            rerun::blueprint::BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .map_err(recording)?;
+    scratch
+        .flush_blocking()
+        .map_err(|error| RerunError::Flush { error })?;
+    let mut msgs: Vec<LogMsg> = storage
+        .take()
+        .into_iter()
+        .filter(|m| {
+            m.store_id().kind() == StoreKind::Blueprint
+                && !matches!(m, LogMsg::BlueprintActivationCommand(_))
+        })
+        .collect();
+    let Some(blueprint_id) = msgs.first().map(|m| m.store_id().clone()) else {
+        return Ok(msgs);
+    };
+    let time_series_views: Vec<_> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            LogMsg::ArrowMsg(_, arrow) => Chunk::from_arrow_msg(arrow).ok(),
+            _ => None,
+        })
+        .filter(|chunk| {
+            chunk
+                .iter_component::<ViewClass>("ViewBlueprint:class_identifier".into())
+                .any(|batch| batch.iter().any(|c| c.0.as_str() == "TimeSeries"))
+        })
+        .map(|chunk| chunk.entity_path().clone())
+        .collect();
+    let (properties, storage) = rerun::RecordingStreamBuilder::new(super::APPLICATION_ID)
+        .recording_id(blueprint_id.recording_id().clone())
+        .blueprint()
+        .memory()
+        .map_err(recording)?;
+    properties.set_time_sequence("blueprint", 0);
+    for view in time_series_views {
+        properties
+            .log(
+                format!("{view}/PlotLegend"),
+                &PlotLegend::new()
+                    .with_corner(Corner2D::LeftTop)
+                    .with_visible(false),
+            )
+            .map_err(recording)?;
+    }
+    properties
+        .flush_blocking()
+        .map_err(|error| RerunError::Flush { error })?;
+    msgs.extend(
+        storage
+            .take()
+            .into_iter()
+            .filter(|m| m.store_id() == &blueprint_id && matches!(m, LogMsg::ArrowMsg(..))),
+    );
+    Ok(msgs)
+}
+
 /// A user's layout, saved from the viewer (*Save blueprint*, `.rbl`): its messages, to be sent
-/// on a recording with [`send_blueprint_file`].
+/// on a recording with [`send_layout`].
 ///
 /// # Errors
 /// The file cannot be read, is not an `.rbl`/`.rrd` stream, or holds no blueprint.
@@ -80,8 +165,9 @@ pub fn read_blueprint_file(path: &Path) -> Result<Vec<rerun::log::LogMsg>, Rerun
     Ok(msgs)
 }
 
-/// Send a user's layout (read by [`read_blueprint_file`]) and make it the active one.
-pub fn send_blueprint_file(rec: &rerun::RecordingStream, msgs: Vec<rerun::log::LogMsg>) {
+/// Send a layout ([`default_layout`], or a user's read by [`read_blueprint_file`]) and make it
+/// the active and default one.
+pub fn send_layout(rec: &rerun::RecordingStream, msgs: Vec<rerun::log::LogMsg>) {
     let Some(first) = msgs.first() else {
         return;
     };

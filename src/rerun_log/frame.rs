@@ -106,6 +106,10 @@ pub(super) struct TrackState {
     support: HashMap<u64, Option<SupportRecord>>,
     /// The hands' last states.
     hands: super::hands::HandLog,
+    /// The tracks whose depth series have been named and coloured (static, once per track).
+    styled_series: HashSet<u64>,
+    /// The same for their filtered depth (`--smooth`).
+    styled_filtered: HashSet<u64>,
 }
 
 /// `cup #3` (label and track id).
@@ -296,6 +300,9 @@ pub(super) fn log_frame(
         smoothed(rec, scene, tracks, id, &base, r)?;
         if let Some(depth) = r.depth_m {
             let series = format!("{PLOTS_ENTITY}/depth_m/{id}");
+            if tracks.styled_series.insert(id) {
+                style_depth_series(rec, &series, id)?;
+            }
             rec.log(series.as_str(), &rerun::Scalars::new([depth]))?;
             // ±2σ as two faint lines around it: the band the reading is good to.
             if let Some(sigma) = r.sigma_depth_m.filter(|s| s.is_finite()) {
@@ -370,10 +377,17 @@ fn smoothed(
     if let Some(s) = scene {
         // The camera's z of the point.
         let [_, _, depth] = s.world_from_camera.inverse_transform_point(p);
-        rec.log(
-            format!("{PLOTS_ENTITY}/depth_m/{id}/filtered").as_str(),
-            &rerun::Scalars::new([depth]),
-        )?;
+        let series = format!("{PLOTS_ENTITY}/depth_m/{id}/filtered");
+        if tracks.styled_filtered.insert(id) {
+            rec.log_static(
+                series.as_str(),
+                &rerun::SeriesLines::new()
+                    .with_names([format!("#{id} filtered")])
+                    .with_colors([series_colour(id, 255)])
+                    .with_widths([3.0]),
+            )?;
+        }
+        rec.log(series.as_str(), &rerun::Scalars::new([depth]))?;
     }
     match r.motion_end_in_world_m.filter(finite) {
         Some(end) => {
@@ -428,6 +442,56 @@ fn support_text(s: Option<SupportRecord>) -> &'static str {
         Some(SupportRecord::Air) => "air",
         _ => "unknown",
     }
+}
+
+/// Distinct colours for the tracks' depth series (Tableau 10), by track id.
+const SERIES_COLOURS: [[u8; 3]; 10] = [
+    [78, 121, 167],
+    [242, 142, 43],
+    [225, 87, 89],
+    [118, 183, 178],
+    [89, 161, 79],
+    [237, 201, 72],
+    [176, 122, 161],
+    [255, 157, 167],
+    [156, 117, 95],
+    [186, 176, 172],
+];
+
+/// Name and colour a track's depth series and its ±2σ band (static, once): `#3` in the track's
+/// colour, the band `#3 +2σ` / `#3 −2σ` in the same colour, faint and thin, so that hovering a
+/// line says whose it is.
+fn style_depth_series(
+    rec: &rerun::RecordingStream,
+    series: &str,
+    id: u64,
+) -> Result<(), RerunError> {
+    rec.log_static(
+        series,
+        &rerun::SeriesLines::new()
+            .with_names([format!("#{id}")])
+            .with_colors([series_colour(id, 255)])
+            .with_widths([2.0]),
+    )?;
+    for (child, sign) in [("plus_2_sigma", "+"), ("minus_2_sigma", "−")] {
+        rec.log_static(
+            format!("{series}/{child}").as_str(),
+            &rerun::SeriesLines::new()
+                .with_names([format!("#{id} {sign}2σ")])
+                .with_colors([series_colour(id, 110)])
+                .with_widths([1.0]),
+        )?;
+    }
+    Ok(())
+}
+
+/// Track `id`'s colour in the depth plot, with opacity `alpha`.
+fn series_colour(id: u64, alpha: u8) -> rerun::Color {
+    let [r, g, b] = SERIES_COLOURS
+        .get((id % SERIES_COLOURS.len() as u64) as usize)
+        .copied()
+        .unwrap_or([128, 128, 128]);
+    rerun::Color::from_unmultiplied_rgba(r, g, b, alpha)
 }
 
 /// A new track, or a track that went from the desk into the air or back.

@@ -56,7 +56,7 @@ mod frame;
 mod hands;
 mod target;
 
-pub use blueprint::{default_blueprint, read_blueprint_file};
+pub use blueprint::{default_blueprint, default_layout, read_blueprint_file};
 pub use error::RerunError;
 pub use frame::{Class, annotation_context, box_label, short_label};
 pub use target::{DEFAULT_URL, RerunTarget};
@@ -234,13 +234,10 @@ impl RerunLogger {
         rrd_footer: bool,
         layout: Layout,
     ) -> Result<Self, RerunError> {
-        let mut builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
-        let user_layout = match layout {
-            Layout::Default => {
-                builder = builder.with_blueprint(default_blueprint());
-                None
-            }
-            Layout::User(msgs) => Some(msgs),
+        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
+        let layout = match layout {
+            Layout::Default => blueprint::default_layout()?,
+            Layout::User(msgs) => msgs,
         };
         let rec = match target {
             RerunTarget::Spawn => {
@@ -285,9 +282,7 @@ impl RerunLogger {
                 rec
             }
         };
-        if let Some(msgs) = user_layout {
-            blueprint::send_blueprint_file(&rec, msgs);
-        }
+        blueprint::send_layout(&rec, layout);
         let (tx, rx) = mpsc::sync_channel(queue_frames.max(1));
         let stats = Arc::new(RerunStats::default());
         let thread_stats = Arc::clone(&stats);

@@ -382,7 +382,7 @@ pub(super) mod tests {
     /// Percentages over `n` random reaches: reported at 50 %, within 5 cm at 50 %, within 2 cm
     /// at 75 %, time within 0.1 s at 75 %, point within 2σ at 75 %, time within 2σ at 75 %, and
     /// point within 2σ at 50 %.
-    pub(crate) fn reach_stats(config: SmoothConfig, curved: bool, n: usize, seed: u64) -> [f64; 7] {
+    pub(crate) fn reach_stats(config: SmoothConfig, curved: bool, n: usize, seed: u64) -> [f64; 8] {
         reach_stats_shaped(config, curved, false, n, seed)
     }
 
@@ -393,9 +393,10 @@ pub(super) mod tests {
         parabola: bool,
         n: usize,
         seed: u64,
-    ) -> [f64; 7] {
+    ) -> [f64; 8] {
         let mut rng = Rng::new(seed);
         let mut c = [0usize; 7];
+        let mut sigmas_half = Vec::new();
         for _ in 0..n {
             let mut reach = Reach::random(&mut rng, curved);
             reach.parabola = parabola;
@@ -404,6 +405,7 @@ pub(super) mod tests {
                 c[0] += 1;
                 c[1] += usize::from(e <= 0.05);
                 c[6] += usize::from(e <= 2.0 * s);
+                sigmas_half.push(s);
             }
             if let Some((e, s, te, ts)) = three {
                 c[2] += usize::from(e <= 0.02);
@@ -412,7 +414,14 @@ pub(super) mod tests {
                 c[5] += usize::from(te <= 2.0 * ts);
             }
         }
-        c.map(|k| 100.0 * k as f64 / n as f64)
+        let c = c.map(|k| 100.0 * k as f64 / n as f64);
+        // The median σ reported at 50 %, metres: how sure the fit itself says it can be then.
+        sigmas_half.sort_by(f64::total_cmp);
+        let median = sigmas_half
+            .get(sigmas_half.len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN);
+        [c[0], c[1], c[2], c[3], c[4], c[5], c[6], median]
     }
 
     #[test]
@@ -433,7 +442,7 @@ pub(super) mod tests {
                 st[5],
                 st[6]
             );
-            let [rep, half, three, time, cover_p, cover_t, _] = st;
+            let [rep, half, three, time, cover_p, cover_t, _, _] = st;
             assert!(rep >= 95.0, "{st:?}");
             if curved {
                 // At mid-reach a curved path's bulge is still hard to tell from its travel: the
@@ -543,7 +552,8 @@ pub(super) mod tests {
             let st = reach_stats(config, curved, n, if curved { 1077 } else { 1078 });
             eprintln!(
                 "TABLE {}: n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, <2cm@75% {:.1} %, \
-                 <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % point@50% {:.1} %",
+                 <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % point@50% {:.1} %, \
+                 median σ@50% {:.1} cm",
                 if curved { "curved" } else { "straight" },
                 st[0],
                 st[1],
@@ -551,15 +561,23 @@ pub(super) mod tests {
                 st[3],
                 st[4],
                 st[5],
-                st[6]
+                st[6],
+                100.0 * st[7]
             );
         }
         let st = reach_stats_shaped(config, true, true, n, 1079);
         eprintln!(
             "TABLE curved (parabola): n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, \
              <2cm@75% {:.1} %, <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % \
-             point@50% {:.1} %",
-            st[0], st[1], st[2], st[3], st[4], st[5], st[6]
+             point@50% {:.1} %, median σ@50% {:.1} cm",
+            st[0],
+            st[1],
+            st[2],
+            st[3],
+            st[4],
+            st[5],
+            st[6],
+            100.0 * st[7]
         );
         let [point, time] = target_change_stats(config, 100, 0.03);
         eprintln!("TABLE target change (100): within 3 cm {point:.0} %, time {time:.0} %");

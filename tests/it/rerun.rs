@@ -643,20 +643,37 @@ fn live_replay_logs_to_rerun_without_blocking() {
 /// The class identifiers of the views in the blueprint stores of an `.rrd` file (`3D`, `2D`,
 /// `TimeSeries`, `TextLog`, …), read back by Rerun's own decoder.
 fn blueprint_views(path: &Path) -> Vec<String> {
-    use rerun::blueprint::components::ViewClass;
+    view_paths(&blueprint_chunks(path))
+        .into_iter()
+        .map(|(_, class)| class)
+        .collect()
+}
+
+/// The chunks of the blueprint stores of an `.rrd` file.
+fn blueprint_chunks(path: &Path) -> Vec<Chunk> {
     let file = std::fs::File::open(path).unwrap();
     let decoder = re_log_encoding::DecoderApp::decode_eager(BufReader::new(file)).unwrap();
+    decoder
+        .filter_map(|msg| match msg.unwrap() {
+            LogMsg::ArrowMsg(store, arrow) if store.kind() == rerun::StoreKind::Blueprint => {
+                Some(Chunk::from_arrow_msg(&arrow).unwrap())
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// Each view of a blueprint: its entity path (`/view/<id>`) and class identifier.
+fn view_paths(chunks: &[Chunk]) -> Vec<(String, String)> {
+    use rerun::blueprint::components::ViewClass;
     let mut views = Vec::new();
-    for msg in decoder {
-        let LogMsg::ArrowMsg(store, arrow) = msg.unwrap() else {
-            continue;
-        };
-        if store.kind() != rerun::StoreKind::Blueprint {
-            continue;
-        }
-        let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+    for chunk in chunks {
         for batch in chunk.iter_component::<ViewClass>("ViewBlueprint:class_identifier".into()) {
-            views.extend(batch.iter().map(|v| v.0.to_string()));
+            views.extend(
+                batch
+                    .iter()
+                    .map(|v| (chunk.entity_path().to_string(), v.0.to_string())),
+            );
         }
     }
     views
@@ -691,6 +708,37 @@ fn recordings_carry_the_cell_layout_and_events() {
     assert!(label.starts_with('#') && label.ends_with(" m"), "{label}");
     let described = rows::<rerun::components::Text>(&chunks, "description".into());
     assert!(described.contains_key("world/camera/image/detections"));
+    // The depth plot's legend is off (it covered the plot), set on that view; the series carry
+    // the track's name for hovering.
+    let blueprint = blueprint_chunks(&rrd);
+    let (series_view, _) = view_paths(&blueprint)
+        .into_iter()
+        .find(|(_, class)| class == "TimeSeries")
+        .unwrap();
+    let legend: Vec<bool> = blueprint
+        .iter()
+        .filter(|c| c.entity_path().to_string() == format!("{series_view}/PlotLegend"))
+        .flat_map(|c| {
+            c.iter_component::<rerun::components::Visible>("PlotLegend:visible".into())
+                .flat_map(|b| b.iter().map(|v| v.0.0).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert_eq!(legend, [false], "{series_view}");
+    let names = rows::<rerun::components::Name>(&chunks, "SeriesLines:names".into());
+    let depth_series: Vec<&String> = names
+        .keys()
+        .filter(|k| k.starts_with("plots/depth_m/") && k.matches('/').count() == 2)
+        .collect();
+    assert!(!depth_series.is_empty(), "{:?}", names.keys());
+    for entity in depth_series {
+        let id = entity.rsplit('/').next().unwrap();
+        let (frame, name) = &names[entity][0];
+        assert_eq!(frame, &None, "{entity}: static");
+        assert_eq!(name[0].0.as_str(), format!("#{id}"), "{entity}");
+        let band = &names[&format!("{entity}/plus_2_sigma")][0].1[0];
+        assert_eq!(band.0.as_str(), format!("#{id} +2σ"));
+    }
 }
 
 /// `--rerun-blueprint` sends the user's own layout instead.

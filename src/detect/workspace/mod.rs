@@ -60,6 +60,14 @@ pub struct WorkspaceOptions {
     pub shadow_chroma_max: f64,
     /// Opening radius, pixels (0: none).
     pub open_radius_px: usize,
+    /// Closing radius, pixels (0: none): before the opening, gaps in the mask narrower than
+    /// 2 × this + 1 are filled where their pixels differ from the background but were taken for
+    /// shadow (a dilation, then an erosion of the same size; bare table stays out), so that an object
+    /// whose pixels stand out only here and there (a grey object on a table of its chromaticity,
+    /// the rest read as shadow) has a solid core for the opening to keep. It does not move an
+    /// outer edge, so a shadow below an object stays out. Default 2; on the real-texture scenes
+    /// (seeds 1–20) it took 2594 of 2670 whole objects to 2612 (docs/accuracy.md).
+    pub close_radius_px: usize,
     /// Fragments closer than this (Chebyshev distance between their pixels) are one object,
     /// pixels (0: no merging).
     pub merge_gap_px: usize,
@@ -115,6 +123,7 @@ impl Default for WorkspaceOptions {
             shadow_ratio_min: 0.4,
             shadow_chroma_max: 0.03,
             open_radius_px: 1,
+            close_radius_px: 2,
             merge_gap_px: 6,
             seed_min_px: 20,
             chroma_gain: 0.0,
@@ -145,6 +154,7 @@ impl WorkspaceOptions {
             exposure_compensation: false,
             reconstruct_px: 0,
             contact_search_px: 0,
+            close_radius_px: 0,
             ..Self::default()
         }
     }
@@ -292,12 +302,16 @@ impl Detector for WorkspaceDetector {
             None => Vec::new(),
         };
         self.foreground(image);
-        if self.options.reconstruct_px > 0 && self.options.open_radius_px > 0 {
+        let reconstruct = self.options.reconstruct_px > 0 && self.options.open_radius_px > 0;
+        if reconstruct {
+            // What the difference found, before the closing: reconstruction gives back only
+            // pixels that differ, never a gap the closing bridged.
             self.raw.copy_from_slice(&self.mask);
-            self.open();
+        }
+        self.close();
+        self.open();
+        if reconstruct {
             self.reconstruct(self.options.reconstruct_px);
-        } else {
-            self.open();
         }
         let merged = self.options.merge_gap_px > 0;
         if merged {

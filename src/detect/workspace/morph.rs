@@ -28,6 +28,22 @@ impl WorkspaceDetector {
         }
     }
 
+    /// Dilation then erosion of `mask` with a square of radius `close_radius_px` (0: none), the
+    /// gaps filled only with pixels that differ from the background (`differs`: what the shadow
+    /// test took), never with bare table.
+    pub(super) fn close(&mut self) {
+        let r = self.options.close_radius_px;
+        if r == 0 {
+            return;
+        }
+        let w = self.width_px as usize;
+        for keep_if_all in [false, true] {
+            rows(&self.mask, &mut self.scratch, w, r, keep_if_all);
+            columns(&self.scratch, &mut self.mask, w, r, keep_if_all);
+        }
+        combine(&mut self.mask, &self.differs, true);
+    }
+
     /// Restore the pixels of `raw` that the opening removed from `mask` where they are
     /// 8-connected to `mask`, through removed pixels, within `steps` steps (breadth first).
     pub(super) fn reconstruct(&mut self, steps: usize) {

@@ -62,6 +62,7 @@ fn reconstruction_gives_back_a_thin_base_rim_the_opening_took() {
     let opened = detect(
         WorkspaceOptions {
             reconstruct_px: 0,
+            close_radius_px: 0,
             ..WorkspaceOptions::default()
         },
         &frame,
@@ -89,6 +90,50 @@ fn speckle_apart_from_an_object_stays_out() {
         (block || speckle).then_some([40, 60, 200])
     });
     let boxes = detect(WorkspaceOptions::default(), &frame);
+    assert_eq!(boxes.len(), 1, "{boxes:?}");
+    assert_eq!(boxes[0].bbox_xyxy_px, [19.5, 19.5, 49.5, 49.5]);
+}
+
+/// A 30 × 30 object (columns and rows 20..50) that stands out only here and there: 2 pixels in 5
+/// its own colour, the rest the table darkened with its chromaticity kept (what the shadow test
+/// takes), as a grey object on a table of its colour reads.
+fn scattered_block(x: u32, y: u32) -> Option<[u8; 3]> {
+    let block = (20..50).contains(&x) && (20..50).contains(&y);
+    block.then(|| {
+        if (x * 7 + y * 13) % 5 < 2 {
+            [90, 50, 30]
+        } else {
+            shadow()
+        }
+    })
+}
+
+#[test]
+fn the_closing_keeps_a_scattered_object_whole() {
+    let frame = image(scattered_block);
+    let boxes = detect(WorkspaceOptions::default(), &frame);
+    assert_eq!(boxes.len(), 1, "{boxes:?}");
+    assert_eq!(boxes[0].bbox_xyxy_px, [19.5, 19.5, 49.5, 49.5]);
+    // Without it the opening finds no solid core in the scatter.
+    let unclosed = detect(
+        WorkspaceOptions {
+            close_radius_px: 0,
+            ..WorkspaceOptions::default()
+        },
+        &frame,
+    );
+    assert!(
+        unclosed
+            .iter()
+            .all(|b| b.bbox_xyxy_px != [19.5, 19.5, 49.5, 49.5]),
+        "{unclosed:?}"
+    );
+    // Under it, a shadow: the closing moves no outer edge into it.
+    let shaded = image(|x, y| {
+        scattered_block(x, y)
+            .or_else(|| ((15..55).contains(&x) && (50..60).contains(&y)).then(shadow))
+    });
+    let boxes = detect(WorkspaceOptions::default(), &shaded);
     assert_eq!(boxes.len(), 1, "{boxes:?}");
     assert_eq!(boxes[0].bbox_xyxy_px, [19.5, 19.5, 49.5, 49.5]);
 }
@@ -141,9 +186,21 @@ fn the_contact_search_finds_a_base_rim_below_a_shaded_gap() {
     let boxes = detect(WorkspaceOptions::default(), &block_over_rim(Some(shadow())));
     assert_eq!(boxes.len(), 1, "{boxes:?}");
     assert_eq!(boxes[0].bbox_xyxy_px, [19.5, 19.5, 49.5, 54.5]);
+    // The closing alone joins it too, through the shadow (a gap under 5 px) ...
+    let closed = detect(
+        WorkspaceOptions {
+            contact_search_px: 0,
+            ..WorkspaceOptions::default()
+        },
+        &block_over_rim(Some(shadow())),
+    );
+    assert_eq!(closed.len(), 1, "{closed:?}");
+    assert_eq!(closed[0].bbox_xyxy_px, [19.5, 19.5, 49.5, 54.5]);
+    // ... and without either the opening takes the rim.
     let off = detect(
         WorkspaceOptions {
             contact_search_px: 0,
+            close_radius_px: 0,
             ..WorkspaceOptions::default()
         },
         &block_over_rim(Some(shadow())),
