@@ -548,13 +548,11 @@ pub(super) mod tests {
         if let Some(v) = env("SIGMA_SCALE") {
             config.motion.sigma_scale = v;
         }
-        for curved in [false, true] {
-            let st = reach_stats(config, curved, n, if curved { 1077 } else { 1078 });
+        let row = |kind: &str, st: [f64; 8]| {
             eprintln!(
-                "TABLE {}: n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, <2cm@75% {:.1} %, \
+                "TABLE {kind}: n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, <2cm@75% {:.1} %, \
                  <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % point@50% {:.1} %, \
                  median σ@50% {:.1} cm",
-                if curved { "curved" } else { "straight" },
                 st[0],
                 st[1],
                 st[2],
@@ -564,20 +562,12 @@ pub(super) mod tests {
                 st[6],
                 100.0 * st[7]
             );
-        }
-        let st = reach_stats_shaped(config, true, true, n, 1079);
-        eprintln!(
-            "TABLE curved (parabola): n {n} reported@50% {:.1} %, <5cm@50% {:.1} %, \
-             <2cm@75% {:.1} %, <0.1s@75% {:.1} %, 2σ cover point@75% {:.1} % time@75% {:.1} % \
-             point@50% {:.1} %, median σ@50% {:.1} cm",
-            st[0],
-            st[1],
-            st[2],
-            st[3],
-            st[4],
-            st[5],
-            st[6],
-            100.0 * st[7]
+        };
+        row("straight", reach_stats(config, false, n, 1078));
+        row("curved", reach_stats(config, true, n, 1077));
+        row(
+            "curved (parabola)",
+            reach_stats_shaped(config, true, true, n, 1079),
         );
         let [point, time] = target_change_stats(config, 100, 0.03);
         eprintln!("TABLE target change (100): within 3 cm {point:.0} %, time {time:.0} %");

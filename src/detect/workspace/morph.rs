@@ -15,33 +15,32 @@ impl WorkspaceDetector {
         columns(&self.scratch, &mut self.grown, w, r, false);
     }
 
-    /// Erosion then dilation with a square of radius `r`, separable (rows, then columns).
+    /// Erosion then dilation of `mask` with a square of radius `open_radius_px` (0: none).
     pub(super) fn open(&mut self) {
-        let r = self.options.open_radius_px;
-        if r == 0 {
-            return;
-        }
-        let w = self.width_px as usize;
-        for keep_if_all in [true, false] {
-            rows(&self.mask, &mut self.scratch, w, r, keep_if_all);
-            columns(&self.scratch, &mut self.mask, w, r, keep_if_all);
-        }
+        self.morph_in_place(self.options.open_radius_px, [true, false]);
     }
 
     /// Dilation then erosion of `mask` with a square of radius `close_radius_px` (0: none), the
     /// gaps filled only with pixels that differ from the background (`differs`: what the shadow
     /// test took), never with bare table.
     pub(super) fn close(&mut self) {
-        let r = self.options.close_radius_px;
+        if self.options.close_radius_px > 0 {
+            self.morph_in_place(self.options.close_radius_px, [false, true]);
+            combine(&mut self.mask, &self.differs, true);
+        }
+    }
+
+    /// `mask` eroded (`true`) or dilated (`false`) with a square of radius `r`, in `order`,
+    /// separable (rows into `scratch`, then columns back).
+    fn morph_in_place(&mut self, r: usize, order: [bool; 2]) {
         if r == 0 {
             return;
         }
         let w = self.width_px as usize;
-        for keep_if_all in [false, true] {
+        for keep_if_all in order {
             rows(&self.mask, &mut self.scratch, w, r, keep_if_all);
             columns(&self.scratch, &mut self.mask, w, r, keep_if_all);
         }
-        combine(&mut self.mask, &self.differs, true);
     }
 
     /// Restore the pixels of `raw` that the opening removed from `mask` where they are
