@@ -201,7 +201,7 @@ pub enum KeyScheme {
     /// node on `rmw_zenoh_cpp` receives them directly.
     #[default]
     RmwZenoh,
-    /// zenoh-bridge-ros2dds's (`<topic>` without its leading `/`, `@ros2_lv/<zid>/MP/…`
+    /// zenoh-bridge-ros2dds's (`<topic>` without its leading `/`, `@/<zid>/@ros2_lv/MP/…`
     /// tokens): a bridge beside a DDS-based ROS 2 (Fast DDS, Cyclone) routes them onto DDS.
     Ros2Dds,
 }
@@ -242,11 +242,12 @@ pub fn bridge_qos(qos: &Qos) -> String {
     format!(":{reliability}:{durability}:{kind},{depth}")
 }
 
-/// zenoh-bridge-ros2dds's token of a publisher: `@ros2_lv/<zid>/MP/<key>/<type>/<qos>`, the key
-/// and the ROS type with every `/` as `§`.
+/// zenoh-bridge-ros2dds's token of a publisher: `@/<zid>/@ros2_lv/MP/<key>/<type>/<qos>` (in the
+/// Zenoh 1.x admin space, as the bridge 1.10 declares and reads them: `liveliness_mgt.rs`), the
+/// key and the ROS type with every `/` as `§`.
 pub fn bridge_publisher_token(zid: &str, topic: &str, ros2_type: &str, qos: &Qos) -> String {
     format!(
-        "{ADMIN_SPACE}/{zid}/MP/{}/{}/{}",
+        "@/{zid}/{ADMIN_SPACE}/MP/{}/{}/{}",
         bridge_key_expr(topic).replace('/', "§"),
         ros2_type.replace('/', "§"),
         bridge_qos(qos)
@@ -451,7 +452,7 @@ mod tests {
                 "vision_msgs/msg/Detection3DArray",
                 &Qos::STREAM
             ),
-            "@ros2_lv/78cf7f7f723020cd89f943acf3eb2710/MP/bench§detections/\
+            "@/78cf7f7f723020cd89f943acf3eb2710/@ros2_lv/MP/bench§detections/\
              vision_msgs§msg§Detection3DArray/:1:0:0,10"
         );
     }

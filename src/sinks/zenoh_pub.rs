@@ -650,7 +650,7 @@ mod tests {
             .expect("a sample");
         assert_eq!(sample.key_expr().as_str(), "cell_b/detections");
         assert_eq!(sample.payload().to_bytes().as_ref(), &[0, 1, 0, 0, 9]);
-        let replies = router.liveliness().get("@ros2_lv/**").wait().unwrap();
+        let replies = router.liveliness().get("@/*/@ros2_lv/**").wait().unwrap();
         let mut keys = Vec::new();
         while let Ok(Some(reply)) = replies.recv_timeout(Duration::from_secs(2)) {
             if let Ok(sample) = reply.result() {
@@ -661,7 +661,7 @@ mod tests {
         assert_eq!(
             keys,
             vec![format!(
-                "@ros2_lv/{zid}/MP/cell_b§detections/std_msgs§msg§String/:1:0:0,10"
+                "@/{zid}/@ros2_lv/MP/cell_b§detections/std_msgs§msg§String/:1:0:0,10"
             )]
         );
         // A type that is not a ROS one is refused, naming it.
