@@ -9,7 +9,8 @@
     missing_docs
 )]
 
-use std::path::{Path, PathBuf};
+use crate::helpers::root;
+use std::path::Path;
 
 use deskrange::detect::boxes::{BoxDetection, PixelsRef, iou};
 use deskrange::detect::engine::{EngineChoice, find_ort_library};
@@ -20,10 +21,6 @@ use deskrange::detect::yolo::{Layout, YoloDetector, YoloOptions};
 use deskrange::detect::{Detector, FilterOptions, Pipeline, Tracker, TrackerOptions, Zone};
 use deskrange::formats::FrameRecord;
 use deskrange::synth::{Noise, Scene, render};
-
-pub(crate) fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// ONNX Runtime's library, which the `#[ignore = "needs the onnxruntime library …"]` tests need:
 /// they fail with the reason when run (`--include-ignored`) without it.
@@ -697,11 +694,7 @@ fn cli_detect_then_solve_recovers_the_demo_distances() {
             .lines()
             .map(|l| serde_json::from_str(l).unwrap())
             .collect();
-    let results: Vec<deskrange::formats::ResultRecord> = std::fs::read_to_string(&results)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let results: Vec<deskrange::formats::ResultRecord> = crate::helpers::read_jsonl(&results);
     let mut worst: f64 = 0.0;
     for r in results
         .iter()

@@ -166,17 +166,12 @@ fn the_table_is_the_largest_flat_surface_not_the_plane_with_most_points() {
 fn the_cli_writes_markdown_and_json_for_the_real_frames() {
     let data = common::rgbd_dir();
     let out = tempfile::tempdir().unwrap();
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
-        .args(["eval", "rgbd"])
-        .arg(data.join("ucn"))
-        .args(["--draws", "2", "--out"])
-        .arg(out.path())
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    crate::helpers::run_ok(
+        std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["eval", "rgbd"])
+            .arg(data.join("ucn"))
+            .args(["--draws", "2", "--out"])
+            .arg(out.path()),
     );
     let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
     assert!(

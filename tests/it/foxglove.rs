@@ -11,8 +11,8 @@
     clippy::float_cmp
 )]
 
+use crate::helpers::root;
 use std::net::TcpStream;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use deskrange::pipeline::{FrameOut, Sink as _};
@@ -23,10 +23,6 @@ use serde_json::Value;
 use tungstenite::client::IntoClientRequest as _;
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 // Detection3DArray as its `ros2msg` schema lays it out in CDR (test-local, not the writer's).
 #[derive(Debug, Deserialize)]

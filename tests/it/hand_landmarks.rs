@@ -30,7 +30,8 @@ use deskrange::detect::engine::EngineChoice;
 use deskrange::detect::hand_landmarks::{Hand, HandLandmarker, HandOptions, landmark};
 use deskrange::detect::palm::PalmDetector;
 
-use crate::detect::{require_ort, root};
+use crate::detect::require_ort;
+use crate::helpers::root;
 
 /// How far a landmark may be from the hand-set position, image pixels: about one finger's width
 /// in these 480×640 photos (a finger is ~40 px wide, the hand ~200 px), since the hidden

@@ -10,6 +10,7 @@
     clippy::float_cmp
 )]
 
+use crate::helpers::root;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -26,10 +27,6 @@ const CLOSING: usize = 6;
 const CARRY: usize = 30;
 const STILL: usize = 15;
 const OPEN: usize = 8;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// The demo profile's camera (1280×800, f 900 px, 0.6 m up, 35° down, at the World origin's
 /// x), built by the tests' own look-at model, not the solver's.
@@ -111,27 +108,18 @@ fn write_detections(dir: &Path) -> PathBuf {
 fn solve(dir: &Path, extra: &[&str]) -> Vec<Value> {
     let detections = write_detections(dir);
     let results = dir.join("results.jsonl");
-    let run = Command::new(env!("CARGO_BIN_EXE_deskrange"))
-        .arg("solve")
-        .arg("--profile")
-        .arg(root().join("assets/demo/profile.toml"))
-        .arg("--detections")
-        .arg(&detections)
-        .arg("--output")
-        .arg(&results)
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    crate::helpers::run_ok(
+        Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .arg("solve")
+            .arg("--profile")
+            .arg(root().join("assets/demo/profile.toml"))
+            .arg("--detections")
+            .arg(&detections)
+            .arg("--output")
+            .arg(&results)
+            .args(extra),
     );
-    std::fs::read_to_string(&results)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+    crate::helpers::read_jsonl(&results)
 }
 
 /// The hand rows and the cup rows, frame by frame.

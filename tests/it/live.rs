@@ -328,11 +328,7 @@ fn cli_live_detects_and_solves_a_stream() {
         stderr.contains("6 frames processed") && stderr.contains("1 corrupt"),
         "{stderr}"
     );
-    let results: Vec<deskrange::formats::ResultRecord> = std::fs::read_to_string(&out)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let results: Vec<deskrange::formats::ResultRecord> = crate::helpers::read_jsonl(&out);
     // Four objects per frame, all solved, on-desk distances within 3 % of the demo's truth range.
     assert!(results.len() >= 24, "{}", results.len());
     assert!(

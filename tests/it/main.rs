@@ -10,6 +10,7 @@ mod clips;
 mod common;
 #[path = "../fuzz_targets/mod.rs"]
 mod fuzz_targets;
+mod helpers;
 
 #[cfg(feature = "gui")]
 mod app;

@@ -8,14 +8,11 @@
     clippy::float_cmp
 )]
 
+use crate::helpers::{demo, root};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use serde_json::Value;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// The Python that has `mcap` and `mcap-ros2-support`: `DESKRANGE_MCAP_PYTHON`, else the venv
 /// `.ci/run` makes.
@@ -58,10 +55,6 @@ pub(crate) fn read_back(file: &Path, linear: bool) -> (Vec<Value>, Value) {
     (lines, summary)
 }
 
-fn demo(name: &str) -> String {
-    root().join("assets/demo").join(name).display().to_string()
-}
-
 #[test]
 #[ignore = "needs python3 with mcap and mcap-ros2-support (pip install mcap mcap-ros2-support)"]
 fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
@@ -73,20 +66,15 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
     let mut text = std::fs::read_to_string(demo("detections.jsonl")).unwrap();
     text.push_str("{\"frame\": 12, \"time_s\": 1.3, \"detections\": []}\n");
     std::fs::write(&detections, text).unwrap();
-    let run = Command::new(env!("CARGO_BIN_EXE_deskrange"))
-        .args(["solve", "--profile", &demo("profile.toml")])
-        .arg("--detections")
-        .arg(&detections)
-        .arg("--output")
-        .arg(&results)
-        .arg("--mcap")
-        .arg(&mcap)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    crate::helpers::run_ok(
+        Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["solve", "--profile", &demo("profile.toml")])
+            .arg("--detections")
+            .arg(&detections)
+            .arg("--output")
+            .arg(&results)
+            .arg("--mcap")
+            .arg(&mcap),
     );
     let (messages, summary) = read_back(&mcap, false);
     assert_eq!(summary["profile"], "ros2");
@@ -117,11 +105,7 @@ fn solve_records_every_frame_as_ros2_messages_an_independent_reader_decodes() {
     let empty = arrays.pop().unwrap();
     assert_eq!(empty["detections"], serde_json::json!([]));
     assert_eq!(empty["log_time"].as_u64(), Some(1_300_000_000));
-    let rows: Vec<Value> = std::fs::read_to_string(&results)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let rows: Vec<Value> = crate::helpers::read_jsonl(&results);
     let mut compared = 0;
     for (frame, array) in arrays.iter().enumerate() {
         assert_eq!(array["frame_id"], "deskrange_world");
@@ -341,23 +325,18 @@ fn a_live_recording_killed_with_sigkill_is_readable_up_to_its_last_chunk() {
 /// `detect` on the demo frames with the demo profile into `dir/detect.mcap` (cell `bench2`).
 fn detect_to_mcap(dir: &Path, extra: &[&str]) -> PathBuf {
     let mcap = dir.join("detect.mcap");
-    let run = Command::new(env!("CARGO_BIN_EXE_deskrange"))
-        .args(["detect", "--images", &demo("")])
-        .args(["--backend", "workspace", "--no-hands", "--background"])
-        .arg(root().join("assets/demo/background/empty.png"))
-        .args(["--profile", &demo("profile.toml"), "--frame-rate", "10"])
-        .arg("--output")
-        .arg(dir.join("dets.jsonl"))
-        .arg("--mcap")
-        .arg(&mcap)
-        .args(["--cell", "bench2"])
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    crate::helpers::run_ok(
+        Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["detect", "--images", &demo("")])
+            .args(["--backend", "workspace", "--no-hands", "--background"])
+            .arg(root().join("assets/demo/background/empty.png"))
+            .args(["--profile", &demo("profile.toml"), "--frame-rate", "10"])
+            .arg("--output")
+            .arg(dir.join("dets.jsonl"))
+            .arg("--mcap")
+            .arg(&mcap)
+            .args(["--cell", "bench2"])
+            .args(extra),
     );
     mcap
 }

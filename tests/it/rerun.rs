@@ -10,6 +10,7 @@
     missing_docs
 )]
 
+use crate::helpers::demo;
 use std::collections::HashMap;
 use std::io::BufReader;
 use std::path::Path;
@@ -22,14 +23,6 @@ use rerun::log::{Chunk, LogMsg};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deskrange"))
-}
-
-fn demo(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/demo")
-        .join(name)
-        .display()
-        .to_string()
 }
 
 /// Run `deskrange ARGS --rerun save=RRD`, which must succeed; its standard error.
@@ -101,11 +94,7 @@ pub(crate) fn rows<C: rerun::Component + Clone>(
 }
 
 fn results(path: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+    crate::helpers::read_jsonl(path)
 }
 
 #[test]
@@ -407,16 +396,11 @@ fn h264_keeps_every_frame_as_a_decodable_video_stream() {
         .flat_map(|(_, v)| v[0].0.0.to_vec())
         .collect();
     std::fs::write(&stream, &bytes).unwrap();
-    let decoded = Command::new("ffmpeg")
-        .args(["-hide_banner", "-loglevel", "error", "-f", "h264", "-i"])
-        .arg(&stream)
-        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"])
-        .output()
-        .unwrap();
-    assert!(
-        decoded.status.success(),
-        "{}",
-        String::from_utf8_lossy(&decoded.stderr)
+    let decoded = crate::helpers::run_ok(
+        Command::new("ffmpeg")
+            .args(["-hide_banner", "-loglevel", "error", "-f", "h264", "-i"])
+            .arg(&stream)
+            .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"]),
     );
     let frame_bytes = 1280 * 800 * 3;
     assert_eq!(decoded.stdout.len(), 12 * frame_bytes);

@@ -4,16 +4,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+use crate::helpers::demo;
 use std::path::Path;
 use std::process::Command;
-
-fn demo(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/demo")
-        .join(name)
-        .display()
-        .to_string()
-}
 
 /// 120 frames at 30 fps of one still box, each edge jittered by up to ±1 px (a fixed sequence).
 fn still_box_detections() -> String {
@@ -52,17 +45,8 @@ fn solve(dir: &Path, detections: &str, smooth: bool) -> Vec<serde_json::Value> {
     if smooth {
         cmd.arg("--smooth");
     }
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    std::fs::read_to_string(&output)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+    crate::helpers::run_ok(&mut cmd);
+    crate::helpers::read_jsonl(&output)
 }
 
 fn std_m(points: &[[f64; 3]]) -> f64 {
