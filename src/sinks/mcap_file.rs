@@ -17,8 +17,20 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::pipeline::{FrameOut, Sink};
-use crate::sinks::ros2::{CellGeometry, RosMessage, Time, frame_stamp_s};
+use crate::sinks::ros2::{
+    CameraInfo, CellGeometry, CompressedImage, Detection3DArray, PointStamped, RosMessage,
+    TfMessage, Time, frame_stamp_s,
+};
 use crate::source::Frame;
+
+/// A `cdr` channel on `topic` for messages of type `M`, with its `ros2msg` schema.
+fn channel<M: RosMessage>(
+    writer: &mut mcap::Writer<BufWriter<File>>,
+    topic: &str,
+) -> Result<u16, mcap::McapError> {
+    let schema_id = writer.add_schema(M::TYPE_NAME, "ros2msg", M::schema().as_bytes())?;
+    writer.add_channel(schema_id, topic, "cdr", &BTreeMap::new())
+}
 
 /// Why a recording failed.
 #[derive(Debug, thiserror::Error)]
@@ -165,55 +177,20 @@ impl McapSink {
             .create(BufWriter::new(file))
             .map_err(werr)?;
         let topics = Topics::for_cell(cell);
-        let mut channel = |topic: &str, type_name: &str, schema: String| {
-            let schema_id = writer
-                .add_schema(type_name, "ros2msg", schema.as_bytes())
-                .map_err(werr)?;
-            writer
-                .add_channel(schema_id, topic, "cdr", &BTreeMap::new())
-                .map_err(werr)
-        };
+        let w = &mut writer;
         let image = if images {
-            Some(channel(
-                &topics.image,
-                crate::sinks::ros2::CompressedImage::TYPE_NAME,
-                crate::sinks::ros2::CompressedImage::schema(),
-            )?)
+            Some(channel::<CompressedImage>(w, &topics.image).map_err(werr)?)
         } else {
             None
         };
         let channels = Channels {
             image,
-            detections: channel(
-                &topics.detections,
-                crate::sinks::ros2::Detection3DArray::TYPE_NAME,
-                crate::sinks::ros2::Detection3DArray::schema(),
-            )?,
-            camera_info: channel(
-                &topics.camera_info,
-                crate::sinks::ros2::CameraInfo::TYPE_NAME,
-                crate::sinks::ros2::CameraInfo::schema(),
-            )?,
-            tf_static: channel(
-                &topics.tf_static,
-                crate::sinks::ros2::TfMessage::TYPE_NAME,
-                crate::sinks::ros2::TfMessage::schema(),
-            )?,
-            motion_end: channel(
-                &topics.motion_end,
-                crate::sinks::ros2::PointStamped::TYPE_NAME,
-                crate::sinks::ros2::PointStamped::schema(),
-            )?,
-            hands: channel(
-                &topics.hands,
-                crate::sinks::ros2::Detection3DArray::TYPE_NAME,
-                crate::sinks::ros2::Detection3DArray::schema(),
-            )?,
-            handover: channel(
-                &topics.handover,
-                crate::sinks::ros2::PointStamped::TYPE_NAME,
-                crate::sinks::ros2::PointStamped::schema(),
-            )?,
+            detections: channel::<Detection3DArray>(w, &topics.detections).map_err(werr)?,
+            camera_info: channel::<CameraInfo>(w, &topics.camera_info).map_err(werr)?,
+            tf_static: channel::<TfMessage>(w, &topics.tf_static).map_err(werr)?,
+            motion_end: channel::<PointStamped>(w, &topics.motion_end).map_err(werr)?,
+            hands: channel::<Detection3DArray>(w, &topics.hands).map_err(werr)?,
+            handover: channel::<PointStamped>(w, &topics.handover).map_err(werr)?,
         };
         Ok(Self {
             path: path.to_owned(),
