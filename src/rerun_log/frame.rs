@@ -379,13 +379,7 @@ fn smoothed(
         let [_, _, depth] = s.world_from_camera.inverse_transform_point(p);
         let series = format!("{PLOTS_ENTITY}/depth_m/{id}/filtered");
         if tracks.styled_filtered.insert(id) {
-            rec.log_static(
-                series.as_str(),
-                &rerun::SeriesLines::new()
-                    .with_names([format!("#{id} filtered")])
-                    .with_colors([series_colour(id, 255)])
-                    .with_widths([3.0]),
-            )?;
+            style_series(rec, &series, format!("#{id} filtered"), id, 255, 3.0)?;
         }
         rec.log(series.as_str(), &rerun::Scalars::new([depth]))?;
     }
@@ -466,32 +460,35 @@ fn style_depth_series(
     series: &str,
     id: u64,
 ) -> Result<(), RerunError> {
-    rec.log_static(
-        series,
-        &rerun::SeriesLines::new()
-            .with_names([format!("#{id}")])
-            .with_colors([series_colour(id, 255)])
-            .with_widths([2.0]),
-    )?;
+    style_series(rec, series, format!("#{id}"), id, 255, 2.0)?;
     for (child, sign) in [("plus_2_sigma", "+"), ("minus_2_sigma", "−")] {
-        rec.log_static(
-            format!("{series}/{child}").as_str(),
-            &rerun::SeriesLines::new()
-                .with_names([format!("#{id} {sign}2σ")])
-                .with_colors([series_colour(id, 110)])
-                .with_widths([1.0]),
-        )?;
+        let band = format!("{series}/{child}");
+        style_series(rec, &band, format!("#{id} {sign}2σ"), id, 110, 1.0)?;
     }
     Ok(())
 }
 
-/// Track `id`'s colour in the depth plot, with opacity `alpha`.
-fn series_colour(id: u64, alpha: u8) -> rerun::Color {
+/// One series' static style: its `name`, track `id`'s colour at opacity `alpha`, `width` points.
+fn style_series(
+    rec: &rerun::RecordingStream,
+    entity: &str,
+    name: String,
+    id: u64,
+    alpha: u8,
+    width: f32,
+) -> Result<(), RerunError> {
     let [r, g, b] = SERIES_COLOURS
         .get((id % SERIES_COLOURS.len() as u64) as usize)
         .copied()
         .unwrap_or([128, 128, 128]);
-    rerun::Color::from_unmultiplied_rgba(r, g, b, alpha)
+    rec.log_static(
+        entity,
+        &rerun::SeriesLines::new()
+            .with_names([name])
+            .with_colors([rerun::Color::from_unmultiplied_rgba(r, g, b, alpha)])
+            .with_widths([width]),
+    )?;
+    Ok(())
 }
 
 /// A new track, or a track that went from the desk into the air or back.

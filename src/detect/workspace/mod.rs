@@ -66,7 +66,7 @@ pub struct WorkspaceOptions {
     /// whose pixels stand out only here and there (a grey object on a table of its chromaticity,
     /// the rest read as shadow) has a solid core for the opening to keep. It does not move an
     /// outer edge, so a shadow below an object stays out. Default 2; on the real-texture scenes
-    /// (seeds 1–20) it took 2594 of 2670 whole objects to 2612 (docs/accuracy.md).
+    /// (seeds 1–20) it took 2594 of 2670 whole objects to 2607 (docs/accuracy.md).
     pub close_radius_px: usize,
     /// Fragments closer than this (Chebyshev distance between their pixels) are one object,
     /// pixels (0: no merging).
