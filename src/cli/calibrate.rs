@@ -52,6 +52,10 @@ pub struct IntrinsicsArgs {
     /// Frame rate of `--replay`, frames per second.
     #[arg(long, default_value_t = 30.0)]
     pub replay_fps: f64,
+    /// `--replay` each frame only once the previous one was processed (at most `--replay-fps`):
+    /// none dropped however slow the machine, as `ros2 bag play` without real time.
+    #[arg(long, requires = "replay")]
+    pub replay_paced: bool,
     /// From a live source: how many views to take.
     #[arg(long, default_value_t = 15)]
     pub views: usize,
@@ -102,6 +106,7 @@ fn intrinsics(args: &IntrinsicsArgs) -> Result<()> {
         None,
         args.replay.as_deref(),
         args.replay_fps,
+        super::live::pacing(args.replay_paced),
     ) {
         if args.views < 3 {
             bail!(

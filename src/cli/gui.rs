@@ -76,6 +76,7 @@ pub(super) fn run(args: GuiArgs) -> Result<()> {
             args.camera_format.as_deref(),
             args.replay.as_deref(),
             args.replay_fps,
+            crate::live::Pacing::Clock,
         ),
     })
 }

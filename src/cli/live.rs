@@ -31,6 +31,10 @@ pub struct LiveArgs {
     /// Frame rate of `--replay`, frames per second.
     #[arg(long, default_value_t = 30.0)]
     pub replay_fps: f64,
+    /// `--replay` each frame only once the previous one was processed (at most `--replay-fps`):
+    /// none dropped however slow the machine, as `ros2 bag play` without real time.
+    #[arg(long, requires = "replay")]
+    pub replay_paced: bool,
     /// Print a status line (fps, drops, latency, memory) every this many seconds (0: never).
     #[arg(long, default_value_t = 0.0)]
     pub report_every: f64,
@@ -121,7 +125,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     use crate::pipeline::{FrameIn, PipelineError};
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::time::{Duration, Instant};
-    let (_, calibration) = session::load_profile(&args.profile)?;
+    let (profile, calibration) = session::load_profile(&args.profile)?;
     let mut settings = match &args.settings {
         Some(p) => DetectSettings::load(p)?,
         None => DetectSettings::default(),
@@ -193,7 +197,11 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     }
     // A robot link that cannot be opened (a router down, a certificate refused) is reported and
     // the cell goes on with its other outputs.
-    match args.zenoh.start(&args.mcap.cell, geometry.clone()) {
+    match args
+        .zenoh
+        .with_profile(&args.profile, &profile)
+        .start(&args.mcap.cell, geometry.clone())
+    {
         Ok(Some(sink)) => pipeline.add_sink(Box::new(sink)),
         Ok(None) => {}
         Err(e) => eprintln!("error: {e:#}; going on without Zenoh"),
@@ -237,6 +245,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         args.camera_format.as_deref(),
         args.replay.as_deref(),
         args.replay_fps,
+        pacing(args.replay_paced),
     )
     .context("give --mjpeg URL, --stream URL|/dev/videoN or --replay IMAGES|VIDEO")?
     .open()?;
@@ -250,6 +259,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         (args.report_every > 0.0).then(|| started + Duration::from_secs_f64(args.report_every));
     let (mut report_frames, mut report_latency_s, mut report_since) = (0u64, 0.0f64, started);
     let mut latencies = crate::pipeline::LatencyHistogram::default();
+    let mut report_latencies = crate::pipeline::LatencyHistogram::default();
     let mut run_error = None;
     while !stop.load(Ordering::Relaxed) {
         if let Some(at) = report_at.filter(|at| Instant::now() >= *at) {
@@ -262,7 +272,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
                 )
             });
             eprintln!(
-                "report t_s={:.0} fps={:.2} processed={processed} source_frames={} source_dropped={} corrupt={} reconnects={} rerun_logged={logged} rerun_dropped={dropped} latency_ms={:.2} rss_mib={}",
+                "report t_s={:.0} fps={:.2} processed={processed} source_frames={} source_dropped={} corrupt={} reconnects={} rerun_logged={logged} rerun_dropped={dropped} latency_ms={:.2} latency_p95_ms={} rss_mib={}",
                 now.duration_since(started).as_secs_f64(),
                 report_frames as f64 / span.max(1e-9),
                 live.stats.frames.load(Ordering::Relaxed),
@@ -270,9 +280,14 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
                 live.stats.corrupt.load(Ordering::Relaxed),
                 live.stats.reconnects.load(Ordering::Relaxed),
                 1e3 * report_latency_s / report_frames.max(1) as f64,
+                report_latencies.quantile(0.95).map_or_else(
+                    || "-".to_owned(),
+                    |q| format!("{:.1}", 1e3 * q.as_secs_f64())
+                ),
                 resident_mib().map_or_else(|| "?".to_owned(), |m| format!("{m:.1}")),
             );
             (report_frames, report_latency_s, report_since) = (0, 0.0, now);
+            report_latencies = crate::pipeline::LatencyHistogram::default();
             report_at = Some(at + Duration::from_secs_f64(args.report_every));
         }
         if args.frames > 0 && processed >= args.frames {
@@ -314,6 +329,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
                 report_latency_s += out.latency.unwrap_or_default().as_secs_f64();
                 if let Some(l) = out.latency {
                     latencies.add(l);
+                    report_latencies.add(l);
                 }
                 report_frames += 1;
                 processed += 1;
@@ -366,6 +382,15 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
 
 /// The live input named by `--mjpeg`, `--stream` (with `--camera-size`) or `--replay` (with
 /// `--replay-fps`).
+/// The replay's pacing from `--replay-paced`.
+pub(super) fn pacing(replay_paced: bool) -> crate::live::Pacing {
+    if replay_paced {
+        crate::live::Pacing::Consumer
+    } else {
+        crate::live::Pacing::Clock
+    }
+}
+
 pub(super) fn live_input(
     mjpeg: Option<&str>,
     stream: Option<&str>,
@@ -373,6 +398,7 @@ pub(super) fn live_input(
     camera_format: Option<&str>,
     replay: Option<&str>,
     replay_fps: f64,
+    replay_pacing: crate::live::Pacing,
 ) -> Option<crate::live::LiveInput> {
     use crate::live::LiveInput;
     match (mjpeg, stream, replay) {
@@ -384,7 +410,7 @@ pub(super) fn live_input(
                 format: camera_format.map(str::to_owned),
             },
         )),
-        (None, None, Some(r)) => Some(LiveInput::Replay(r.to_owned(), replay_fps)),
+        (None, None, Some(r)) => Some(LiveInput::Replay(r.to_owned(), replay_fps, replay_pacing)),
         (None, None, None) => None,
     }
 }

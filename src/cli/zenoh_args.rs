@@ -9,6 +9,7 @@ use crate::sinks::rmw_zenoh::{KeyScheme, RosDistro};
 use crate::sinks::ros2::CellGeometry;
 use crate::sinks::zenoh_pub::ZenohConfig;
 use crate::sinks::zenoh_sink::default_node_name;
+use crate::solver::Profile;
 
 /// The ROS 2 release the robot runs (rmw_zenoh's key expressions differ).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -57,6 +58,26 @@ pub struct ZenohArgs {
 }
 
 impl ZenohArgs {
+    /// These arguments with the profile's `[zenoh] config` (relative to the profile's folder) as
+    /// `--zenoh-config` where none was given.
+    pub fn with_profile(&self, profile_path: &std::path::Path, profile: &Profile) -> Self {
+        let mut args = self.clone();
+        if args.zenoh_config.is_none()
+            && let Some(z) = &profile.zenoh
+        {
+            let file = std::path::Path::new(&z.config);
+            args.zenoh_config = Some(if file.is_absolute() {
+                file.to_owned()
+            } else {
+                profile_path
+                    .parent()
+                    .unwrap_or_else(|| std::path::Path::new(""))
+                    .join(file)
+            });
+        }
+        args
+    }
+
     /// The Zenoh output of cell `cell`, when asked for.
     ///
     /// # Errors
@@ -120,8 +141,19 @@ pub fn describe_join(config: &ZenohConfig) -> String {
     } else {
         ""
     };
+    let usrpwd = config
+        .to_zenoh()
+        .ok()
+        .and_then(|c| c.get_json("transport/auth/usrpwd/user").ok())
+        .is_some_and(|u| u != "null");
+    let auth = if usrpwd {
+        " — with user and password (`transport.auth.usrpwd`) a link is refused when the router's \
+         dictionary does not list that user with that password"
+    } else {
+        ""
+    };
     match endpoints {
-        Some(e) => format!("joining the Zenoh router {e}{file}{tls}"),
+        Some(e) => format!("joining the Zenoh router {e}{file}{tls}{auth}"),
         None => format!("joining Zenoh (peer mode){file}"),
     }
 }

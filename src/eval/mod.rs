@@ -206,6 +206,7 @@ fn marker_profile(
         sheet: None,
         tag: None,
         robot: None,
+        zenoh: None,
     }
 }
 

@@ -62,10 +62,23 @@ struct Time {
 }
 
 /// `std_msgs/msg/Header`.
+/// A CDR string read as the `sequence<uint8>` it is on the wire (a u32 length, the bytes with
+/// their NUL): the cdr crate's own string reader allocates whatever length the prefix claims
+/// before it reads a byte (up to 4 GiB from one hostile payload, found by fuzzing); a sequence
+/// grows only as its bytes come.
+fn cdr_string<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+    let mut bytes = <Vec<u8> as Deserialize>::deserialize(d)?;
+    if bytes.last() == Some(&0) {
+        bytes.pop();
+    }
+    String::from_utf8(bytes).map_err(serde::de::Error::custom)
+}
+
 #[derive(Debug, Deserialize)]
 struct Header {
     stamp: Time,
     #[allow(dead_code)]
+    #[serde(deserialize_with = "cdr_string")]
     frame_id: String,
 }
 
@@ -129,6 +142,7 @@ struct PoseWithCovariance {
 
 #[derive(Debug, Deserialize)]
 struct ObjectHypothesis {
+    #[serde(deserialize_with = "cdr_string")]
     class_id: String,
     #[allow(dead_code)]
     score: f64,
@@ -154,6 +168,7 @@ struct Detection3D {
     results: Vec<ObjectHypothesisWithPose>,
     #[allow(dead_code)]
     bbox: BoundingBox3D,
+    #[serde(deserialize_with = "cdr_string")]
     id: String,
 }
 
@@ -217,38 +232,74 @@ pub fn read_recording(path: &Path) -> Result<Vec<CellFrame>, FuseInputError> {
         path: path.to_owned(),
         source,
     })?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|source| FuseInputError::Mcap {
+    frames_of_recording(&bytes, path)
+}
+
+/// Every cell frame in the MCAP `bytes` (read from `path`, which the errors name), in order.
+///
+/// # Errors
+/// [`FuseInputError`] naming the file.
+pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, FuseInputError> {
+    let mcap_error = |source| FuseInputError::Mcap {
         path: path.to_owned(),
         source,
-    })?;
+    };
+    // The sans-io reader with a bound on every record and chunk (mcap's `MessageStream` reserves
+    // whatever size a chunk header claims: a corrupt one aborted the process, found by fuzzing).
+    let mut reader = mcap::sans_io::LinearReader::new_with_options(
+        mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(MAX_RECORD_BYTES)
+            .with_validate_chunk_crcs(true),
+    );
+    let mut rest = bytes;
+    let mut channels: std::collections::HashMap<u16, (String, bool)> = Default::default();
+    let mut array_schemas = std::collections::HashSet::new();
     let mut frames = Vec::new();
     let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
-    for message in stream {
-        let message = message.map_err(|source| FuseInputError::Mcap {
-            path: path.to_owned(),
-            source,
-        })?;
-        let channel = &message.channel;
-        let is_array = channel
-            .schema
-            .as_ref()
-            .is_some_and(|s| s.name == "vision_msgs/msg/Detection3DArray");
-        let Some(cell) = cell_of_topic(&channel.topic) else {
-            continue;
-        };
-        if !is_array || channel.message_encoding != "cdr" {
-            continue;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(mcap_error)? {
+            mcap::sans_io::LinearReadEvent::ReadRequest(want) => {
+                let n = want.min(rest.len());
+                let (now, later) = rest.split_at(n);
+                reader.insert(n).copy_from_slice(now);
+                reader.notify_read(n);
+                rest = later;
+            }
+            mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
+                match mcap::parse_record(opcode, data).map_err(mcap_error)? {
+                    mcap::records::Record::Schema { header, .. }
+                        if header.name == "vision_msgs/msg/Detection3DArray" =>
+                    {
+                        array_schemas.insert(header.id);
+                    }
+                    mcap::records::Record::Channel(c) => {
+                        let is_array =
+                            array_schemas.contains(&c.schema_id) && c.message_encoding == "cdr";
+                        channels.insert(c.id, (c.topic, is_array));
+                    }
+                    mcap::records::Record::Message { header, data } => {
+                        let Some((topic, true)) = channels.get(&header.channel_id) else {
+                            continue;
+                        };
+                        let Some(cell) = cell_of_topic(topic) else {
+                            continue;
+                        };
+                        let index = counts.entry(topic.clone()).or_default();
+                        let frame = decode_detections(cell, &data).map_err(|message| {
+                            FuseInputError::Decode {
+                                where_: path.display().to_string(),
+                                topic: topic.clone(),
+                                index: *index,
+                                message,
+                            }
+                        })?;
+                        *index += 1;
+                        frames.push(frame);
+                    }
+                    _ => {}
+                }
+            }
         }
-        let index = counts.entry(channel.topic.clone()).or_default();
-        let frame =
-            decode_detections(cell, &message.data).map_err(|message| FuseInputError::Decode {
-                where_: path.display().to_string(),
-                topic: channel.topic.clone(),
-                index: *index,
-                message,
-            })?;
-        *index += 1;
-        frames.push(frame);
     }
     if counts.is_empty() {
         return Err(FuseInputError::NoDetections {
@@ -257,6 +308,10 @@ pub fn read_recording(path: &Path) -> Result<Vec<CellFrame>, FuseInputError> {
     }
     Ok(frames)
 }
+
+/// The largest MCAP record or (decompressed) chunk `fuse` reads: a recording's chunks hold about
+/// a second each.
+pub const MAX_RECORD_BYTES: usize = 256 << 20;
 
 #[cfg(test)]
 mod tests {

@@ -3,6 +3,9 @@
 
 use std::io::{BufRead, Read};
 
+/// The longest chunk-size or trailer line read.
+const MAX_CHUNK_LINE_BYTES: u64 = 4096;
+
 /// Reads the body of a `Transfer-Encoding: chunked` response as the plain bytes it carries.
 #[derive(Debug)]
 pub struct ChunkedReader<R> {
@@ -25,10 +28,19 @@ impl<R: BufRead> ChunkedReader<R> {
 
     fn line(&mut self) -> std::io::Result<String> {
         let mut line = String::new();
-        if self.inner.read_line(&mut line)? == 0 {
+        let n = (&mut self.inner)
+            .take(MAX_CHUNK_LINE_BYTES)
+            .read_line(&mut line)?;
+        if n == 0 {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::UnexpectedEof,
                 "the chunked body ended without its last chunk",
+            ));
+        }
+        if !line.ends_with('\n') && n as u64 >= MAX_CHUNK_LINE_BYTES {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("a chunk-size or trailer line longer than {MAX_CHUNK_LINE_BYTES} bytes"),
             ));
         }
         Ok(line.trim_end_matches(['\r', '\n']).to_owned())

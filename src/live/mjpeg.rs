@@ -5,7 +5,7 @@
 //! IPv6 literal, and a `Transfer-Encoding: chunked` response is decoded ([`super::http`]).
 //! Reconnects with back-off through [`super::Live`].
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
@@ -121,7 +121,14 @@ pub enum MjpegError {
     /// 64 MB without the JPEG end marker.
     #[error("no JPEG end marker in 64 MB")]
     NoJpegEnd,
+    /// A status, header or boundary line longer than [`MAX_LINE_BYTES`].
+    #[error("a line of the response is longer than {MAX_LINE_BYTES} bytes")]
+    LineTooLong,
 }
+
+/// The longest status, header or boundary line read: a server cannot make the client buffer an
+/// endless line.
+pub const MAX_LINE_BYTES: u64 = 64 * 1024;
 
 /// `http://[user:pass@]host[:port]/path` split up.
 #[derive(Clone, PartialEq, Eq)]
@@ -233,9 +240,12 @@ pub fn parse_url(url: &str) -> Result<HttpUrl, MjpegError> {
 
 fn read_line(r: &mut impl BufRead) -> Result<String, MjpegError> {
     let mut line = String::new();
-    let n = r.read_line(&mut line)?;
+    let n = std::io::Read::take(&mut *r, MAX_LINE_BYTES).read_line(&mut line)?;
     if n == 0 {
         return Err(MjpegError::Closed);
+    }
+    if !line.ends_with('\n') && n as u64 >= MAX_LINE_BYTES {
+        return Err(MjpegError::LineTooLong);
     }
     Ok(line.trim_end_matches(['\r', '\n']).to_owned())
 }
@@ -294,12 +304,35 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
         url.path,
         url.host_header()
     )?;
-    let mut r = BufReader::with_capacity(1 << 16, stream);
+    let r = BufReader::with_capacity(1 << 16, stream);
+    read_response(r, url.credentials.is_some(), &mut |jpeg| {
+        match image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg) {
+            Ok(img) => sink.deliver(Frame::from_image(0, &img)),
+            Err(_) => sink.corrupt(),
+        }
+        !sink.stopped()
+    })
+}
+
+/// The server's response to the GET, from its status line on: the status and headers checked,
+/// the body de-chunked if it is chunked, then each multipart part's JPEG bytes handed to `part`
+/// until it returns `false` (the consumer stopped: `Ok`), the stream ends or an error.
+/// `credentials_sent` words a 401. Whatever the bytes, it returns (the network parser fuzzed by
+/// `fuzz/`).
+///
+/// # Errors
+/// A status other than 200, a body that is not multipart, a missing boundary, a part too large,
+/// a malformed chunk, or the end of the stream (`Closed`, `Ended`).
+pub fn read_response(
+    mut r: impl BufRead,
+    credentials_sent: bool,
+    part: &mut dyn FnMut(Vec<u8>) -> bool,
+) -> Result<(), MjpegError> {
     let status = read_line(&mut r)?;
     let code = status.split_whitespace().nth(1).unwrap_or("");
     if code == "401" {
         return Err(MjpegError::Unauthorized {
-            sent: url.credentials.is_some(),
+            sent: credentials_sent,
         });
     }
     if code != "200" {
@@ -322,16 +355,20 @@ fn session(url: &HttpUrl, sink: &Sink) -> Result<(), MjpegError> {
         .is_some_and(|t| t.to_ascii_lowercase().contains("chunked"));
     if chunked {
         let mut body = BufReader::with_capacity(1 << 16, super::http::ChunkedReader::new(r));
-        parts(&mut body, &marker, sink)
+        parts(&mut body, &marker, part)
     } else {
-        parts(&mut r, &marker, sink)
+        parts(&mut r, &marker, part)
     }
 }
 
-/// The multipart body's parts, each decoded and delivered, until an error or a stop.
-fn parts(r: &mut impl BufRead, marker: &str, sink: &Sink) -> Result<(), MjpegError> {
+/// The multipart body's parts, each handed to `part`, until an error or `part` says stop.
+fn parts(
+    r: &mut impl BufRead,
+    marker: &str,
+    part: &mut dyn FnMut(Vec<u8>) -> bool,
+) -> Result<(), MjpegError> {
     let marker = marker.to_owned();
-    while !sink.stopped() {
+    loop {
         // Skip to the next boundary line.
         let mut guard = 0;
         loop {
@@ -347,22 +384,24 @@ fn parts(r: &mut impl BufRead, marker: &str, sink: &Sink) -> Result<(), MjpegErr
                 return Err(MjpegError::BoundaryMissing { marker });
             }
         }
-        let part = read_headers(r)?;
-        let jpeg = match header(&part, "content-length").and_then(|v| v.parse::<usize>().ok()) {
+        let headers = read_headers(r)?;
+        let jpeg = match header(&headers, "content-length").and_then(|v| v.parse::<usize>().ok()) {
             Some(n) if n <= 64 << 20 => {
-                let mut buf = vec![0; n];
-                r.read_exact(&mut buf)?;
+                // Grown as the bytes come, not allocated from the header's word.
+                let mut buf = Vec::new();
+                std::io::Read::take(&mut *r, n as u64).read_to_end(&mut buf)?;
+                if buf.len() < n {
+                    return Err(MjpegError::ClosedInFrame);
+                }
                 buf
             }
             Some(n) => return Err(MjpegError::PartTooLarge { bytes: n }),
             None => read_until_jpeg_end(r)?,
         };
-        match image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg) {
-            Ok(img) => sink.deliver(Frame::from_image(0, &img)),
-            Err(_) => sink.corrupt(),
+        if !part(jpeg) {
+            return Ok(());
         }
     }
-    Ok(())
 }
 
 /// A JPEG without `Content-Length`: bytes up to and including the end-of-image marker FF D9.

@@ -109,6 +109,8 @@ pub struct LiveStats {
 struct Slot {
     frame: Mutex<Option<LiveFrame>>,
     ready: Condvar,
+    /// Notified when the consumer takes a frame (a consumer-paced replay waits on it).
+    taken: Condvar,
 }
 
 /// A running live source.
@@ -160,6 +162,22 @@ impl Sink {
     /// Count a corrupt frame (skipped).
     pub fn corrupt(&self) {
         self.live.stats.corrupt.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Wait until the consumer has taken the frame delivered last (or asked to stop).
+    pub fn wait_taken(&self) {
+        let guard = self
+            .live
+            .slot
+            .frame
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        let _guard = self
+            .live
+            .slot
+            .taken
+            .wait_while(guard, |f| f.is_some() && !self.stopped())
+            .unwrap_or_else(PoisonError::into_inner);
     }
 
     /// Whether the consumer asked to stop.
@@ -253,11 +271,14 @@ impl Live {
 
     /// Take the newest frame, if one arrived since the last take.
     pub fn take(&self) -> Option<LiveFrame> {
-        self.slot
+        let frame = self
+            .slot
             .frame
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .take()
+            .take();
+        self.slot.taken.notify_all();
+        frame
     }
 
     /// Wait up to `timeout` for a frame.
@@ -274,23 +295,47 @@ impl Live {
                 f.is_none() && !self.stop.load(Ordering::Relaxed)
             })
             .unwrap_or_else(PoisonError::into_inner);
-        guard.take()
+        let frame = guard.take();
+        drop(guard);
+        self.slot.taken.notify_all();
+        frame
     }
 
     /// Ask the thread to stop (it ends after its current read).
     pub fn stop(&self) {
         self.stop.store(true, Ordering::Relaxed);
+        // Under the lock, so a source thread between its check and its wait cannot miss it.
+        let guard = self
+            .slot
+            .frame
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        drop(guard);
         self.slot.ready.notify_all();
+        self.slot.taken.notify_all();
     }
+}
+
+/// How a replay hands its frames over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pacing {
+    /// On the source's clock, like a camera: a frame the consumer has not taken when the next is
+    /// due is dropped (newest frame only).
+    #[default]
+    Clock,
+    /// At most at the rate, and each frame only once the consumer took the one before: every
+    /// frame is processed however fast the machine is (`ros2 bag play` without real time; tests).
+    Consumer,
 }
 
 /// Replay images, a folder, a glob or a video as a live source at `fps`, looping: every frame is
 /// decoded once and kept (so the replay measures the pipeline, not the disk), then delivered on
-/// the source's clock like a camera — the soak test and offline rehearsals of a live setup.
+/// the source's clock like a camera — the soak test and offline rehearsals of a live setup — or,
+/// with [`Pacing::Consumer`], as fast as the consumer takes them up to `fps`.
 ///
 /// # Errors
 /// The input cannot be opened or has no readable frame.
-pub fn replay(input: &str, fps: f64) -> Result<Live, LiveError> {
+pub fn replay(input: &str, fps: f64, pacing: Pacing) -> Result<Live, LiveError> {
     if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
         return Err(LiveError::ReplayRate { fps });
     }
@@ -315,10 +360,28 @@ pub fn replay(input: &str, fps: f64) -> Result<Live, LiveError> {
     }
     let period = Duration::from_secs_f64(1.0 / fps);
     let live = Live::spawn(
-        format!("replay of {input} ({} frames) at {fps} fps", frames.len()),
+        format!(
+            "replay of {input} ({} frames) at {fps} fps{}",
+            frames.len(),
+            if pacing == Pacing::Consumer {
+                ", paced by the consumer"
+            } else {
+                ""
+            }
+        ),
         move |sink| {
-            let start = Instant::now();
+            let mut start = Instant::now();
             for k in 0u64.. {
+                if pacing == Pacing::Consumer && k > 0 {
+                    sink.wait_taken();
+                    // The clock restarts from the hand-over, so a slow consumer is not followed
+                    // by a burst of overdue frames.
+                    let taken = Instant::now();
+                    let due = start + period.mul_f64((k - 1) as f64);
+                    if taken > due {
+                        start += taken - due;
+                    }
+                }
                 if sink.stopped() {
                     return Ok(());
                 }
@@ -347,8 +410,8 @@ pub enum LiveInput {
     /// A V4L2 camera (`/dev/video0`, in a frame size and pixel format) or anything FFmpeg reads
     /// (`rtsp://…`).
     Stream(String, ffmpeg::CameraMode),
-    /// Images, a folder, a glob or a video replayed at a rate, looping.
-    Replay(String, f64),
+    /// Images, a folder, a glob or a video replayed at a rate (frames per second), looping.
+    Replay(String, f64, Pacing),
 }
 
 impl LiveInput {
@@ -361,7 +424,7 @@ impl LiveInput {
         match self {
             Self::Mjpeg(url) => mjpeg::open(url),
             Self::Stream(input, mode) => ffmpeg::open(input, mode),
-            Self::Replay(input, fps) => replay(input, *fps),
+            Self::Replay(input, fps, pacing) => replay(input, *fps, *pacing),
         }
     }
 }
@@ -371,7 +434,10 @@ impl std::fmt::Display for LiveInput {
         match self {
             Self::Mjpeg(u) => write!(f, "MJPEG {u}"),
             Self::Stream(i, _) => write!(f, "stream {i}"),
-            Self::Replay(i, fps) => write!(f, "replay {i} at {fps} fps"),
+            Self::Replay(i, fps, Pacing::Clock) => write!(f, "replay {i} at {fps} fps"),
+            Self::Replay(i, fps, Pacing::Consumer) => {
+                write!(f, "replay {i} at up to {fps} fps, paced by the consumer")
+            }
         }
     }
 }

@@ -150,6 +150,22 @@ fn token_matches(sent: &str, token: &str) -> bool {
     diff == 0
 }
 
+/// A client's first line, read from `client` (at most [`TOKEN_LINE_MAX`] bytes), checked against
+/// `token`: `Err` says why it is refused. The TCP server's only parser of client input (fuzzed
+/// by `fuzz/`).
+///
+/// # Errors
+/// A wrong token, none (the client closed), or a read error (the 2 s timeout).
+pub fn check_token(client: impl std::io::Read, token: &str) -> Result<(), &'static str> {
+    let mut line = String::new();
+    match std::io::BufReader::new(client.take(TOKEN_LINE_MAX)).read_line(&mut line) {
+        Ok(n) if n > 0 && token_matches(&line, token) => Ok(()),
+        Ok(n) if n > 0 => Err("a wrong token"),
+        Ok(_) => Err("no token (it closed)"),
+        Err(_) => Err("no token within 2 s"),
+    }
+}
+
 /// A new client: with a token, its first line within [`TOKEN_WAIT`] must be it (else it is
 /// closed, logged and counted); then its writer starts and it joins `clients`.
 fn admit(
@@ -162,17 +178,11 @@ fn admit(
     let who = peer.map_or_else(|| "a client".to_owned(), |p| p.to_string());
     if let Some(token) = token {
         let _ = stream.set_read_timeout(Some(TOKEN_WAIT));
-        let mut line = String::new();
-        let read = stream.try_clone().map(|s| {
-            std::io::Read::take(std::io::BufReader::new(s), TOKEN_LINE_MAX).read_line(&mut line)
-        });
-        let why = match read {
-            Ok(Ok(n)) if n > 0 && token_matches(&line, token) => None,
-            Ok(Ok(n)) if n > 0 => Some("a wrong token"),
-            Ok(Ok(_)) => Some("no token (it closed)"),
-            Ok(Err(_)) | Err(_) => Some("no token within 2 s"),
-        };
-        if let Some(why) = why {
+        let verdict = stream
+            .try_clone()
+            .map_err(|_| "no token within 2 s")
+            .and_then(|s| check_token(s, token));
+        if let Err(why) = verdict {
             eprintln!("results server: {who} sent {why}: dropped");
             refused.fetch_add(1, Ordering::Relaxed);
             let _ = stream.shutdown(std::net::Shutdown::Both);

@@ -28,6 +28,22 @@ pub const DEFAULT_ADDRESS: &str = "127.0.0.1:8765";
 /// The table drawn in the scene: a square this wide, from the camera's foot forwards, metres.
 const TABLE_SIDE_M: f64 = 1.2;
 
+/// A message a Foxglove client sends this server, parsed as the server parses it before acting
+/// on it (`binary`: a binary WebSocket frame, else a text one): `Err` is the server's refusal.
+/// The entry point `fuzz/` fuzzes the client input with.
+///
+/// # Errors
+/// The message is not one of the protocol's client messages.
+pub fn parse_client_message(bytes: &[u8], binary: bool) -> Result<(), String> {
+    use foxglove::ws_protocol::client::ClientMessage;
+    let parsed = if binary {
+        ClientMessage::parse_binary(bytes)
+    } else {
+        ClientMessage::parse_json(std::str::from_utf8(bytes).map_err(|e| e.to_string())?)
+    };
+    parsed.map(|_| ()).map_err(|e| e.to_string())
+}
+
 /// Why the Foxglove output failed.
 #[derive(Debug, thiserror::Error)]
 pub enum FoxgloveSinkError {

@@ -50,6 +50,19 @@ pub struct Profile {
     /// robot's frame) instead of a World point.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<RobotSection>,
+    /// The cell's Zenoh link: Zenoh's own JSON5 configuration file, as `--zenoh-config` takes it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zenoh: Option<ZenohSection>,
+}
+
+/// `[zenoh]`: the cell's link to the robot's Zenoh router (TLS certificates, user / password,
+/// endpoints), so a cell's command line need not carry it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZenohSection {
+    /// Zenoh's JSON5 configuration file (the file `zenohd` and rmw_zenoh read), relative to the
+    /// profile's folder unless absolute. Used as `--zenoh-config` is (which overrides it).
+    pub config: String,
 }
 
 /// The default `[robot] frame`.

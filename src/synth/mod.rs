@@ -434,6 +434,7 @@ impl Scene {
             sheet: None,
             tag: None,
             robot: None,
+            zenoh: None,
         }
     }
 

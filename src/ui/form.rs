@@ -139,6 +139,7 @@ impl ProfileForm {
                 sheet: p.sheet,
                 tag: p.tag.clone(),
                 robot: p.robot.clone(),
+                zenoh: p.zenoh.clone(),
                 // Kept for its `[camera.calibration]`, which the form does not edit.
                 camera: p.camera.clone(),
                 ..Profile::default()
@@ -321,6 +322,7 @@ impl ProfileForm {
             sheet: self.passthrough.sheet,
             tag: self.passthrough.tag.clone(),
             robot: self.passthrough.robot.clone(),
+            zenoh: self.passthrough.zenoh.clone(),
         };
         // A profile calibrated by its `[sheet]` or `[tag]` alone needs no workspace or marker
         // typed in.

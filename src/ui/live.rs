@@ -309,7 +309,11 @@ fn form_input(state: &super::State) -> Result<LiveInput, String> {
                 .map_err(|e| e.to_string())?;
             LiveInput::Stream(text.to_owned(), mode)
         }
-        LiveKind::Replay => LiveInput::Replay(text.to_owned(), state.replay_fps),
+        LiveKind::Replay => LiveInput::Replay(
+            text.to_owned(),
+            state.replay_fps,
+            crate::live::Pacing::Clock,
+        ),
     })
 }
 

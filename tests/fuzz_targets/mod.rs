@@ -185,6 +185,137 @@ fn solver(bytes: &[u8]) -> Result<(), String> {
     last
 }
 
+// --- The parsers facing the network: seeds in fuzz/seeds/<target>/ ---
+
+macro_rules! seed {
+    ($target:literal, $name:literal) => {
+        include_bytes!(concat!("../../fuzz/seeds/", $target, "/", $name))
+    };
+}
+
+/// The `--serve-tcp` token this target's server expects.
+pub const TOKEN: &str = "s3cret-token";
+
+fn mjpeg_stream(bytes: &[u8]) -> Result<(), String> {
+    let mut parts = 0usize;
+    let mut total = 0usize;
+    let r = deskrange::live::mjpeg::read_response(bytes, false, &mut |jpeg| {
+        parts += 1;
+        total += jpeg.len();
+        true
+    });
+    // Every part's bytes came from the input.
+    if total > bytes.len() {
+        return Err(format!(
+            "{VIOLATION}{parts} parts of {total} bytes out of {} input bytes",
+            bytes.len()
+        ));
+    }
+    match r {
+        // The closing boundary: a stream that ended as it should.
+        Ok(()) | Err(deskrange::live::mjpeg::MjpegError::Ended) => Ok(()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+fn http_chunked(bytes: &[u8]) -> Result<(), String> {
+    use std::io::Read as _;
+    let Some((&kind, rest)) = bytes.split_first() else {
+        return Err("empty".to_owned());
+    };
+    if kind % 2 == 1 {
+        let t = text(rest);
+        let _ = deskrange::live::http::percent_decode(&t);
+        return deskrange::live::mjpeg::parse_url(&format!("http://{t}"))
+            .map(|_| ())
+            .map_err(|e| e.to_string());
+    }
+    let mut body = Vec::new();
+    let read = deskrange::live::http::ChunkedReader::new(rest).read_to_end(&mut body);
+    if body.len() > rest.len() {
+        return Err(format!(
+            "{VIOLATION}a chunked body of {} bytes out of {}",
+            body.len(),
+            rest.len()
+        ));
+    }
+    read.map(|_| ()).map_err(|e| e.to_string())
+}
+
+fn foxglove_client(bytes: &[u8]) -> Result<(), String> {
+    let Some((&kind, rest)) = bytes.split_first() else {
+        return Err("empty".to_owned());
+    };
+    deskrange::sinks::foxglove_sink::parse_client_message(rest, kind % 2 == 1)
+}
+
+fn tcp_token(bytes: &[u8]) -> Result<(), String> {
+    let verdict = deskrange::live::robot::check_token(bytes, TOKEN);
+    // Admitted only when the first line is the token (line ends trimmed).
+    let first = bytes.split(|&b| b == b'\n').next().unwrap_or_default();
+    let line = first
+        .iter()
+        .rposition(|&b| b != b'\r')
+        .map_or(&[][..], |i| first.get(..=i).unwrap_or_default());
+    if verdict.is_ok() != (line == TOKEN.as_bytes()) {
+        return Err(format!(
+            "{VIOLATION}check_token said {verdict:?} for a first line {:?}",
+            text(line)
+        ));
+    }
+    verdict.map_err(str::to_owned)
+}
+
+fn valid_frames<'a>(
+    frames: impl IntoIterator<Item = &'a deskrange::fuse::CellFrame>,
+    what: &str,
+) -> Result<(), String> {
+    for f in frames {
+        if !f.stamp_s.is_finite() {
+            return Err(format!("{VIOLATION}{what} gave a stamp {}", f.stamp_s));
+        }
+        if let Some(o) = f.observations.iter().find(|o| !o.position.is_valid()) {
+            return Err(format!(
+                "{VIOLATION}{what} let through a position {:?}",
+                o.position
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn zenoh_payload(bytes: &[u8]) -> Result<(), String> {
+    let n = usize::from(u16::from_le_bytes([
+        bytes.first().copied().unwrap_or(0),
+        bytes.get(1).copied().unwrap_or(0),
+    ]));
+    let rest = bytes.get(2..).unwrap_or_default();
+    let (attachment, payload) = rest.split_at(n.min(rest.len()));
+    let _ = deskrange::sinks::rmw_zenoh::attachment_source_timestamp_ns(attachment);
+    let frame = deskrange::fuse::mcap_in::decode_detections("a", payload)?;
+    valid_frames([&frame], "the Detection3DArray decoder")
+}
+
+fn fuse_mcap(bytes: &[u8]) -> Result<(), String> {
+    let frames =
+        deskrange::fuse::mcap_in::frames_of_recording(bytes, std::path::Path::new("cell.mcap"))
+            .map_err(|e| e.to_string())?;
+    valid_frames(&frames, "the MCAP reader of `fuse`")
+}
+
+/// Run target `name` on `data` as the coverage-guided fuzzer does (`fuzz/`): a refused input
+/// returns, a broken invariant panics (a crash to libFuzzer), as does an unknown name.
+pub fn check(name: &str, data: &[u8]) {
+    let Some(target) = TARGETS.iter().find(|t| t.name == name) else {
+        panic!("no fuzz target {name}");
+    };
+    if let Err(e) = (target.run)(data)
+        && e.starts_with(VIOLATION)
+    {
+        panic!("{e}");
+    }
+}
+
 /// Every target.
 pub const TARGETS: &[Target] = &[
     Target {
@@ -221,5 +352,52 @@ pub const TARGETS: &[Target] = &[
         name: "solver",
         seeds: &[SOLVER_SEED],
         run: solver,
+    },
+    Target {
+        name: "mjpeg_stream",
+        // An MJPEG server's response: a Content-Length part, a part found by its end marker,
+        // the closing boundary; the same chunked.
+        seeds: &[
+            seed!("mjpeg_stream", "multipart"),
+            seed!("mjpeg_stream", "multipart-chunked"),
+        ],
+        run: mjpeg_stream,
+    },
+    Target {
+        name: "http_chunked",
+        // First byte even: a chunked body; odd: a URL's `user:pass@host:port/path`.
+        seeds: &[
+            seed!("http_chunked", "chunked"),
+            seed!("http_chunked", "url"),
+        ],
+        run: http_chunked,
+    },
+    Target {
+        name: "foxglove_client",
+        // First byte even: a JSON text message, odd: a binary one.
+        seeds: &[
+            seed!("foxglove_client", "subscribe"),
+            seed!("foxglove_client", "advertise"),
+            seed!("foxglove_client", "message-data"),
+        ],
+        run: foxglove_client,
+    },
+    Target {
+        name: "tcp_token",
+        seeds: &[seed!("tcp_token", "token-line")],
+        run: tcp_token,
+    },
+    Target {
+        name: "zenoh_payload",
+        // 2 bytes (the attachment's length, little-endian), rmw_zenoh's attachment, the CDR of
+        // a `/a/detections` Detection3DArray.
+        seeds: &[seed!("zenoh_payload", "detections-with-attachment")],
+        run: zenoh_payload,
+    },
+    Target {
+        name: "fuse_mcap",
+        // The demo's 12 frames through `deskrange solve --mcap --cell a`.
+        seeds: &[seed!("fuse_mcap", "demo-cell.mcap")],
+        run: fuse_mcap,
     },
 ];

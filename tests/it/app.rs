@@ -793,7 +793,7 @@ fn a_live_replay_with_the_detector_shows_solved_boxes_and_logs_to_rerun() {
         deskrange::rerun_log::ImageMode::Jpeg,
     );
     h.state_mut().start_live(
-        &deskrange::live::LiveInput::Replay(demo.to_owned(), 30.0),
+        &deskrange::live::LiveInput::Replay(demo.to_owned(), 30.0, deskrange::live::Pacing::Clock),
         true,
     );
     let mut solved = false;

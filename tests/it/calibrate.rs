@@ -135,7 +135,9 @@ fn calibrate_refusals_name_the_argument() {
 
 #[test]
 fn views_are_taken_from_a_live_source_when_the_board_is_still_and_new() {
-    // The 13 photos as a camera would show them: each held for six frames, replayed at 10 fps.
+    // The 13 photos as a camera would show them: each held for six frames, replayed at up to
+    // 10 fps and paced by the consumer, so a busy machine drops none (the board must be seen
+    // still in two frames running).
     let dir = tempfile::tempdir().unwrap();
     let frames = dir.path().join("frames");
     std::fs::create_dir(&frames).unwrap();
@@ -157,7 +159,8 @@ fn views_are_taken_from_a_live_source_when_the_board_is_still_and_new() {
         .arg(&frames)
         // OpenCV's sample views are alike (the board near the middle, at one size): a smaller
         // change than ROS's 0.2 tells them apart.
-        .args(["--replay-fps", "10", "--views", "4", "--seconds", "90"])
+        .args(["--replay-fps", "10", "--replay-paced", "--views", "4"])
+        .args(["--seconds", "600"])
         .args(["--min-view-change", "0.05"])
         .args(["--chessboard", "9x6", "--square", "25mm", "--output"])
         .arg(&output)

@@ -1,14 +1,16 @@
-//! Parser and solver fuzzing on the stable toolchain (cargo fuzz needs nightly, which this machine
-//! does not have). Two harnesses share the targets of `tests/fuzz_targets`:
-//! - here, proptest: byte-level mutations of real files (the seed corpus: the demo's profile and
-//!   detections, a ROS camera_info, an OpenCV YAML, MOT lines, YOLO txt) and arbitrary strings and
-//!   floats, 2 000 cases per target (`PROPTEST_CASES` for more); failures are shrunk and kept in
-//!   `tests/fuzz.proptest-regressions`;
-//! - `src/bin/fuzz_drive.rs` (`tools/fuzz.sh`): a havoc-style mutation fuzzer for the long runs
-//!   (10 million executions per target), which saves crashes to `tests/fuzz-crashes/` and its
-//!   corpus to `tests/fuzz-corpus/`.
+//! Parser and solver fuzzing. Three harnesses share the targets of `tests/fuzz_targets`:
+//! - `fuzz/` (`tools/fuzz-cov.sh`): coverage-guided fuzzing with libFuzzer (cargo-fuzz, nightly),
+//!   the long runs; its corpus is kept in `fuzz/corpus/<target>/`;
+//! - here, proptest: byte-level mutations of the seeds (real files: the demo's profile and
+//!   detections, a ROS camera_info, an OpenCV YAML, MOT lines, YOLO txt, an MJPEG response, a
+//!   chunked body, Foxglove client messages, a token line, a Detection3DArray, a cell's MCAP) and
+//!   arbitrary strings and floats, 2 000 cases per target (`PROPTEST_CASES` for more); failures
+//!   are shrunk and kept in `tests/fuzz.proptest-regressions`;
+//! - `src/bin/fuzz_drive.rs` (`tools/fuzz.sh`): the earlier havoc-style mutation fuzzer on the
+//!   stable toolchain, whose corpus is `tests/fuzz-corpus/`.
 //!
-//! Every saved input (corpus and crashes) is replayed by `saved_inputs_replay` on every run.
+//! Every saved input (both corpora and the crashes kept as regressions in `tests/fuzz-crashes/`)
+//! is replayed by `saved_inputs_replay` on every run.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -89,6 +91,24 @@ proptest! {
     fn opencv_importer(b in any_input("opencv_yaml")) { check("opencv_yaml", &b)?; }
 
     #[test]
+    fn mjpeg_stream(b in any_input("mjpeg_stream")) { check("mjpeg_stream", &b)?; }
+
+    #[test]
+    fn http_chunked(b in any_input("http_chunked")) { check("http_chunked", &b)?; }
+
+    #[test]
+    fn foxglove_client(b in any_input("foxglove_client")) { check("foxglove_client", &b)?; }
+
+    #[test]
+    fn tcp_token(b in any_input("tcp_token")) { check("tcp_token", &b)?; }
+
+    #[test]
+    fn zenoh_payload(b in any_input("zenoh_payload")) { check("zenoh_payload", &b)?; }
+
+    #[test]
+    fn fuse_mcap(b in any_input("fuse_mcap")) { check("fuse_mcap", &b)?; }
+
+    #[test]
     fn solver_on_arbitrary_floats(
         b in proptest::array::uniform4(prop_oneof![any::<f64>(), -5000.0..5000.0f64]),
         hint in 0u8..3,
@@ -99,16 +119,23 @@ proptest! {
     }
 }
 
-/// Every input the long runs saved — the corpus of new error classes and any crash — goes
-/// through its target again: refused or accepted, never a panic or a broken invariant.
+/// Every input the long runs saved — libFuzzer's corpus, the havoc driver's, and any crash —
+/// goes through its target again: refused or accepted, never a panic or a broken invariant.
 #[test]
 fn saved_inputs_replay() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = manifest.join("tests");
     let mut replayed = 0;
     for t in TARGETS {
         let mut files: Vec<std::path::PathBuf> = Vec::new();
-        if let Ok(d) = std::fs::read_dir(root.join("fuzz-corpus").join(t.name)) {
-            files.extend(d.flatten().map(|e| e.path()));
+        for dir in [
+            root.join("fuzz-corpus").join(t.name),
+            manifest.join("fuzz/corpus").join(t.name),
+            manifest.join("fuzz/seeds").join(t.name),
+        ] {
+            if let Ok(d) = std::fs::read_dir(dir) {
+                files.extend(d.flatten().map(|e| e.path()));
+            }
         }
         if let Ok(d) = std::fs::read_dir(root.join("fuzz-crashes")) {
             files.extend(d.flatten().map(|e| e.path()).filter(|p| {
@@ -131,17 +158,17 @@ fn saved_inputs_replay() {
             assert_eq!((t.run)(s), Ok(()), "{}: its seed is refused", t.name);
         }
     }
-    // The corpus committed under tests/fuzz-corpus (one folder per target) is all replayed: a
+    // libFuzzer's corpus committed under fuzz/corpus (one folder per target) is all replayed: a
     // missing or moved folder fails here instead of passing on nothing.
     let committed: usize = TARGETS
         .iter()
         .map(|t| {
-            let dir = root.join("fuzz-corpus").join(t.name);
+            let dir = manifest.join("fuzz/corpus").join(t.name);
             let n = std::fs::read_dir(&dir).map_or(0, Iterator::count);
-            assert!(n > 0, "{}: no saved inputs", dir.display());
+            assert!(n >= 10, "{}: {n} saved inputs", dir.display());
             n
         })
         .sum();
     assert!(replayed >= committed, "replayed {replayed} of {committed}");
-    eprintln!("replayed {replayed} saved inputs");
+    eprintln!("replayed {replayed} saved inputs ({committed} of libFuzzer's corpus)");
 }

@@ -438,7 +438,7 @@ fn a_camera_that_is_not_there_says_so() {
 fn a_replay_loops_on_its_own_clock() {
     let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo");
     let t0 = Instant::now();
-    let live = deskrange::live::replay(demo, 100.0).unwrap();
+    let live = deskrange::live::replay(demo, 100.0, deskrange::live::Pacing::Clock).unwrap();
     assert!(live.describe.contains("12 frames"), "{}", live.describe);
     let started = Instant::now();
     let mut seqs = Vec::new();
@@ -460,11 +460,41 @@ fn a_replay_loops_on_its_own_clock() {
         "{delivered} frames, the clock allows {allowed}"
     );
     for bad in [0.0, -1.0, f64::NAN, 5000.0] {
-        let e = deskrange::live::replay(demo, bad).unwrap_err();
+        let e = deskrange::live::replay(demo, bad, deskrange::live::Pacing::Clock).unwrap_err();
         assert!(e.to_string().contains("replay rate"), "{e}");
     }
-    let e = deskrange::live::replay("/nonexistent/frames", 30.0).unwrap_err();
+    let e = deskrange::live::replay("/nonexistent/frames", 30.0, deskrange::live::Pacing::Clock)
+        .unwrap_err();
     assert!(format!("{e:#}").contains("/nonexistent/frames"), "{e:#}");
+}
+
+#[test]
+fn a_consumer_paced_replay_drops_nothing_for_a_slow_consumer() {
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo");
+    // 1000 fps offered, a consumer taking one frame per 20 ms: on the clock nearly all would be
+    // dropped; paced by the consumer none is, and every frame comes in order.
+    let live = deskrange::live::replay(demo, 1000.0, deskrange::live::Pacing::Consumer).unwrap();
+    assert!(
+        live.describe.contains("paced by the consumer"),
+        "{}",
+        live.describe
+    );
+    let mut seqs = Vec::new();
+    while seqs.len() < 30 {
+        if let Some(f) = live.wait(Duration::from_secs(10)) {
+            seqs.push(f.seq);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    live.stop();
+    assert_eq!(seqs, (0..30).collect::<Vec<u64>>());
+    assert_eq!(live.stats.dropped.load(Ordering::Relaxed), 0);
+    // Stopping wakes a source waiting for its frame to be taken: the thread ends.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !matches!(live.status(), deskrange::live::LiveStatus::Stopped) {
+        assert!(Instant::now() < deadline, "the replay did not stop");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// `deskrange live --zenoh-connect`: a real Zenoh router (in this process, as `rmw_zenohd` is

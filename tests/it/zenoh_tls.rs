@@ -2,7 +2,8 @@
 //! TLS with client certificates (mutual TLS; the certificates made here by `rcgen`): deskrange
 //! with the right certificate delivers every frame; with another CA's certificate, or none, the
 //! link is refused with the endpoint and the reason named, and `live` goes on with its other
-//! outputs (the results file).
+//! outputs (the results file). The same with a router that checks a user and password
+//! (`transport.auth.usrpwd`, its dictionary file).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
@@ -197,6 +198,136 @@ fn a_router_that_requires_client_certificates_takes_only_the_right_one() {
             stderr.contains("certificate"),
             "{name}: the likely reason: {stderr}"
         );
+        assert!(
+            arrays
+                .recv_timeout(Duration::from_millis(500))
+                .ok()
+                .flatten()
+                .is_none(),
+            "{name}: nothing reached the router"
+        );
+    }
+}
+
+/// A router on TCP that admits only the users its dictionary file lists, with their passwords.
+fn usrpwd_router(dictionary: &Path) -> (zenoh::Session, u16) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut c = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"router\"".to_owned()),
+        ("listen/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
+        ("scouting/multicast/enabled", "false".to_owned()),
+        (
+            "transport/auth/usrpwd/dictionary_file",
+            json_path(dictionary),
+        ),
+    ] {
+        c.insert_json5(k, &v).unwrap();
+    }
+    (zenoh::open(c).wait().unwrap(), port)
+}
+
+#[test]
+fn a_router_that_requires_a_user_and_password_takes_only_the_right_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let dictionary = d.join("users.txt");
+    std::fs::write(&dictionary, "tlscell:s3cret-pass\nother:other-pass\n").unwrap();
+    let (router, port) = usrpwd_router(&dictionary);
+    let arrays = router
+        .declare_subscriber("0/tlscell/detections/**")
+        .with(zenoh::handlers::FifoChannel::new(1024))
+        .wait()
+        .unwrap();
+    let config = |name: &str, user: &str, password: &str| {
+        let path = d.join(format!("{name}.json5"));
+        std::fs::write(
+            &path,
+            format!(
+                "{{\n  mode: \"client\",\n  connect: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }},\n  \
+                 scouting: {{ multicast: {{ enabled: false }} }},\n  \
+                 transport: {{ auth: {{ usrpwd: {{ user: \"{user}\", password: \"{password}\" }} }} }},\n}}\n"
+            ),
+        )
+        .unwrap();
+        path
+    };
+    // The right user and password: every frame arrives.
+    let good = config("good", "tlscell", "s3cret-pass");
+    let out = live(d, &good, 12);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let mut got = 0;
+    while arrays
+        .recv_timeout(Duration::from_secs(2))
+        .ok()
+        .flatten()
+        .is_some()
+    {
+        got += 1;
+    }
+    assert_eq!(got, 12, "every frame with the password: {stderr}");
+    // A profile that names the file (`[zenoh] config`, relative to its folder) does the same
+    // without `--zenoh-config`.
+    let profile = d.join("cell.toml");
+    let demo_profile = std::fs::read_to_string(demo("profile.toml")).unwrap();
+    std::fs::write(
+        &profile,
+        format!("{demo_profile}\n[zenoh]\nconfig = \"good.json5\"\n"),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_deskrange"))
+        .args(["live", "--replay", &demo(""), "--replay-fps", "30"])
+        .arg("--profile")
+        .arg(&profile)
+        .args(["--backend", "workspace", "--no-hands", "--background"])
+        .arg(root().join("assets/demo/background/empty.png"))
+        .args(["--cell", "tlscell", "--frames", "7", "--output"])
+        .arg(d.join("results.jsonl"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let mut got = 0;
+    while arrays
+        .recv_timeout(Duration::from_secs(2))
+        .ok()
+        .flatten()
+        .is_some()
+    {
+        got += 1;
+    }
+    assert_eq!(got, 7, "the profile's Zenoh configuration: {stderr}");
+    // A wrong password, an unknown user: refused with the endpoint and the likely reason named;
+    // live still writes every frame's results.
+    for (name, user, password) in [
+        ("wrong", "tlscell", "guess"),
+        ("stranger", "nobody", "s3cret-pass"),
+    ] {
+        let path = config(name, user, password);
+        let out = live(d, &path, 5);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{name}: live stops: {stderr}");
+        assert!(
+            stderr.contains(&format!("tcp/127.0.0.1:{port}"))
+                && stderr.contains("going on without Zenoh")
+                && stderr.contains("usrpwd"),
+            "{name}: {stderr}"
+        );
+        let rows = std::fs::read_to_string(d.join("results.jsonl")).unwrap();
+        let frames: std::collections::BTreeSet<u64> = rows
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["frame"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(frames.len(), 5, "{name}: {stderr}");
         assert!(
             arrays
                 .recv_timeout(Duration::from_millis(500))
