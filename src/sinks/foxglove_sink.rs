@@ -28,6 +28,12 @@ pub const DEFAULT_ADDRESS: &str = "127.0.0.1:8765";
 /// The table drawn in the scene: a square this wide, from the camera's foot forwards, metres.
 const TABLE_SIDE_M: f64 = 1.2;
 
+/// Messages queued per client (the crate's default is 1024): a client that stops reading loses
+/// its oldest ones, never holds up the pipeline, and holds at most this many — with camera
+/// images (~150 kB each at 1280×800) about 6 MB a frame's worth of topics times ~40 frames, not
+/// 1024 images.
+pub const BACKLOG_MESSAGES: usize = 256;
+
 /// A message a Foxglove client sends this server, parsed as the server parses it before acting
 /// on it (`binary`: a binary WebSocket frame, else a text one): `Err` is the server's refusal.
 /// The entry point `fuzz/` fuzzes the client input with.
@@ -260,6 +266,7 @@ impl FoxgloveSink {
             .build::<SceneUpdate>();
         let handle = foxglove::WebSocketServer::new()
             .name(format!("deskrange {cell}"))
+            .message_backlog_size(BACKLOG_MESSAGES)
             .bind(addr.ip().to_string(), addr.port())
             .context(&ctx)
             .start_blocking()

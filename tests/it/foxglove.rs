@@ -109,9 +109,9 @@ struct DetectionArray {
     detections: Vec<Detection>,
 }
 
-type Client = WebSocket<MaybeTlsStream<TcpStream>>;
+pub(crate) type Client = WebSocket<MaybeTlsStream<TcpStream>>;
 
-fn connect(addr: std::net::SocketAddr) -> Client {
+pub(crate) fn connect(addr: std::net::SocketAddr) -> Client {
     let mut request = format!("ws://{addr}").into_client_request().unwrap();
     request
         .headers_mut()
@@ -124,7 +124,7 @@ fn connect(addr: std::net::SocketAddr) -> Client {
 }
 
 /// Read until the server has advertised `topics`; their channel ids and schema names.
-fn advertised(ws: &mut Client, topics: &[&str]) -> Vec<(u64, String)> {
+pub(crate) fn advertised(ws: &mut Client, topics: &[&str]) -> Vec<(u64, String)> {
     let mut seen: Vec<Value> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
@@ -156,7 +156,7 @@ fn advertised(ws: &mut Client, topics: &[&str]) -> Vec<(u64, String)> {
 }
 
 /// The next binary message frame: its subscription id and payload.
-fn next_message(ws: &mut Client) -> (u32, Vec<u8>) {
+pub(crate) fn next_message(ws: &mut Client) -> (u32, Vec<u8>) {
     loop {
         if let Message::Binary(b) = ws.read().unwrap() {
             // Opcode 1 (message data), u32 subscription id, u64 log time, the payload.
@@ -169,7 +169,7 @@ fn next_message(ws: &mut Client) -> (u32, Vec<u8>) {
 }
 
 /// The demo's frames solved with its profile: each frame's output.
-fn demo_frames() -> (CellGeometry, Vec<FrameOut>) {
+pub(crate) fn demo_frames() -> (CellGeometry, Vec<FrameOut>) {
     let text = std::fs::read_to_string(root().join("assets/demo/profile.toml")).unwrap();
     let cal = deskrange::solver::Profile::from_toml_str(&text)
         .unwrap()

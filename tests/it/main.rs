@@ -45,6 +45,7 @@ mod real_texture;
 mod rerun;
 mod robot;
 mod sheet;
+mod slow_consumers;
 mod smooth;
 mod solver_geometry;
 mod synth;
