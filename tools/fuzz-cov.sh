@@ -4,27 +4,30 @@
 # target of fuzz/ — the seven file parsers, the MJPEG response and HTTP chunked/URL parsers, the
 # Foxglove client messages, the --serve-tcp token line, the Zenoh payload (rmw_zenoh attachment +
 # Detection3DArray CDR) and the MCAP reader of `fuse`. Two targets at a time (two cores). The
-# corpus grows in fuzz/corpus/<target>/ (seeds: fuzz/seeds/, the havoc driver's tests/fuzz-corpus/),
-# crashes land in fuzz/artifacts/<target>/; `cargo test fuzz` replays the corpus.
-#   tools/fuzz-cov.sh [--runs N (default 10000000) | --seconds S] [--cmin] [TARGET…]
-# --cmin minimises each corpus afterwards (libFuzzer -merge=1), as committed.
+# corpus grows in fuzz/corpus/<target>/ from the seeds in fuzz/seeds/<target>/; crashes land in
+# fuzz/artifacts/<target>/; `cargo test fuzz` replays the corpus.
+#   tools/fuzz-cov.sh [--runs N (default 10000000) | --seconds S] [--cmin] [--havoc] [TARGET…]
+# --cmin minimises each corpus afterwards (libFuzzer -merge=1), as committed; --havoc then
+# measures what the old havoc driver's corpus (tests/fuzz-corpus/) adds to libFuzzer's coverage.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/deskrange/fuzz-target}"
 limit="-runs=10000000"
 cmin=0
+havoc=0
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --runs) limit="-runs=$2"; shift 2 ;;
     --seconds) limit="-max_total_time=$2"; shift 2 ;;
     --cmin) cmin=1; shift ;;
+    --havoc) havoc=1; shift ;;
     *) targets+=("$1"); shift ;;
   esac
 done
 [ ${#targets[@]} -gt 0 ] || targets=(profile detections_jsonl mot yolo_txt ros_camera_info opencv_yaml \
   solver mjpeg_stream http_chunked foxglove_client tcp_token zenoh_payload fuse_mcap)
-cargo +nightly fuzz build -s none >&2
+cargo +nightly fuzz build -s none --codegen-units 16 >&2
 bindir="$CARGO_TARGET_DIR/x86_64-unknown-linux-gnu/release"
 log="$(mktemp -d)"
 start=$(date +%s)
@@ -32,7 +35,6 @@ run_one() {
   local t="$1"
   mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t"
   local extra=()
-  [ -d "tests/fuzz-corpus/$t" ] && extra+=("tests/fuzz-corpus/$t")
   [ -d "fuzz/seeds/$t" ] && extra+=("fuzz/seeds/$t")
   local t0; t0=$(date +%s)
   set +e
@@ -73,6 +75,20 @@ if [ "$cmin" = 1 ]; then
     "$bindir/$t" -merge=1 "$tmp" "fuzz/corpus/$t" -max_len=16384 -timeout=10 >/dev/null 2>&1
     rm -rf "fuzz/corpus/$t"; mv "$tmp" "fuzz/corpus/$t"
     echo "$t: corpus minimised to $(ls "fuzz/corpus/$t" | wc -l) inputs"
+  done
+fi
+if [ "$havoc" = 1 ]; then
+  echo "| target | havoc corpus inputs | of them adding coverage to libFuzzer's corpus | new features |"
+  echo "|---|---:|---:|---:|"
+  for t in "${targets[@]}"; do
+    [ -d "tests/fuzz-corpus/$t" ] || continue
+    tmp="$(mktemp -d)"
+    cp "fuzz/corpus/$t"/* "$tmp"/
+    out=$("$bindir/$t" -merge=1 "$tmp" "tests/fuzz-corpus/$t" -max_len=16384 -timeout=10 2>&1 \
+      | grep -o 'MERGE-OUTER: [0-9]* new files with [0-9]* new features' | tail -1)
+    files=$(echo "$out" | awk '{print $2}'); feats=$(echo "$out" | awk '{print $6}')
+    echo "| $t | $(ls "tests/fuzz-corpus/$t" | wc -l) | ${files:-?} | ${feats:-?} |"
+    rm -rf "$tmp"
   done
 fi
 exit "$fail"

@@ -206,6 +206,44 @@ fn refine(
     (params, covariance)
 }
 
+/// The joint fit's start from one plane: θ, φ, H, then each tag where its corner rays meet that
+/// plane (its centre and the turn of its bottom edge).
+fn start_params(
+    k: &Intrinsics,
+    plane: &SheetPlane,
+    tags: &[TagOnTable],
+    px: &[[[f64; 2]; 4]],
+) -> Result<Vec<f64>, TagsError> {
+    let mut params = vec![plane.tilt_rad, plane.roll_rad, plane.camera_height_m];
+    let world_from_camera = RigidTransform::default_world_from_rolled_camera(
+        plane.tilt_rad,
+        plane.roll_rad,
+        0.0,
+        plane.camera_height_m,
+    );
+    for (tag, undistorted) in tags.iter().zip(px) {
+        let mut on_table = [[0.0; 3]; 4];
+        for (pixel, w) in undistorted.iter().zip(&mut on_table) {
+            let ray = k.back_project(*pixel, 1.0);
+            let t = ray_plane_scale(ray, plane.normal_in_camera, plane.camera_height_m).ok_or(
+                TagsError::Tag {
+                    id: tag.id,
+                    source: PlaneError::Degenerate("a corner above the table's horizon"),
+                },
+            )?;
+            *w = world_from_camera.transform_point(scale(ray, t));
+        }
+        let [bl, br, tr, tl] = on_table;
+        let centre = [
+            0.25 * (bl[0] + br[0] + tr[0] + tl[0]),
+            0.25 * (bl[1] + br[1] + tr[1] + tl[1]),
+        ];
+        let along = [br[0] + tr[0] - bl[0] - tl[0], br[1] + tr[1] - bl[1] - tl[1]];
+        params.extend([centre[0], centre[1], along[1].atan2(along[0])]);
+    }
+    Ok(params)
+}
+
 /// The common table plane of `tags` (at least one), each tag's residual, and the σ of H, θ, φ per
 /// pixel of corner noise.
 ///
@@ -216,37 +254,30 @@ pub fn plane_from_tags(k: &Intrinsics, tags: &[TagOnTable]) -> Result<TagsPlane,
     if tags.is_empty() {
         return Err(TagsError::None);
     }
-    // Each tag's own plane; the start is the one seen best (the lowest residual per side).
-    let mut start: Option<(f64, SheetPlane)> = None;
+    // Each tag's own plane is a start. A small tag's own pose can be the mirror one of the planar
+    // ambiguity (its corners fit both within the noise), and the joint fit from it can stop in a
+    // minimum where a far tag does not fit (found with four 5 cm tags at 0.3 px noise): the fit is
+    // run from every tag's plane and the lowest cost kept.
+    let mut starts = Vec::with_capacity(tags.len());
     for tag in tags {
         let own = plane_from_sheet(k, near_edge_first(tag.corners_px), tag.size_m, tag.size_m)
             .map_err(|source| TagsError::Tag { id: tag.id, source })?;
-        let score = own.rms_px / tag.size_m;
-        if start.as_ref().is_none_or(|(best, _)| score < *best) {
-            start = Some((score, own));
-        }
+        starts.push(own);
     }
-    let Some((_, first)) = start else {
+    // The tag seen best (the lowest residual per side), for the DLT figure reported.
+    let Some(first) = tags
+        .iter()
+        .zip(&starts)
+        .min_by(|(a, pa), (b, pb)| (pa.rms_px / a.size_m).total_cmp(&(pb.rms_px / b.size_m)))
+        .map(|(_, p)| *p)
+    else {
         return Err(TagsError::None);
     };
     let mut px = Vec::with_capacity(tags.len());
-    let mut params = vec![first.tilt_rad, first.roll_rad, first.camera_height_m];
-    let world_from_camera = RigidTransform::default_world_from_rolled_camera(
-        first.tilt_rad,
-        first.roll_rad,
-        0.0,
-        first.camera_height_m,
-    );
     for tag in tags {
         let mut undistorted = [[0.0; 2]; 4];
-        let mut on_table = [[0.0; 3]; 4];
-        for ((raw, u), w) in tag
-            .corners_px
-            .iter()
-            .zip(&mut undistorted)
-            .zip(&mut on_table)
-        {
-            let pixel = k
+        for (raw, u) in tag.corners_px.iter().zip(&mut undistorted) {
+            *u = k
                 .undistort_pixel(*raw)
                 .map_err(|e| TagsError::Tag {
                     id: tag.id,
@@ -256,26 +287,22 @@ pub fn plane_from_tags(k: &Intrinsics, tags: &[TagOnTable]) -> Result<TagsPlane,
                     },
                 })?
                 .pixel_px;
-            *u = pixel;
-            let ray = k.back_project(pixel, 1.0);
-            let t = ray_plane_scale(ray, first.normal_in_camera, first.camera_height_m).ok_or(
-                TagsError::Tag {
-                    id: tag.id,
-                    source: PlaneError::Degenerate("a corner above the table's horizon"),
-                },
-            )?;
-            *w = world_from_camera.transform_point(scale(ray, t));
         }
         px.push(undistorted);
-        let [bl, br, tr, tl] = on_table;
-        let centre = [
-            0.25 * (bl[0] + br[0] + tr[0] + tl[0]),
-            0.25 * (bl[1] + br[1] + tr[1] + tl[1]),
-        ];
-        let along = [br[0] + tr[0] - bl[0] - tl[0], br[1] + tr[1] - bl[1] - tl[1]];
-        params.extend([centre[0], centre[1], along[1].atan2(along[0])]);
     }
-    let (params, covariance) = refine(k, params, tags, &px);
+    let mut best: Option<(f64, Vec<f64>, Option<DMatrix<f64>>)> = None;
+    for start in &starts {
+        let params = start_params(k, start, tags, &px)?;
+        let (params, covariance) = refine(k, params, tags, &px);
+        let c = cost(&residuals(k, &params, tags, &px));
+        if c.is_finite() && best.as_ref().is_none_or(|(b, _, _)| c < *b) {
+            best = Some((c, params, covariance));
+        }
+    }
+    let Some((_, params, covariance)) = best else {
+        return Err(TagsError::NotBelow(first.camera_height_m));
+    };
+
     let r = residuals(k, &params, tags, &px);
     let residuals_px: Vec<f64> = r.chunks(8).map(|c| (cost(c) / 4.0).sqrt()).collect();
     if let Some((tag, residual_px)) = tags
@@ -381,6 +408,112 @@ mod tests {
         // More tags, spread wider, pin the plane down better than the best one alone.
         let one = plane_from_tags(&k, &tags[..1]).unwrap();
         assert!(fit.plane.sigma_per_px[0] < one.plane.sigma_per_px[0]);
+    }
+
+    /// A deterministic normal sample (xorshift64*, Box–Muller).
+    fn normal(state: &mut u64) -> f64 {
+        let mut uniform = || {
+            *state ^= *state >> 12;
+            *state ^= *state << 25;
+            *state ^= *state >> 27;
+            ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (u, v) = (uniform(), uniform());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+
+    /// The synthetic goal (#29): N tags of 5 cm on the table, corners with 0.3 px noise,
+    /// against the true plane: the plane's σ falls at least as 1/√N, and the table's depths (95th
+    /// percentile over the work area) come much closer with four tags than with one.
+    #[test]
+    fn more_tags_pin_the_plane_down_as_one_over_root_n() {
+        // The corners are raw (distorted) pixels as `seen` makes them; the depths are checked
+        // at undistorted pixels.
+        let (k, world_from_camera) = camera();
+        // Where the tags lie (World metres), spread over the work area as a user is told to:
+        // one in the middle; two at opposite corners; the four corners; corners and edges.
+        let (near, far, side) = (0.62, 0.98, 0.2);
+        let corners = [(near, side), (far, -side), (far, side), (near, -side)];
+        let edges = [(0.8, side), (0.8, -side), (near, 0.0), (far, 0.0)];
+        let sets: [Vec<(f64, f64)>; 4] = [
+            vec![(0.8, 0.0)],
+            corners[..2].to_vec(),
+            corners.to_vec(),
+            corners.iter().chain(&edges).copied().collect(),
+        ];
+        // Table points where the depths are checked: a grid over the region the tags lie in
+        // (as a depth sensor checks the table under a board of tags).
+        let mut probes = Vec::new();
+        for i in 0..5 {
+            for j in 0..5 {
+                let p = [0.6 + 0.1 * f64::from(i), -0.22 + 0.11 * f64::from(j), 0.0];
+                let c = world_from_camera.inverse_transform_point(p);
+                if let Some(px) = project(&k, c) {
+                    probes.push((px, c[2]));
+                }
+            }
+        }
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let trials = 60;
+        let mut sigma_h = Vec::new();
+        let mut p95_depth = Vec::new();
+        for places in &sets {
+            let mut heights = Vec::new();
+            let mut depth_errors = Vec::new();
+            for _ in 0..trials {
+                let tags: Vec<TagOnTable> = places
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(x, y))| {
+                        let mut t = seen(i as u32, 0.05, x, y, 0.3 * i as f64, 0.0);
+                        for c in &mut t.corners_px {
+                            c[0] += 0.3 * normal(&mut state);
+                            c[1] += 0.3 * normal(&mut state);
+                        }
+                        t
+                    })
+                    .collect();
+                let fit = plane_from_tags(&k, &tags).unwrap().plane;
+                heights.push(fit.camera_height_m);
+                for &(px, z_true) in &probes {
+                    let ray = [
+                        (px[0] - k.cx_px) / k.fx_px,
+                        (px[1] - k.cy_px) / k.fy_px,
+                        1.0,
+                    ];
+                    let n_dot = fit.normal_in_camera[0] * ray[0]
+                        + fit.normal_in_camera[1] * ray[1]
+                        + fit.normal_in_camera[2] * ray[2];
+                    let z_fit = -fit.camera_height_m / n_dot;
+                    depth_errors.push((z_fit / z_true - 1.0).abs());
+                }
+            }
+            let mean = heights.iter().sum::<f64>() / trials as f64;
+            let var = heights.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / (trials - 1) as f64;
+            sigma_h.push(var.sqrt());
+            depth_errors.sort_by(f64::total_cmp);
+            p95_depth.push(depth_errors[depth_errors.len() * 95 / 100]);
+        }
+        eprintln!("σ(H) for 1, 2, 4, 8 tags: {sigma_h:?} m; depth error p95: {p95_depth:?}");
+        // At least as fast as 1/√N (the tags are spread, so faster), with a margin for the
+        // Monte Carlo spread of a σ from 60 trials (~9 %).
+        for (i, n) in [2.0f64, 4.0, 8.0].iter().enumerate() {
+            assert!(
+                sigma_h[i + 1] <= 1.2 * sigma_h[0] / n.sqrt(),
+                "σ(H) with {n} tags {} vs one tag's {} / √{n}",
+                sigma_h[i + 1],
+                sigma_h[0]
+            );
+        }
+        // The depths: one tag 1.5 %, four at the corners 0.56 % (the goal is 0.5 %: not
+        // met in this scene, docs/accuracy.md), eight 0.47 %.
+        assert!(
+            p95_depth[2] < 0.4 * p95_depth[0],
+            "four tags: p95 {} vs one tag's {}",
+            p95_depth[2],
+            p95_depth[0]
+        );
+        assert!(p95_depth[3] < 0.005, "eight tags: p95 {}", p95_depth[3]);
     }
 
     #[test]

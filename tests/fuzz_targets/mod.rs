@@ -17,19 +17,17 @@ pub struct Target {
     pub run: fn(&[u8]) -> Result<(), String>,
 }
 
+// The seeds (fuzz/seeds/<target>/, libFuzzer's starting corpus; the profile and detections are
+// copies of the demo's).
 pub const PROFILE: &str = include_str!("../../assets/demo/profile.toml");
 pub const DETECTIONS: &str = include_str!("../../assets/demo/detections.jsonl");
-pub const ROS: &str = "image_width: 640\nimage_height: 480\ncamera_name: cam\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.1, 0.01, 0.0, 0.0, 0.0]\n";
-pub const OPENCV: &str = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 600., 0., 320., 0., 600., 240., 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.1, 0.01, 0., 0., 0. ]\n";
-pub const MOT: &str = "1,-1,598.5,300.2,83.0,120.0,0.9,-1,-1,-1\n1,2,100,100,10,10,0.5,-1,-1,-1\n2,2,101,100,10,10,0.5,-1,-1,-1\n";
-pub const YOLO: &str = "0 0.5 0.5 0.1 0.2\n1 0.25 0.75 0.05 0.05 0.9\n\n0 1 1 0.5 0.5 0.3\n";
+pub const ROS: &str = include_str!("../../fuzz/seeds/ros_camera_info/camera_info.yaml");
+pub const OPENCV: &str = include_str!("../../fuzz/seeds/opencv_yaml/opencv.yml");
+pub const MOT: &str = include_str!("../../fuzz/seeds/mot/det.txt");
+pub const YOLO: &str = include_str!("../../fuzz/seeds/yolo_txt/labels.txt");
 /// Two detections of track 1 (see `solver`): on the desk, then lifted (its box wider).
-pub const SOLVER_SEED: &[u8] = &[
-    0, 0, 0, 0, 0, 180, 130, 64, 0, 0, 0, 0, 0, 200, 114, 64, 0, 0, 0, 0, 0, 112, 133, 64, 0, 0, 0,
-    0, 0, 232, 122, 64, 1, // desk: [598.5, 300.5, 686, 430.5]
-    0, 0, 0, 0, 0, 112, 130, 64, 0, 0, 0, 0, 0, 64, 111, 64, 0, 0, 0, 0, 0, 176, 133, 64, 0, 0, 0,
-    0, 0, 192, 119, 64, 2, // air: [590, 250, 694, 380]
-];
+/// `[598.5, 300.5, 686, 430.5]` on the desk, then `[590, 250, 694, 380]` in the air.
+pub const SOLVER_SEED: &[u8] = include_bytes!("../../fuzz/seeds/solver/desk-then-air");
 
 fn text(bytes: &[u8]) -> std::borrow::Cow<'_, str> {
     String::from_utf8_lossy(bytes)
