@@ -488,8 +488,9 @@ mod tests {
                     depth_errors.push((z_fit / z_true - 1.0).abs());
                 }
             }
-            let mean = heights.iter().sum::<f64>() / trials as f64;
-            let var = heights.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / (trials - 1) as f64;
+            let mean = heights.iter().sum::<f64>() / f64::from(trials);
+            let var =
+                heights.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / f64::from(trials - 1);
             sigma_h.push(var.sqrt());
             depth_errors.sort_by(f64::total_cmp);
             p95_depth.push(depth_errors[depth_errors.len() * 95 / 100]);
