@@ -252,6 +252,7 @@ pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, 
             .with_validate_chunk_crcs(true),
     );
     let mut rest = bytes;
+    let mut ended = false;
     let mut channels: std::collections::HashMap<u16, (String, bool)> = Default::default();
     let mut array_schemas = std::collections::HashSet::new();
     let mut frames = Vec::new();
@@ -259,6 +260,12 @@ pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, 
     while let Some(event) = reader.next_event() {
         match event.map_err(mcap_error)? {
             mcap::sans_io::LinearReadEvent::ReadRequest(want) => {
+                // Asked for more after the end was given: the file ends inside a record (the
+                // reader would ask forever: a hang found by fuzzing).
+                if rest.is_empty() && ended {
+                    return Err(mcap_error(mcap::McapError::UnexpectedEof));
+                }
+                ended |= rest.is_empty();
                 let n = want.min(rest.len());
                 let (now, later) = rest.split_at(n);
                 reader.insert(n).copy_from_slice(now);
