@@ -235,6 +235,132 @@ pub fn read_recording(path: &Path) -> Result<Vec<CellFrame>, FuseInputError> {
     frames_of_recording(&bytes, path)
 }
 
+/// What the records seen so far say.
+#[derive(Default)]
+struct Records {
+    array_schemas: std::collections::HashSet<u16>,
+    /// Channel id → topic, and whether it carries Detection3DArray in CDR.
+    channels: std::collections::HashMap<u16, (String, bool)>,
+    frames: Vec<CellFrame>,
+    counts: std::collections::BTreeMap<String, usize>,
+}
+
+impl Records {
+    fn take(
+        &mut self,
+        record: mcap::records::Record<'_>,
+        path: &Path,
+    ) -> Result<(), FuseInputError> {
+        match record {
+            mcap::records::Record::Schema { header, .. }
+                if header.name == "vision_msgs/msg/Detection3DArray" =>
+            {
+                self.array_schemas.insert(header.id);
+            }
+            mcap::records::Record::Channel(c) => {
+                let is_array =
+                    self.array_schemas.contains(&c.schema_id) && c.message_encoding == "cdr";
+                self.channels.insert(c.id, (c.topic, is_array));
+            }
+            mcap::records::Record::Message { header, data } => {
+                let Some((topic, true)) = self.channels.get(&header.channel_id) else {
+                    return Ok(());
+                };
+                let Some(cell) = cell_of_topic(topic) else {
+                    return Ok(());
+                };
+                let index = self.counts.entry(topic.clone()).or_default();
+                let frame =
+                    decode_detections(cell, &data).map_err(|message| FuseInputError::Decode {
+                        where_: path.display().to_string(),
+                        topic: topic.clone(),
+                        index: *index,
+                        message,
+                    })?;
+                *index += 1;
+                self.frames.push(frame);
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// A chunk's records, decompressed here with every size checked: mcap's own chunk reading
+/// looped for ever (0.25) and overflowed a length (0.26) on corrupt chunks, both found by
+/// fuzzing (tests/fuzz-crashes/fuse_mcap-*).
+fn chunk_bytes(header: &mcap::records::ChunkHeader, data: &[u8]) -> mcap::McapResult<Vec<u8>> {
+    let size = header.uncompressed_size;
+    let Some(size_bytes) = usize::try_from(size)
+        .ok()
+        .filter(|n| *n <= MAX_RECORD_BYTES)
+    else {
+        return Err(mcap::McapError::ChunkTooLarge(size));
+    };
+    let bytes = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size_bytes)
+            .map_err(|e| mcap::McapError::DecompressionError(e.to_string()))?,
+        "lz4" => {
+            use std::io::Read as _;
+            let mut out = Vec::new();
+            lz4::Decoder::new(data)
+                .and_then(|d| d.take(size + 1).read_to_end(&mut out))
+                .map_err(|e| mcap::McapError::DecompressionError(e.to_string()))?;
+            out
+        }
+        other => return Err(mcap::McapError::UnsupportedCompression(other.to_owned())),
+    };
+    if bytes.len() != size_bytes {
+        return Err(mcap::McapError::DecompressionError(format!(
+            "the chunk gives {} bytes, its header says {size}",
+            bytes.len()
+        )));
+    }
+    let calculated = crc32fast::hash(&bytes);
+    if header.uncompressed_crc != 0 && header.uncompressed_crc != calculated {
+        return Err(mcap::McapError::BadChunkCrc {
+            saved: header.uncompressed_crc,
+            calculated,
+        });
+    }
+    Ok(bytes)
+}
+
+/// The records of a decompressed chunk: opcode (1 byte), length (8, little-endian), body.
+fn each_record(
+    mut bytes: &[u8],
+    mut f: impl FnMut(u8, &[u8]) -> Result<(), FuseInputError>,
+    mcap_error: impl Fn(mcap::McapError) -> FuseInputError,
+) -> Result<(), FuseInputError> {
+    while !bytes.is_empty() {
+        let (Some(&opcode), Some(len)) = (bytes.first(), bytes.get(1..9)) else {
+            return Err(mcap_error(mcap::McapError::UnexpectedEoc));
+        };
+        let len = u64::from_le_bytes(len.try_into().unwrap_or([0xff; 8]));
+        let rest = bytes.get(9..).unwrap_or_default();
+        let Some(body) = usize::try_from(len).ok().and_then(|n| rest.get(..n)) else {
+            return Err(mcap_error(mcap::McapError::RecordTooLarge { opcode, len }));
+        };
+        f(opcode, body)?;
+        bytes = rest.get(body.len()..).unwrap_or_default();
+    }
+    Ok(())
+}
+
+/// The records `fuse` reads, parsed; `None` for every other (never parsed: mcap 0.26's parser
+/// panics on an attachment record too short for its fields, found by fuzzing,
+/// tests/fuzz-crashes/fuse_mcap-short-attachment).
+fn parse_wanted(opcode: u8, body: &[u8]) -> mcap::McapResult<Option<mcap::records::Record<'_>>> {
+    use mcap::records::op;
+    match opcode {
+        op::SCHEMA | op::CHANNEL | op::MESSAGE | op::CHUNK => {
+            mcap::parse_record(opcode, body).map(Some)
+        }
+        _ => Ok(None),
+    }
+}
+
 /// Every cell frame in the MCAP `bytes` (read from `path`, which the errors name), in order.
 ///
 /// # Errors
@@ -244,28 +370,20 @@ pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, 
         path: path.to_owned(),
         source,
     };
-    // The sans-io reader with a bound on every record and chunk (mcap's `MessageStream` reserves
-    // whatever size a chunk header claims: a corrupt one aborted the process, found by fuzzing).
+    // The sans-io reader with a bound on every record (mcap's `MessageStream` reserves whatever
+    // size a chunk header claims: a corrupt one aborted the process, found by fuzzing); chunks
+    // come whole and are read by `chunk_bytes`.
     let mut reader = mcap::sans_io::LinearReader::new_with_options(
         mcap::sans_io::LinearReaderOptions::default()
             .with_record_length_limit(MAX_RECORD_BYTES)
-            .with_validate_chunk_crcs(true),
+            .with_emit_chunks(true),
     );
     let mut rest = bytes;
-    let mut ended = false;
-    let mut channels: std::collections::HashMap<u16, (String, bool)> = Default::default();
-    let mut array_schemas = std::collections::HashSet::new();
-    let mut frames = Vec::new();
-    let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+    let mut records = Records::default();
     while let Some(event) = reader.next_event() {
         match event.map_err(mcap_error)? {
             mcap::sans_io::LinearReadEvent::ReadRequest(want) => {
-                // Asked for more after the end was given: the file ends inside a record (the
-                // reader would ask forever: a hang found by fuzzing).
-                if rest.is_empty() && ended {
-                    return Err(mcap_error(mcap::McapError::UnexpectedEof));
-                }
-                ended |= rest.is_empty();
+                // n = 0 tells the reader the file has ended (it refuses a record cut short).
                 let n = want.min(rest.len());
                 let (now, later) = rest.split_at(n);
                 reader.insert(n).copy_from_slice(now);
@@ -273,47 +391,30 @@ pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, 
                 rest = later;
             }
             mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
-                match mcap::parse_record(opcode, data).map_err(mcap_error)? {
-                    mcap::records::Record::Schema { header, .. }
-                        if header.name == "vision_msgs/msg/Detection3DArray" =>
-                    {
-                        array_schemas.insert(header.id);
+                match parse_wanted(opcode, data).map_err(mcap_error)? {
+                    Some(mcap::records::Record::Chunk { header, data }) => {
+                        let inner = chunk_bytes(&header, &data).map_err(mcap_error)?;
+                        each_record(
+                            &inner,
+                            |opcode, body| match parse_wanted(opcode, body).map_err(mcap_error)? {
+                                Some(record) => records.take(record, path),
+                                None => Ok(()),
+                            },
+                            mcap_error,
+                        )?;
                     }
-                    mcap::records::Record::Channel(c) => {
-                        let is_array =
-                            array_schemas.contains(&c.schema_id) && c.message_encoding == "cdr";
-                        channels.insert(c.id, (c.topic, is_array));
-                    }
-                    mcap::records::Record::Message { header, data } => {
-                        let Some((topic, true)) = channels.get(&header.channel_id) else {
-                            continue;
-                        };
-                        let Some(cell) = cell_of_topic(topic) else {
-                            continue;
-                        };
-                        let index = counts.entry(topic.clone()).or_default();
-                        let frame = decode_detections(cell, &data).map_err(|message| {
-                            FuseInputError::Decode {
-                                where_: path.display().to_string(),
-                                topic: topic.clone(),
-                                index: *index,
-                                message,
-                            }
-                        })?;
-                        *index += 1;
-                        frames.push(frame);
-                    }
-                    _ => {}
+                    Some(record) => records.take(record, path)?,
+                    None => {}
                 }
             }
         }
     }
-    if counts.is_empty() {
+    if records.counts.is_empty() {
         return Err(FuseInputError::NoDetections {
             path: path.to_owned(),
         });
     }
-    Ok(frames)
+    Ok(records.frames)
 }
 
 /// The largest MCAP record or (decompressed) chunk `fuse` reads: a recording's chunks hold about
@@ -322,6 +423,7 @@ pub const MAX_RECORD_BYTES: usize = 256 << 20;
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::float_cmp)]
     use super::*;
 
     #[test]
@@ -331,6 +433,52 @@ mod tests {
         assert_eq!(cell_of_topic("/a/hands"), None);
         assert_eq!(cell_of_topic("//detections"), None);
         assert_eq!(cell_of_topic("/a/b/detections"), None);
+    }
+
+    /// The demo cell's recording (zstd chunks) rewritten uncompressed, with zstd and with lz4
+    /// by mcap's own writer: the chunks read here give the same frames.
+    #[test]
+    fn every_chunk_compression_reads_the_same() {
+        let seed = include_bytes!("../../fuzz/seeds/fuse_mcap/demo-cell.mcap");
+        let path = Path::new("demo-cell.mcap");
+        let want = frames_of_recording(seed, path).unwrap();
+        assert!(!want.is_empty());
+        for compression in [
+            None,
+            Some(mcap::Compression::Zstd),
+            Some(mcap::Compression::Lz4),
+        ] {
+            let mut out = std::io::Cursor::new(Vec::new());
+            let mut writer = mcap::WriteOptions::new()
+                .compression(compression)
+                .chunk_size(Some(4096))
+                .create(&mut out)
+                .unwrap();
+            for message in mcap::MessageStream::new(seed).unwrap() {
+                writer.write(&message.unwrap()).unwrap();
+            }
+            writer.finish().unwrap();
+            drop(writer);
+            let got = frames_of_recording(out.get_ref(), path).unwrap();
+            assert_eq!(got.len(), want.len(), "{compression:?}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.stamp_s, w.stamp_s, "{compression:?}");
+                assert_eq!(g.observations.len(), w.observations.len());
+            }
+            // A flipped byte inside the first chunk is caught (its CRC, or the decompressor).
+            let mut bad = out.into_inner();
+            let mut at = 8; // after the magic: records of opcode, length, body
+            while bad[at] != 0x06 {
+                at += 9 + usize::try_from(u64::from_le_bytes(
+                    bad[at + 1..at + 9].try_into().unwrap(),
+                ))
+                .unwrap();
+            }
+            let len = usize::try_from(u64::from_le_bytes(bad[at + 1..at + 9].try_into().unwrap()))
+                .unwrap();
+            bad[at + 9 + len - 20] ^= 0x55; // in the chunk's (compressed) records
+            assert!(frames_of_recording(&bad, path).is_err(), "{compression:?}");
+        }
     }
 
     #[test]

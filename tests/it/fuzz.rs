@@ -105,8 +105,8 @@ proptest! {
     #[test]
     fn zenoh_payload(b in any_input("zenoh_payload")) { check("zenoh_payload", &b)?; }
 
-    // No random mutations of the MCAP reader here until the hang in fuzz/open/ is fixed: a
-    // mutation can hit it and hang the test run. libFuzzer's corpus for it is replayed.
+    #[test]
+    fn fuse_mcap(b in any_input("fuse_mcap")) { check("fuse_mcap", &b)?; }
 
     #[test]
     fn solver_on_arbitrary_floats(
@@ -173,13 +173,32 @@ fn saved_inputs_replay() {
     eprintln!("replayed {replayed} saved inputs ({committed} of libFuzzer's corpus)");
 }
 
-/// What the fuzzers found, refused with a reason instead of allocating what a header claims: a
-/// CDR string claiming 4 GiB, an MJPEG header line that never ends. (The two MCAP inputs in
-/// `fuzz/open/` still hang `fuse`'s reader: not replayed until fixed.)
+/// What the fuzzers found, refused with a reason instead of aborting the process or allocating
+/// what a header claims or hanging: an MCAP chunk claiming 2^59 bytes, a chunk whose data ends
+/// before its claimed size, one whose record overruns it, a CDR string claiming 4 GiB, an MJPEG header line that never ends.
 #[test]
 fn hostile_inputs_are_refused_with_their_reason() {
     let crashes = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-crashes");
     let read = |name: &str| std::fs::read(crashes.join(name)).unwrap();
+    let mcap = (target("fuse_mcap").run)(&read("fuse_mcap-chunk-claims-2e59-bytes")).unwrap_err();
+    assert!(
+        mcap.contains("cell.mcap: not a readable MCAP file"),
+        "{mcap}"
+    );
+    // A chunk whose compressed bytes end before its claimed size: mcap 0.25 looped for ever.
+    let cut = (target("fuse_mcap").run)(&read("fuse_mcap-truncated-record-hang")).unwrap_err();
+    assert!(cut.contains("cell.mcap: not a readable MCAP file"), "{cut}");
+    // A record longer than what is left of its chunk: mcap 0.26 overflowed a length (a panic).
+    let over =
+        (target("fuse_mcap").run)(&read("fuse_mcap-chunk-record-overruns-chunk")).unwrap_err();
+    assert!(over.contains("not a readable MCAP file"), "{over}");
+    // An attachment record too short for its own fields: mcap 0.26's parser sliced past it (a
+    // panic); fuse no longer parses attachments.
+    let short = (target("fuse_mcap").run)(&read("fuse_mcap-short-attachment"));
+    assert!(
+        short.as_ref().is_err_and(|e| !e.starts_with(VIOLATION)),
+        "{short:?}"
+    );
     let cdr = (target("zenoh_payload").run)(&read("zenoh_payload-string-claims-4GiB")).unwrap_err();
     assert!(!cdr.starts_with(VIOLATION), "{cdr}");
     let mjpeg =
