@@ -21,14 +21,42 @@ pub const TOUCH_HEADER: [&str; 6] = [
     "robot_z_m",
 ];
 
-/// `deskrange calibrate robot`.
+/// `deskrange calibrate robot`: `--touch POINTS.csv`, or `--gripper-tag --images GLOB --poses
+/// POSES.csv --size LENGTH`.
 #[derive(Debug, Args)]
 pub struct RobotArgs {
     /// The touched points: CSV with the header
     /// `world_x_m,world_y_m,world_z_m,robot_x_m,robot_y_m,robot_z_m`, one point a line (World
     /// points as the profile's World frame gives them, e.g. the tag's corners).
+    #[arg(
+        long,
+        required_unless_present = "gripper_tag",
+        conflicts_with = "gripper_tag"
+    )]
+    pub touch: Option<PathBuf>,
+    /// Eye-to-hand instead: a tag fixed to the gripper, seen by this camera in 5–20 robot poses
+    /// (`--images`, `--poses`, `--size`); the camera's pose in the robot base and the tag's on the
+    /// gripper are solved together (AX = ZB).
+    #[arg(long, requires_all = ["images", "poses", "size"])]
+    pub gripper_tag: bool,
+    /// With `--gripper-tag`: the images, one per robot pose (a glob, e.g. `'poses/*.png'`).
     #[arg(long)]
-    pub touch: PathBuf,
+    pub images: Option<String>,
+    /// With `--gripper-tag`: the robot's gripper pose for each image, CSV with the header
+    /// `image,x_m,y_m,z_m,qx,qy,qz,qw` (the image's file name; `base_from_gripper` as
+    /// translation and unit quaternion, what `ros2 run tf2_ros tf2_echo base_link tool0` prints).
+    #[arg(long)]
+    pub poses: Option<PathBuf>,
+    /// With `--gripper-tag`: the side of the gripper tag's black square, with its unit (`8cm`).
+    #[arg(long, value_parser = super::calibrate::parse_positive_length)]
+    pub size: Option<f64>,
+    /// With `--gripper-tag`: the gripper tag's id (default: the one tag in view that is not the
+    /// profile's table tag).
+    #[arg(long)]
+    pub id: Option<u32>,
+    /// With `--gripper-tag`: the tag's AprilTag 3 family.
+    #[arg(long, default_value = "tag36h11")]
+    pub family: String,
     /// The profile whose World frame the world points are in.
     #[arg(long)]
     pub profile: PathBuf,
@@ -141,11 +169,14 @@ fn print_fit(fit: &RobotFit, lines: &[usize], name: &str) {
 }
 
 pub(super) fn run(args: &RobotArgs) -> Result<()> {
-    let name = args.touch.display().to_string();
-    let text = std::fs::read_to_string(&args.touch).with_context(|| format!("reading {name}"))?;
+    let Some(touch) = &args.touch else {
+        return super::calibrate_gripper::run(args);
+    };
+    let name = touch.display().to_string();
+    let text = std::fs::read_to_string(touch).with_context(|| format!("reading {name}"))?;
     let pairs = parse_touch_csv(&text, &name)?;
     let lines = point_lines(&text);
-    let mut profile = session::read_profile(&args.profile)?;
+    let profile = session::read_profile(&args.profile)?;
     // The world points are in the profile's World frame: it must be a valid one.
     profile
         .validate()
@@ -157,6 +188,24 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
         )
     })?;
     print_fit(&fit, &lines, &name);
+    write_robot(
+        args,
+        profile,
+        &fit.robot_from_world,
+        fit.rms_residual_m,
+        &name,
+    )
+}
+
+/// `[robot]` with `robot_from_world` and its residual written into `profile`, saved to
+/// `--output`.
+pub(super) fn write_robot(
+    args: &RobotArgs,
+    mut profile: crate::solver::Profile,
+    robot_from_world: &crate::solver::transform::RigidTransform,
+    residual_m: f64,
+    name: &str,
+) -> Result<()> {
     let frame = args
         .robot_frame
         .clone()
@@ -164,8 +213,8 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
         .unwrap_or_else(|| DEFAULT_ROBOT_FRAME.to_owned());
     profile.robot = Some(RobotSection {
         frame,
-        robot_from_world: fit.robot_from_world.to_matrix_row_major().to_vec(),
-        residual_m: Some(fit.rms_residual_m),
+        robot_from_world: robot_from_world.to_matrix_row_major().to_vec(),
+        residual_m: Some(residual_m),
     });
     profile
         .validate()

@@ -13,6 +13,7 @@ use crate::session;
 
 mod args;
 mod calibrate;
+mod calibrate_gripper;
 mod calibrate_live;
 mod calibrate_robot;
 mod calibrate_tag;

@@ -35,6 +35,7 @@
 pub mod calibration;
 pub mod camera;
 pub mod error;
+pub mod hand_eye;
 pub mod hand_size;
 pub mod handover;
 pub mod health;

@@ -43,6 +43,21 @@ impl RigidTransform {
         ]
     }
 
+    /// The inverse, `source_from_target`.
+    pub fn inverse(&self) -> Self {
+        let col = |j: usize| self.rotation.map(|row| row.get(j).copied().unwrap_or(0.0));
+        let rotation = [col(0), col(1), col(2)];
+        let p = Self {
+            rotation,
+            translation_m: [0.0; 3],
+        }
+        .transform_point(self.translation_m);
+        Self {
+            rotation,
+            translation_m: [-p[0], -p[1], -p[2]],
+        }
+    }
+
     /// The composition `self · source_from_inner` (`a_from_b · b_from_c = a_from_c`).
     pub fn compose(&self, inner: &Self) -> Self {
         let r = &self.rotation;

@@ -32,6 +32,7 @@ mod eval;
 mod foxglove;
 mod fuse;
 mod fuzz;
+mod hand_eye;
 mod hand_landmarks;
 mod handover;
 #[cfg(feature = "gui")]

@@ -1,0 +1,336 @@
+//! `deskrange calibrate robot --gripper-tag --images GLOB --poses POSES.csv --size LENGTH`:
+//! eye-to-hand registration. A tag fixed to the gripper, one image per robot pose and the
+//! robot's `base_from_gripper` of each; the camera's pose in the robot base and the tag's pose on
+//! the gripper are solved together ([`fit_gripper_tag`]), and `[robot] robot_from_world` follows
+//! from the camera's pose in the World frame (the profile's table).
+
+use std::path::Path;
+
+use anyhow::{Context as _, Result, bail};
+use nalgebra::{Quaternion, UnitQuaternion};
+
+use super::calibrate_robot::RobotArgs;
+use crate::calib::apriltag::{GrayView, TagFamily, TagOptions, detect_tags_seeking};
+use crate::session;
+use crate::solver::hand_eye::{GripperTagView, fit_gripper_tag};
+use crate::solver::transform::RigidTransform;
+
+/// The poses file's header, exactly.
+pub const POSES_HEADER: [&str; 8] = ["image", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"];
+
+/// A unit quaternion may be off unit length by this much (printing rounding); more is refused.
+const QUATERNION_TOLERANCE: f64 = 1e-3;
+
+/// One line of the poses file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GripperPose {
+    /// The image's file name.
+    pub image: String,
+    /// The file's line, from 1.
+    pub line: usize,
+    /// The gripper's pose in the robot's base frame.
+    pub base_from_gripper: RigidTransform,
+}
+
+/// The poses of a poses file, or the line and column that is wrong.
+///
+/// # Errors
+/// A header other than [`POSES_HEADER`], a line without eight fields, a number that is not
+/// finite, a quaternion that is not of unit length, an image named twice — each named by `name`,
+/// its line (from 1) and its column.
+pub fn parse_poses_csv(text: &str, name: &str) -> Result<Vec<GripperPose>> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((header_index, header)) = lines.next() else {
+        bail!(
+            "{name} is empty: its first line must be {}",
+            POSES_HEADER.join(",")
+        );
+    };
+    let columns: Vec<&str> = header
+        .trim_start_matches('\u{feff}')
+        .split(',')
+        .map(str::trim)
+        .collect();
+    if columns != POSES_HEADER {
+        bail!(
+            "{name} line {}: the header must be exactly {}, got {}",
+            header_index + 1,
+            POSES_HEADER.join(","),
+            header.trim()
+        );
+    }
+    let mut poses: Vec<GripperPose> = Vec::new();
+    for (i, line) in lines {
+        let number = i + 1;
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let [image, numbers @ ..] = fields.as_slice() else {
+            continue;
+        };
+        if fields.len() != POSES_HEADER.len() {
+            bail!(
+                "{name} line {number}: must have {} comma-separated fields ({}), got {}",
+                POSES_HEADER.len(),
+                POSES_HEADER.join(","),
+                fields.len()
+            );
+        }
+        let mut values = [0.0; 7];
+        for ((value, field), column) in values.iter_mut().zip(numbers).zip(&POSES_HEADER[1..]) {
+            *value = match field.parse::<f64>() {
+                Ok(v) if v.is_finite() => v,
+                _ => bail!(
+                    "{name} line {number}, column {column}: must be a finite number, got \"{field}\""
+                ),
+            };
+        }
+        let [x, y, z, qx, qy, qz, qw] = values;
+        let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
+        if !((norm - 1.0).abs() <= QUATERNION_TOLERANCE) {
+            bail!(
+                "{name} line {number}: the quaternion (qx, qy, qz, qw) has length {norm:.6}, not 1 \
+                 (within {QUATERNION_TOLERANCE})"
+            );
+        }
+        if let Some(first) = poses.iter().find(|p| p.image == *image) {
+            bail!(
+                "{name} line {number}: image {image} is already given on line {}",
+                first.line
+            );
+        }
+        let r =
+            UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)).to_rotation_matrix();
+        let m = r.matrix();
+        poses.push(GripperPose {
+            image: (*image).to_owned(),
+            line: number,
+            base_from_gripper: RigidTransform {
+                rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)])),
+                translation_m: [x, y, z],
+            },
+        });
+    }
+    Ok(poses)
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+/// The ids of the table's tags in the profile (not the gripper's).
+fn table_tag_ids(profile: &crate::solver::Profile) -> Vec<u32> {
+    profile.tag.as_ref().map_or_else(Vec::new, |t| {
+        t.id.into_iter()
+            .chain(t.tags.iter().map(|e| e.id))
+            .collect()
+    })
+}
+
+pub(super) fn run(args: &RobotArgs) -> Result<()> {
+    let (Some(pattern), Some(poses_path), Some(size_m)) = (&args.images, &args.poses, args.size)
+    else {
+        bail!("--gripper-tag needs --images, --poses and --size");
+    };
+    let family = TagFamily::from_name(&args.family).with_context(|| {
+        format!(
+            "--family {}: not an AprilTag 3 family deskrange reads",
+            args.family
+        )
+    })?;
+    let profile = session::read_profile(&args.profile)?;
+    let calibration = profile
+        .validate()
+        .with_context(|| format!("profile {} is refused", args.profile.display()))?;
+    let Some(lens) = calibration.intrinsics().cloned() else {
+        bail!(
+            "{} has no [camera]: the tag's pose needs the intrinsics (run `deskrange calibrate \
+             intrinsics` first)",
+            args.profile.display()
+        );
+    };
+    let poses_name = poses_path.display().to_string();
+    let text =
+        std::fs::read_to_string(poses_path).with_context(|| format!("reading {poses_name}"))?;
+    let poses = parse_poses_csv(&text, &poses_name)?;
+    let mut images: Vec<std::path::PathBuf> = glob::glob(pattern)
+        .with_context(|| format!("--images {pattern}: not a valid pattern"))?
+        .filter_map(std::result::Result::ok)
+        .collect();
+    images.sort();
+    if images.is_empty() {
+        bail!("--images {pattern}: no file matches");
+    }
+    for pose in &poses {
+        if !images.iter().any(|p| file_name(p) == pose.image) {
+            bail!(
+                "{poses_name} line {}: image {} is not among --images {pattern}",
+                pose.line,
+                pose.image
+            );
+        }
+    }
+    let table_ids = table_tag_ids(&profile);
+    let mut views = Vec::new();
+    let mut used = Vec::new();
+    let mut skipped = Vec::new();
+    for path in &images {
+        let name = file_name(path);
+        let Some(pose) = poses.iter().find(|p| p.image == name) else {
+            bail!(
+                "{}: no line for it in {poses_name} (column image)",
+                path.display()
+            );
+        };
+        let shown = path.display().to_string();
+        let mut source = crate::source::video::open_frames(&shown)
+            .with_context(|| format!("opening {shown}"))?;
+        let frame = source.read(0).with_context(|| format!("reading {shown}"))?;
+        if [frame.width_px, frame.height_px] != [lens.width_px, lens.height_px] {
+            bail!(
+                "{shown} is {}×{} px but the profile's [camera] is {}×{}",
+                frame.width_px,
+                frame.height_px,
+                lens.width_px,
+                lens.height_px
+            );
+        }
+        let gray = frame.gray();
+        let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
+            .with_context(|| format!("{shown}: the decoded frame"))?;
+        let found = detect_tags_seeking(view, family, &TagOptions::default(), Some(&lens), args.id);
+        let candidates: Vec<_> = found
+            .iter()
+            .filter(|t| args.id.map_or(!table_ids.contains(&t.id), |id| t.id == id))
+            .collect();
+        match candidates.as_slice() {
+            [tag] => {
+                views.push(GripperTagView {
+                    base_from_gripper: pose.base_from_gripper,
+                    corners_px: tag.corners_px,
+                });
+                used.push(shown);
+            }
+            [] => skipped.push(shown),
+            many => bail!(
+                "{shown}: {} {family} tags that could be the gripper's (ids {}): give --id",
+                many.len(),
+                many.iter()
+                    .map(|t| t.id.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        }
+    }
+    for s in &skipped {
+        eprintln!("no gripper tag found in {s}: view skipped");
+    }
+    eprintln!(
+        "{} of {} views used ({} skipped: no gripper tag in view)",
+        views.len(),
+        images.len(),
+        skipped.len()
+    );
+    let fit = fit_gripper_tag(&lens, size_m, &views).with_context(|| {
+        format!(
+            "fitting the camera's pose in the robot base to {} views",
+            views.len()
+        )
+    })?;
+    eprintln!("residual of each view (corners' RMS):");
+    for (i, (e, name)) in fit.residuals_px.iter().zip(&used).enumerate() {
+        let mark = if i == fit.worst_view {
+            "  ← largest"
+        } else {
+            ""
+        };
+        eprintln!("  {name}: {e:.3} px{mark}");
+    }
+    let t = &fit.base_from_camera.translation_m;
+    let g = &fit.gripper_from_tag.translation_m;
+    eprintln!(
+        "camera in the robot base at ({:.4}, {:.4}, {:.4}) m, σ {:.2} mm and {:.3}°; the tag on \
+         the gripper at ({:.4}, {:.4}, {:.4}) m; RMS {:.3} px ({:.2} mm at the tag)",
+        t[0],
+        t[1],
+        t[2],
+        fit.camera_position_sigma_m * 1e3,
+        fit.camera_rotation_sigma_deg,
+        g[0],
+        g[1],
+        g[2],
+        fit.rms_px,
+        fit.residual_m * 1e3
+    );
+    let camera_from_world = calibration.table_world_from_camera().inverse();
+    let robot_from_world = fit.base_from_camera.compose(&camera_from_world);
+    super::calibrate_robot::write_robot(
+        args,
+        profile,
+        &robot_from_world,
+        fit.residual_m,
+        &poses_name,
+    )
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::float_cmp)]
+mod tests {
+    use super::*;
+
+    const HEADER: &str = "image,x_m,y_m,z_m,qx,qy,qz,qw";
+
+    #[test]
+    fn a_poses_file_reads_into_poses() {
+        let text =
+            format!("{HEADER}\na.png,0.1,0.2,0.3,0,0,0.7071068,0.7071068\n\nb.png,1,2,3,0,0,0,1\n");
+        let poses = parse_poses_csv(&text, "p.csv").unwrap();
+        assert_eq!(poses.len(), 2);
+        assert_eq!(poses[0].image, "a.png");
+        assert_eq!(poses[1].line, 4);
+        // 90° about z: x goes to y.
+        let r = poses[0].base_from_gripper.rotation;
+        assert!(
+            (r[1][0] - 1.0).abs() < 1e-6 && r[0][0].abs() < 1e-6,
+            "{r:?}"
+        );
+        assert_eq!(poses[1].base_from_gripper.translation_m, [1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn a_bad_poses_file_is_refused_naming_line_and_column() {
+        let err = |t: &str| parse_poses_csv(t, "p.csv").unwrap_err().to_string();
+        assert!(
+            err("image,x,y\n").starts_with("p.csv line 1: the header must be exactly image,x_m")
+        );
+        let e = err(&format!("{HEADER}\na.png,1,2,3,0,0,0\n"));
+        assert!(e.starts_with("p.csv line 2: must have 8"), "{e}");
+        let e = err(&format!("{HEADER}\na.png,1,2,3,0,0,zero,1\n"));
+        assert!(
+            e.starts_with("p.csv line 2, column qz: must be a finite number"),
+            "{e}"
+        );
+        let e = err(&format!("{HEADER}\na.png,1,2,3,0,0,0,2\n"));
+        assert!(e.contains("length 2.000000, not 1"), "{e}");
+        let e = err(&format!(
+            "{HEADER}\na.png,1,2,3,0,0,0,1\na.png,1,2,3,0,0,0,1\n"
+        ));
+        assert!(
+            e.contains("line 3: image a.png is already given on line 2"),
+            "{e}"
+        );
+        assert!(err("").contains("empty"));
+    }
+
+    #[test]
+    fn inverse_undoes_the_transform() {
+        let t = RigidTransform::default_world_from_rolled_camera(0.7, 0.1, 0.05, 0.6);
+        let p = [0.3, -0.2, 0.9];
+        let q = t.inverse().transform_point(t.transform_point(p));
+        assert!(q.iter().zip(p).all(|(a, b)| (a - b).abs() < 1e-12), "{q:?}");
+    }
+}
