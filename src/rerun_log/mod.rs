@@ -12,6 +12,8 @@
 //! | `world` | the table frame (X forward, Y left, Z up; static `ViewCoordinates` FLU) |
 //! | `world/table` | the table plane as a 10 cm grid over the part the camera sees (static) |
 //! | `world/marker` | the marker's bottom edge on the table (static) |
+//! | `world/robot_base` | with `[robot]` (then `world` is the robot's base frame): its x, y, z axes, 15 cm (static) |
+//! | `world/table/axes` | with `[robot]`: the table World frame's axes where the registration puts them, 10 cm (static) |
 //! | `world/camera` | `Transform3D` = `world_from_camera`, `Pinhole` from K, RDF (static) |
 //! | `world/camera/image` | the frame (JPEG, or raw RGBA) |
 //! | `world` | also the `AnnotationContext`: one class id and colour per state ([`Class`]) |
@@ -37,6 +39,7 @@ use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
 use crate::formats::{DetectionRecord, ResultRecord};
+use crate::solver::transform::RigidTransform;
 use crate::source::Frame;
 
 /// The Rerun application id of every recording.
@@ -414,6 +417,11 @@ fn run(
     Ok(())
 }
 
+/// Length of the robot base's axes (`world/robot_base`), metres.
+pub const ROBOT_AXIS_M: f64 = 0.15;
+/// Length of the table World frame's axes (`world/table/axes`), metres.
+pub const TABLE_AXIS_M: f64 = 0.1;
+
 pub(crate) fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
@@ -460,6 +468,33 @@ fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunErr
                 .with_colors([rerun::Color::from_rgb(255, 220, 0)])
                 .with_radii([rerun::Radius::new_scene_units(0.004)])
                 .with_labels(["marker"]),
+        )?;
+    }
+    if let Some((frame, robot_from_world)) = &scene.robot {
+        // The results' frame is the robot's base: its axes at the origin, and the table World
+        // frame's (the tag's, or under the camera) where the registration puts it.
+        let axes = |t: &RigidTransform, length_m: f64| {
+            let r = t.rotation;
+            [0, 1, 2].map(|j| f32x3([0, 1, 2].map(|i| r[i][j] * length_m)))
+        };
+        let rgb = [
+            rerun::Color::from_rgb(230, 40, 40),
+            rerun::Color::from_rgb(40, 200, 40),
+            rerun::Color::from_rgb(40, 90, 230),
+        ];
+        rec.log_static(
+            "world/robot_base",
+            &rerun::Arrows3D::from_vectors(axes(&RigidTransform::IDENTITY, ROBOT_AXIS_M))
+                .with_colors(rgb)
+                .with_labels([format!("{frame} x"), "y".to_owned(), "z".to_owned()]),
+        )?;
+        let origin = f32x3(robot_from_world.translation_m);
+        rec.log_static(
+            "world/table/axes",
+            &rerun::Arrows3D::from_vectors(axes(robot_from_world, TABLE_AXIS_M))
+                .with_origins([origin; 3])
+                .with_colors(rgb)
+                .with_labels(["table x".to_owned(), "y".to_owned(), "z".to_owned()]),
         )?;
     }
     if !scene.table_grid_m.is_empty() {

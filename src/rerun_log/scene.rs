@@ -23,6 +23,9 @@ pub struct Scene {
     pub marker_world_m: Option<[[f64; 3]; 2]>,
     /// Grid lines on the table (`world/table`), metres, in the results' frame.
     pub table_grid_m: Vec<[[f64; 3]; 2]>,
+    /// With `[robot]`: the robot base frame's name (the results' frame, whose axes are drawn at
+    /// `world/robot_base`) and the table World frame's pose in it (`world/table/axes`).
+    pub robot: Option<(String, RigidTransform)>,
 }
 
 impl Scene {
@@ -59,6 +62,9 @@ impl Scene {
             marker_raw_px,
             marker_world_m,
             table_grid_m,
+            robot: calibration
+                .robot()
+                .map(|r| (r.frame.clone(), r.robot_from_world)),
         }
     }
 }

@@ -311,6 +311,73 @@ fn solve_log_holds_the_solvers_points_and_the_profiles_camera() {
 }
 
 /// `detect` on the demo frames (workspace backend) into `rrd`, with `extra` arguments.
+/// With `[robot]` the recording's world is the robot's base frame: its axes at the origin
+/// (`world/robot_base`, labelled with the frame's name), the table World frame's axes where
+/// `robot_from_world` puts them (`world/table/axes`), and the objects' points in the robot's frame.
+#[test]
+fn with_a_robot_the_base_and_the_table_frame_are_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, c) = 120f64.to_radians().sin_cos();
+    let robot_from_world = [
+        c, -s, 0.0, 0.42, s, c, 0.0, -0.10, 0.0, 0.0, 1.0, -0.05, 0.0, 0.0, 0.0, 1.0,
+    ];
+    let profile = dir.path().join("robot.toml");
+    let text = std::fs::read_to_string(demo("profile.toml")).unwrap();
+    std::fs::write(
+        &profile,
+        format!("{text}\n[robot]\nframe = \"ur5_base\"\nrobot_from_world = {robot_from_world:?}\n"),
+    )
+    .unwrap();
+    let rrd = dir.path().join("robot.rrd");
+    run_logging(
+        &rrd,
+        &[
+            "solve",
+            "--profile",
+            profile.to_str().unwrap(),
+            "--detections",
+            &demo("detections.jsonl"),
+            "--output",
+            dir.path().join("r.jsonl").to_str().unwrap(),
+        ],
+    );
+    let chunks = chunks(&rrd);
+    let vectors = rows::<rerun::components::Vector3D>(
+        &chunks,
+        rerun::Arrows3D::descriptor_vectors().component,
+    );
+    let origins = rows::<rerun::components::Position3D>(
+        &chunks,
+        rerun::Arrows3D::descriptor_origins().component,
+    );
+    let labels =
+        rows::<rerun::components::Text>(&chunks, rerun::Arrows3D::descriptor_labels().component);
+    let base = &vectors["world/robot_base"];
+    assert_eq!(base.len(), 1);
+    assert!(base[0].0.is_none(), "static");
+    let v: Vec<[f32; 3]> = base[0].1.iter().map(|v| v.0.0).collect();
+    assert_eq!(v, [[0.15, 0.0, 0.0], [0.0, 0.15, 0.0], [0.0, 0.0, 0.15]]);
+    assert_eq!(labels["world/robot_base"][0].1[0].as_str(), "ur5_base x");
+    // The table frame: at robot_from_world's translation, its x axis turned 120° about z.
+    let table = &vectors["world/table/axes"][0].1;
+    let x = table[0].0.0;
+    assert!(
+        (f64::from(x[0]) - 0.1 * c).abs() < 1e-6 && (f64::from(x[1]) - 0.1 * s).abs() < 1e-6,
+        "{x:?}"
+    );
+    assert_eq!(table[2].0.0, [0.0, 0.0, 0.1]);
+    let o = origins["world/table/axes"][0].1[0].0;
+    assert_eq!([o.x(), o.y(), o.z()], [0.42, -0.10, -0.05]);
+    // Without [robot] neither is logged (the demo's recording).
+    let plain = dir.path().join("plain.rrd");
+    solve_demo(&plain, &dir.path().join("p.jsonl"), &[]);
+    let vectors = rows::<rerun::components::Vector3D>(
+        &chunks(&plain),
+        rerun::Arrows3D::descriptor_vectors().component,
+    );
+    assert!(!vectors.contains_key("world/robot_base") && !vectors.contains_key("world/table/axes"));
+}
+
 fn detect_demo(dir: &Path, rrd: &Path, extra: &[&str]) {
     let out_jsonl = dir.join("d.jsonl").display().to_string();
     let mut args = vec![
