@@ -1,6 +1,6 @@
 //! `deskrange fuse`: every cell's `/<cell>/detections` — live over Zenoh, or from the cells'
-//! MCAP recordings, through the one [`Fuser`] — into one fused stream: JSON lines, MCAP, and
-//! (live) `/<fused cell>/detections` over Zenoh.
+//! MCAP recordings, through the one [`Fuser`] — into one fused stream: JSON lines, MCAP, Rerun
+//! (the cells' objects and the fused tracks) and (live) `/<fused cell>/detections` over Zenoh.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -59,6 +59,10 @@ pub struct FuseArgs {
     /// Live: stop after this many fused frames (0: no limit).
     #[arg(long, default_value_t = 0)]
     pub frames: u64,
+    /// Log every cell's objects and the fused tracks (points, ±2σ ellipsoids) to Rerun: `spawn`,
+    /// `connect[=URL]` or `save=PATH.rrd`.
+    #[arg(long, value_name = "spawn|connect[=URL]|save=PATH")]
+    pub rerun: Option<crate::rerun_log::RerunTarget>,
 }
 
 /// The fused stream recorded as MCAP (ros2 profile, cdr).
@@ -131,9 +135,18 @@ struct Outputs {
     rows_written: u64,
     ids: std::collections::BTreeSet<u64>,
     seen_by_many: u64,
+    rerun: Option<crate::rerun_log::fused::FusedLogger>,
 }
 
 impl Outputs {
+    /// A cell's frame as it came (Rerun's `world/cells/<cell>`).
+    fn cell(&mut self, f: &CellFrame) -> Result<()> {
+        if let Some(r) = self.rerun.as_mut() {
+            r.log_cell(f)?;
+        }
+        Ok(())
+    }
+
     fn frame(&mut self, f: &FusedFrame) -> Result<Detection3DArray> {
         let first = *self.first_stamp_s.get_or_insert(f.stamp_s);
         for row in rows(f, first) {
@@ -147,6 +160,9 @@ impl Outputs {
         if let Some(m) = self.mcap.as_mut() {
             m.write(&array)?;
         }
+        if let Some(r) = self.rerun.as_mut() {
+            r.log_fused(f)?;
+        }
         self.fused_frames += 1;
         Ok(array)
     }
@@ -155,6 +171,9 @@ impl Outputs {
         self.rows.flush()?;
         if let Some(m) = self.mcap.take() {
             m.finish()?;
+        }
+        if let Some(r) = self.rerun.take() {
+            r.finish()?;
         }
         Ok(format!(
             "{} fused frames, {} rows ({} seen by more than one cell), {} fused tracks",
@@ -193,6 +212,14 @@ pub(super) fn run(args: &FuseArgs) -> Result<()> {
         rows_written: 0,
         ids: Default::default(),
         seen_by_many: 0,
+        rerun: args
+            .rerun
+            .as_ref()
+            .map(|t| {
+                eprintln!("logging to Rerun: {t}");
+                crate::rerun_log::fused::FusedLogger::start(t, args.from_mcap.is_empty())
+            })
+            .transpose()?,
     };
     if !args.from_mcap.is_empty() {
         return from_recordings(args, config, outputs);
@@ -229,6 +256,9 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
         let mut batch = vec![first];
         while let Some(next) = frames.next_if(|f| f.stamp_s.to_bits() == stamp) {
             batch.push(next);
+        }
+        for f in &batch {
+            outputs.cell(f)?;
         }
         if let Some(out) = fuser.push_all(batch) {
             outputs.frame(&out)?;
@@ -322,6 +352,7 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
                 continue;
             }
         };
+        outputs.cell(&frame)?;
         if let Some(out) = fuser.push(frame) {
             let array = outputs.frame(&out)?;
             publisher.publish(

@@ -56,6 +56,7 @@ pub const JPEG_QUALITY: u8 = 85;
 mod blueprint;
 mod error;
 mod frame;
+pub mod fused;
 mod hands;
 mod target;
 
@@ -237,54 +238,11 @@ impl RerunLogger {
         rrd_footer: bool,
         layout: Layout,
     ) -> Result<Self, RerunError> {
-        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
         let layout = match layout {
             Layout::Default => blueprint::default_layout()?,
             Layout::User(msgs) => msgs,
         };
-        let rec = match target {
-            RerunTarget::Spawn => {
-                let opts = rerun::SpawnOptions {
-                    // The viewer must not read the terminal the app was started from.
-                    extra_args: vec!["--bind".to_owned(), "127.0.0.1".to_owned()],
-                    ..Default::default()
-                };
-                builder
-                    .spawn_opts(&opts)
-                    .map_err(|error| RerunError::Spawn { error })?
-            }
-            RerunTarget::Connect(url) => {
-                builder
-                    .connect_grpc_opts(url.clone())
-                    .map_err(|error| RerunError::Connect {
-                        url: url.clone(),
-                        error,
-                    })?
-            }
-            RerunTarget::Save(path) => {
-                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                    std::fs::create_dir_all(dir).map_err(|source| RerunError::CreateDir {
-                        path: dir.to_path_buf(),
-                        source,
-                    })?;
-                }
-                let sink = rerun::sink::FileSink::with_options(
-                    path,
-                    rerun::sink::FileSinkOptions {
-                        write_footer: rrd_footer,
-                    },
-                )
-                .map_err(|error| RerunError::CreateFile {
-                    path: path.clone(),
-                    error,
-                })?;
-                let rec = builder
-                    .buffered()
-                    .map_err(|error| RerunError::Recording { error })?;
-                rec.set_sink(Box::new(sink));
-                rec
-            }
-        };
+        let rec = open_stream(target, rrd_footer)?;
         blueprint::send_layout(&rec, layout);
         let (tx, rx) = mpsc::sync_channel(queue_frames.max(1));
         let stats = Arc::new(RerunStats::default());
@@ -375,6 +333,61 @@ impl Drop for RerunLogger {
             eprintln!("rerun: {}", crate::error_chain::ErrorChain(&e));
         }
     }
+}
+
+/// A recording stream to `target` (a spawned viewer, a running one, or an `.rrd` file with Rerun's
+/// footer or not), the one way every deskrange logger opens one.
+///
+/// # Errors
+/// The viewer cannot be started, the address is malformed, the file cannot be created.
+pub(crate) fn open_stream(
+    target: &RerunTarget,
+    rrd_footer: bool,
+) -> Result<rerun::RecordingStream, RerunError> {
+    let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
+    Ok(match target {
+        RerunTarget::Spawn => {
+            let opts = rerun::SpawnOptions {
+                // The viewer must not read the terminal the app was started from.
+                extra_args: vec!["--bind".to_owned(), "127.0.0.1".to_owned()],
+                ..Default::default()
+            };
+            builder
+                .spawn_opts(&opts)
+                .map_err(|error| RerunError::Spawn { error })?
+        }
+        RerunTarget::Connect(url) => {
+            builder
+                .connect_grpc_opts(url.clone())
+                .map_err(|error| RerunError::Connect {
+                    url: url.clone(),
+                    error,
+                })?
+        }
+        RerunTarget::Save(path) => {
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|source| RerunError::CreateDir {
+                    path: dir.to_path_buf(),
+                    source,
+                })?;
+            }
+            let sink = rerun::sink::FileSink::with_options(
+                path,
+                rerun::sink::FileSinkOptions {
+                    write_footer: rrd_footer,
+                },
+            )
+            .map_err(|error| RerunError::CreateFile {
+                path: path.clone(),
+                error,
+            })?;
+            let rec = builder
+                .buffered()
+                .map_err(|error| RerunError::Recording { error })?;
+            rec.set_sink(Box::new(sink));
+            rec
+        }
+    })
 }
 
 fn run(
@@ -473,9 +486,12 @@ fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunErr
     if let Some((frame, robot_from_world)) = &scene.robot {
         // The results' frame is the robot's base: its axes at the origin, and the table World
         // frame's (the tag's, or under the camera) where the registration puts it.
-        let axes = |t: &RigidTransform, length_m: f64| {
-            let r = t.rotation;
-            [0, 1, 2].map(|j| f32x3([0, 1, 2].map(|i| r[i][j] * length_m)))
+        let axes = |t: &RigidTransform, l: f64| {
+            let turn = RigidTransform {
+                rotation: t.rotation,
+                translation_m: [0.0; 3],
+            };
+            [[l, 0.0, 0.0], [0.0, l, 0.0], [0.0, 0.0, l]].map(|e| f32x3(turn.transform_point(e)))
         };
         let rgb = [
             rerun::Color::from_rgb(230, 40, 40),

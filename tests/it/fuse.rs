@@ -166,3 +166,94 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
     assert_eq!(frame.observations.len(), 1);
     assert!(std::fs::metadata(&mcap_path).unwrap().len() > 1000);
 }
+
+/// `fuse --from-mcap … --rerun save=…`: the cells' recordings (`solve --mcap --cell`, the demo seen
+/// by two cells) give a recording with each cell's objects and each fused track's point — the
+/// fused rows' `point_in_world_m` — and its ±2σ ellipsoid, whose largest half size is twice the
+/// root of the fused covariance's largest eigenvalue.
+#[test]
+fn offline_fusion_logs_the_cells_and_the_fused_tracks_to_rerun() {
+    use crate::rerun::{chunks, rows};
+    use deskrange::rerun_log::sdk as rerun;
+    let dir = tempfile::tempdir().unwrap();
+    for cell in ["a", "b"] {
+        crate::helpers::run_ok(
+            Command::new(env!("CARGO_BIN_EXE_deskrange"))
+                .args(["solve", "--profile", &crate::helpers::demo("profile.toml")])
+                .args(["--detections", &crate::helpers::demo("detections.jsonl")])
+                .arg("--output")
+                .arg(dir.path().join(format!("{cell}.jsonl")))
+                .arg("--mcap")
+                .arg(dir.path().join(format!("{cell}.mcap")))
+                .args(["--cell", cell]),
+        );
+    }
+    let rrd = dir.path().join("fused.rrd");
+    let fused = dir.path().join("fused.jsonl");
+    let out = crate::helpers::run_ok(
+        Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["fuse", "--from-mcap"])
+            .arg(dir.path().join("a.mcap"))
+            .arg(dir.path().join("b.mcap"))
+            .arg("--output")
+            .arg(&fused)
+            .arg("--rerun")
+            .arg(format!("save={}", rrd.display())),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("logging to Rerun: "), "{stderr}");
+    let fused_rows: Vec<Value> = crate::helpers::read_jsonl(&fused);
+    assert!(!fused_rows.is_empty());
+    let chunks = chunks(&rrd);
+    let points = rows::<rerun::components::Position3D>(
+        &chunks,
+        rerun::Points3D::descriptor_positions().component,
+    );
+    assert!(points.contains_key("world/cells/a") && points.contains_key("world/cells/b"));
+    let halves = rows::<rerun::components::HalfSize3D>(
+        &chunks,
+        rerun::Ellipsoids3D::descriptor_half_sizes().component,
+    );
+    let mut checked = 0;
+    for r in &fused_rows {
+        let (id, frame) = (
+            r["track_id"].as_u64().unwrap(),
+            r["frame"].as_i64().unwrap(),
+        );
+        let p: Vec<f64> = r["point_in_world_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let logged = &points[&format!("world/fused/{id}")];
+        let (_, v) = logged.iter().find(|(f, _)| *f == Some(frame)).unwrap();
+        let q = v[0].0;
+        for (got, want) in [q.x(), q.y(), q.z()].iter().zip(&p) {
+            assert!(
+                (f64::from(*got) - want).abs() < 1e-5,
+                "track {id} frame {frame}"
+            );
+        }
+        let c: Vec<f64> = r["covariance_world_m2"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let m = nalgebra::Matrix3::from_row_slice(&c);
+        let largest = m.symmetric_eigenvalues().max();
+        let (_, h) = halves[&format!("world/fused/{id}/uncertainty")]
+            .iter()
+            .find(|(f, _)| *f == Some(frame))
+            .unwrap();
+        let got = h[0].0.0.iter().copied().fold(0.0f32, f32::max);
+        assert!(
+            (f64::from(got) - 2.0 * largest.sqrt()).abs() < 1e-4 * largest.sqrt().max(1e-3),
+            "track {id} frame {frame}: {got} vs {}",
+            2.0 * largest.sqrt()
+        );
+        checked += 1;
+    }
+    assert!(checked >= 10, "{checked}");
+}

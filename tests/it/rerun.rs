@@ -341,17 +341,17 @@ fn with_a_robot_the_base_and_the_table_frame_are_drawn() {
             dir.path().join("r.jsonl").to_str().unwrap(),
         ],
     );
-    let chunks = chunks(&rrd);
+    let logged = chunks(&rrd);
     let vectors = rows::<rerun::components::Vector3D>(
-        &chunks,
+        &logged,
         rerun::Arrows3D::descriptor_vectors().component,
     );
     let origins = rows::<rerun::components::Position3D>(
-        &chunks,
+        &logged,
         rerun::Arrows3D::descriptor_origins().component,
     );
     let labels =
-        rows::<rerun::components::Text>(&chunks, rerun::Arrows3D::descriptor_labels().component);
+        rows::<rerun::components::Text>(&logged, rerun::Arrows3D::descriptor_labels().component);
     let base = &vectors["world/robot_base"];
     assert_eq!(base.len(), 1);
     assert!(base[0].0.is_none(), "static");
