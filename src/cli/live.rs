@@ -79,6 +79,17 @@ pub struct LiveArgs {
     /// first line within 2 s, or it is dropped and logged.
     #[arg(long, value_name = "FILE", requires = "serve_tcp")]
     pub serve_token: Option<PathBuf>,
+    /// TLS on `--serve-tcp`: the server's certificate chain (PEM, leaf first); with
+    /// `--serve-tls-key`. A client must finish its handshake within 2 s (then send the token, if
+    /// any).
+    #[arg(long, value_name = "CERT.pem", requires_all = ["serve_tcp", "serve_tls_key"])]
+    pub serve_tls_cert: Option<PathBuf>,
+    /// The private key of `--serve-tls-cert` (PEM: PKCS#8, PKCS#1 or SEC1).
+    #[arg(long, value_name = "KEY.pem", requires = "serve_tls_cert")]
+    pub serve_tls_key: Option<PathBuf>,
+    /// Mutual TLS on `--serve-tcp`: a client must present a certificate this CA (PEM) signed.
+    #[arg(long, value_name = "CA.pem", requires = "serve_tls_cert")]
+    pub serve_tls_client_ca: Option<PathBuf>,
     /// Send results as UDP datagrams (one JSON line each) to this address.
     #[arg(long)]
     pub udp: Option<std::net::SocketAddr>,
@@ -167,15 +178,28 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
             .as_deref()
             .map(super::args::read_token)
             .transpose()?;
-        if !a.ip().is_loopback() && token.is_none() {
+        let tls = match (&args.serve_tls_cert, &args.serve_tls_key) {
+            (Some(cert), Some(key)) => Some(
+                crate::live::results_tls::server_config(
+                    cert,
+                    key,
+                    args.serve_tls_client_ca.as_deref(),
+                )
+                .context("--serve-tls-cert / --serve-tls-key / --serve-tls-client-ca")?,
+            ),
+            _ => None,
+        };
+        if !a.ip().is_loopback() && token.is_none() && args.serve_tls_client_ca.is_none() {
             eprintln!(
                 "warning: --serve-tcp {a} serves every position to anyone who can reach it; \
-                 --serve-token FILE makes clients send a shared secret first"
+                 --serve-token FILE makes clients send a shared secret first, \
+                 --serve-tls-client-ca CA.pem asks for their certificate"
             );
         }
-        let o = robot::ResultOutput::tcp_with_token(a, token)?;
+        let scheme = if tls.is_some() { "tls" } else { "tcp" };
+        let o = robot::ResultOutput::tcp_serving(a, robot::Access { token, tls })?;
         if let robot::ResultOutput::Tcp { address, .. } = &o {
-            eprintln!("serving results on tcp://{address}");
+            eprintln!("serving results on {scheme}://{address}");
         }
         outputs.push(o);
     }

@@ -9,6 +9,7 @@
 pub mod ffmpeg;
 pub mod http;
 pub mod mjpeg;
+pub mod results_tls;
 pub mod robot;
 pub mod v4l2;
 

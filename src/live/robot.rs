@@ -11,6 +11,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use crate::formats::ResultRecord;
+use crate::live::results_tls::Conn;
 
 /// Why a results output could not be opened or fed.
 #[derive(Debug, thiserror::Error)]
@@ -116,22 +117,36 @@ pub struct OutputStats {
     pub dropped_clients: AtomicU64,
 }
 
-/// A client's writer: lines from its queue to its socket until either end goes.
-fn spawn_writer(mut stream: TcpStream, lines: Receiver<Arc<str>>) -> std::io::Result<()> {
+/// A client's writer: lines from its queue to its connection until either end goes.
+fn spawn_writer(mut conn: Conn, lines: Receiver<Arc<str>>) -> std::io::Result<()> {
     std::thread::Builder::new()
         .name("deskrange-results-client".to_owned())
         .spawn(move || {
             for line in lines {
-                if stream.write_all(line.as_bytes()).is_err() {
+                if conn
+                    .write_all(line.as_bytes())
+                    .and_then(|()| conn.flush())
+                    .is_err()
+                {
                     break;
                 }
             }
-            let _ = stream.shutdown(std::net::Shutdown::Both);
+            conn.close();
         })
         .map(|_| ())
 }
 
-/// How long a client of a token-protected server has to send its token.
+/// What a results client must do before it gets any line.
+#[derive(Debug, Default, Clone)]
+pub struct Access {
+    /// Send this as its first line.
+    pub token: Option<String>,
+    /// Complete a TLS handshake with this configuration (which may ask for its certificate).
+    pub tls: Option<Arc<rustls::ServerConfig>>,
+}
+
+/// How long a client of a token-protected (or TLS) server has to send its token (or finish its
+/// handshake).
 pub const TOKEN_WAIT: Duration = Duration::from_secs(2);
 
 /// The longest token line read, bytes.
@@ -166,37 +181,42 @@ pub fn check_token(client: impl std::io::Read, token: &str) -> Result<(), &'stat
     }
 }
 
-/// A new client: with a token, its first line within [`TOKEN_WAIT`] must be it (else it is
-/// closed, logged and counted); then its writer starts and it joins `clients`.
-fn admit(
-    stream: TcpStream,
-    token: Option<&str>,
-    clients: &Mutex<Vec<Client>>,
-    refused: &AtomicU64,
-) {
+/// A new client: with TLS, its handshake within [`TOKEN_WAIT`]; with a token, its first line
+/// within [`TOKEN_WAIT`] must be it (else it is closed, logged and counted); then its writer
+/// starts and it joins `clients`.
+fn admit(stream: TcpStream, access: &Access, clients: &Mutex<Vec<Client>>, refused: &AtomicU64) {
     let peer = stream.peer_addr().ok();
     let who = peer.map_or_else(|| "a client".to_owned(), |p| p.to_string());
-    if let Some(token) = token {
-        let _ = stream.set_read_timeout(Some(TOKEN_WAIT));
-        let verdict = stream
-            .try_clone()
-            .map_err(|_| "no token within 2 s")
-            .and_then(|s| check_token(s, token));
-        if let Err(why) = verdict {
-            eprintln!("results server: {who} sent {why}: dropped");
-            refused.fetch_add(1, Ordering::Relaxed);
-            let _ = stream.shutdown(std::net::Shutdown::Both);
+    let refuse = |why: &str| {
+        eprintln!("results server: {who} sent {why}: dropped");
+        refused.fetch_add(1, Ordering::Relaxed);
+    };
+    let _ = stream.set_read_timeout(Some(TOKEN_WAIT));
+    let mut conn = match Conn::accept(stream, access.tls.as_ref()) {
+        Ok(c) => c,
+        Err(why) => {
+            refuse(&why);
             return;
         }
-        let _ = stream.set_read_timeout(None);
+    };
+    if let Some(Err(why)) = access
+        .token
+        .as_deref()
+        .map(|token| check_token(&mut conn, token))
+    {
+        refuse(why);
+        conn.close();
+        return;
     }
+    let stream = conn.socket();
+    let _ = stream.set_read_timeout(None);
     // Each client has its own writer thread and a bounded queue: one that falls
     // CLIENT_QUEUE_LINES behind is dropped, and none can stall the pipeline; a write blocked for
     // 5 s ends its writer.
     let _ = stream.set_write_timeout(Some(Duration::from_secs(5)));
     let _ = stream.set_nodelay(true);
     let (queue, lines) = sync_channel(CLIENT_QUEUE_LINES);
-    if spawn_writer(stream, lines).is_ok() {
+    if spawn_writer(conn, lines).is_ok() {
         clients
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -219,6 +239,16 @@ impl ResultOutput {
     /// # Errors
     /// The port cannot be bound.
     pub fn tcp_with_token(addr: SocketAddr, token: Option<String>) -> Result<Self, OutputError> {
+        Self::tcp_serving(addr, Access { token, tls: None })
+    }
+
+    /// As [`Self::tcp`], admitting clients by `access`: a TLS handshake (and a client
+    /// certificate, as its configuration asks) and a token first line, each within
+    /// [`TOKEN_WAIT`]; a client that fails either is dropped, logged and counted.
+    ///
+    /// # Errors
+    /// The port cannot be bound.
+    pub fn tcp_serving(addr: SocketAddr, access: Access) -> Result<Self, OutputError> {
         let listener =
             TcpListener::bind(addr).map_err(|source| OutputError::Listen { addr, source })?;
         let address = listener
@@ -227,23 +257,22 @@ impl ResultOutput {
         let clients: Arc<Mutex<Vec<Client>>> = Arc::default();
         let refused: Arc<AtomicU64> = Arc::default();
         let (accepted, refusals) = (clients.clone(), refused.clone());
-        let token: Option<Arc<str>> = token.map(Arc::from);
+        let access = Arc::new(access);
         std::thread::Builder::new()
             .name("deskrange-results-tcp".to_owned())
             .spawn(move || {
                 for stream in listener.incoming().flatten() {
-                    match &token {
-                        // The token is read on the client's own thread: a silent client
-                        // never holds up the others.
-                        Some(t) => {
-                            let (t, accepted, refusals) =
-                                (t.clone(), accepted.clone(), refusals.clone());
-                            let _ = std::thread::Builder::new()
-                                .name("deskrange-results-auth".to_owned())
-                                .spawn(move || admit(stream, Some(&t), &accepted, &refusals));
-                        }
-                        None => admit(stream, None, &accepted, &refusals),
+                    if access.token.is_none() && access.tls.is_none() {
+                        admit(stream, &access, &accepted, &refusals);
+                        continue;
                     }
+                    // The handshake and the token are read on the client's own thread: a
+                    // silent client never holds up the others.
+                    let (access, accepted, refusals) =
+                        (access.clone(), accepted.clone(), refusals.clone());
+                    let _ = std::thread::Builder::new()
+                        .name("deskrange-results-auth".to_owned())
+                        .spawn(move || admit(stream, &access, &accepted, &refusals));
                 }
             })
             .map_err(OutputError::Thread)?;

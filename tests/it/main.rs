@@ -45,6 +45,7 @@ mod profile_errors;
 mod real_texture;
 mod rerun;
 mod robot;
+mod serve_tls;
 mod sheet;
 mod slow_consumers;
 mod smooth;
