@@ -59,6 +59,12 @@ pub struct FuseArgs {
     /// Live: stop after this many fused frames (0: no limit).
     #[arg(long, default_value_t = 0)]
     pub frames: u64,
+    /// Offline: the cells' clocks. `motion` estimates each cell's offset from its moving objects
+    /// against the cell with the most frames (within ±2 s; a cell whose objects do not move
+    /// enough keeps its stamps, and the summary says so); `none` takes the stamps as they are.
+    /// Live, the offsets come from rmw_zenoh's publish timestamps.
+    #[arg(long, value_parser = ["motion", "none"], default_value = "motion")]
+    pub clock_offsets: String,
     /// Log every cell's objects and the fused tracks (points, ±2σ ellipsoids) to Rerun: `spawn`,
     /// `connect[=URL]` or `save=PATH.rrd`.
     #[arg(long, value_name = "spawn|connect[=URL]|save=PATH")]
@@ -248,6 +254,9 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
         );
     }
     frames.sort_by(|a, b| a.stamp_s.total_cmp(&b.stamp_s));
+    if args.clock_offsets == "motion" {
+        shift_clocks_by_motion(&mut frames, &per_cell);
+    }
     // Frames with one stamp (captured together) go in together.
     let mut fuser = Fuser::new(config);
     let mut frames = frames.into_iter().peekable();
@@ -269,6 +278,50 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
     eprintln!("cell frames read ({}); {summary}", cells.join(", "));
     Ok(())
 }
+
+/// Each cell's stamps moved onto the reference cell's clock (the one with the most frames) by
+/// the offset its objects' motion gives ([`estimate_offset`]), and the offsets said.
+fn shift_clocks_by_motion(frames: &mut [CellFrame], per_cell: &BTreeMap<String, usize>) {
+    use crate::fuse::clock::{ClockEstimate, estimate_offset};
+    let Some(reference) = per_cell
+        .iter()
+        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
+        .map(|(c, _)| c.clone())
+    else {
+        return;
+    };
+    let of = |cell: &str, frames: &[CellFrame]| -> Vec<CellFrame> {
+        frames.iter().filter(|f| f.cell == cell).cloned().collect()
+    };
+    let reference_frames = of(&reference, frames);
+    let mut said = Vec::new();
+    for cell in per_cell.keys().filter(|c| **c != reference) {
+        match estimate_offset(&reference_frames, &of(cell, frames), MAX_CLOCK_OFFSET_S) {
+            ClockEstimate::Offset {
+                offset_s, matched, ..
+            } => {
+                for f in frames.iter_mut().filter(|f| f.cell == *cell) {
+                    f.stamp_s += offset_s;
+                }
+                said.push(format!("{cell} {offset_s:+.4} s ({matched} readings)"));
+            }
+            ClockEstimate::Unobservable { .. } => said.push(format!(
+                "{cell} not measurable (its objects do not move enough beside {reference}'s): \
+                 its stamps as they are"
+            )),
+        }
+    }
+    if !said.is_empty() {
+        eprintln!(
+            "clock offsets from the motion, against {reference}: {}",
+            said.join("; ")
+        );
+    }
+    frames.sort_by(|a, b| a.stamp_s.total_cmp(&b.stamp_s));
+}
+
+/// The largest clock offset `--clock-offsets motion` searches for, seconds.
+pub const MAX_CLOCK_OFFSET_S: f64 = 2.0;
 
 /// Live: a subscriber per cell on the router, the fused frames published as `/<cell>/detections`.
 fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()> {

@@ -10,6 +10,7 @@
 //! cell, gives a fused frame. The inputs (`mcap_in`: recordings; `zenoh_in`: live) and the outputs
 //! are the CLI's (`cli/fuse.rs`), through this one code path.
 
+pub mod clock;
 mod gaussian;
 #[cfg(feature = "cli")]
 pub mod mcap_in;

@@ -257,3 +257,136 @@ fn offline_fusion_logs_the_cells_and_the_fused_tracks_to_rerun() {
     }
     assert!(checked >= 10, "{checked}");
 }
+
+/// Cell `cell`'s recording of a cup carried round a 20 cm circle (one turn in 4 s) and a box at
+/// rest, 5 s at 30 fps, its stamps on a clock `late_s` behind; written as `solve --mcap` writes
+/// `/<cell>/detections`.
+fn circling_recording(path: &std::path::Path, cell: &str, late_s: f64) {
+    use deskrange::sinks::ros2::Detection3DArray;
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(file)
+        .unwrap();
+    let schema = w
+        .add_schema(
+            Detection3DArray::TYPE_NAME,
+            "ros2msg",
+            Detection3DArray::schema().as_bytes(),
+        )
+        .unwrap();
+    let channel = w
+        .add_channel(
+            schema,
+            &format!("/{cell}/detections"),
+            "cdr",
+            &Default::default(),
+        )
+        .unwrap();
+    let cov = [[2e-5, 0.0, 0.0], [0.0, 2e-5, 0.0], [0.0, 0.0, 2e-5]];
+    for k in 0..150u32 {
+        let t = f64::from(k) / 30.0;
+        let a = std::f64::consts::FRAC_PI_2 * t;
+        // Each cell's own small error, different for each.
+        let e = if cell == "a" { 0.002 } else { -0.002 };
+        let frame = FusedFrame {
+            frame: u64::from(k),
+            stamp_s: 1_765_000_000.0 + t + late_s,
+            cells: vec![cell.to_owned()],
+            objects: vec![
+                FusedObject {
+                    track_id: 1,
+                    label: "cup".to_owned(),
+                    position: Gaussian {
+                        mean_m: [0.5 + 0.2 * a.cos() + e, 0.2 * a.sin(), 0.05],
+                        covariance_m2: cov,
+                    },
+                    cells: vec![cell.to_owned()],
+                },
+                FusedObject {
+                    track_id: 2,
+                    label: "box".to_owned(),
+                    position: Gaussian {
+                        mean_m: [0.3, -0.3, 0.04 + e],
+                        covariance_m2: cov,
+                    },
+                    cells: vec![cell.to_owned()],
+                },
+            ],
+        };
+        let array = detections_array(&frame, None);
+        let ns = array.header.stamp.as_unix_ns();
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: k,
+                log_time: ns,
+                publish_time: ns,
+            },
+            &array.to_cdr().unwrap(),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// Offline, cell b's clock 1.5 s behind a's (three times the cell timeout): `--clock-offsets
+/// motion` (the default) finds it from the circling cup and fuses both cells into one track per
+/// object; with `none` the cup the two cells see is never one object.
+#[test]
+fn offline_clock_offsets_are_found_from_the_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    circling_recording(&dir.path().join("a.mcap"), "a", 0.0);
+    circling_recording(&dir.path().join("b.mcap"), "b", 1.5);
+    let fuse = |extra: &[&str]| {
+        let out = crate::helpers::run_ok(
+            Command::new(env!("CARGO_BIN_EXE_deskrange"))
+                .args(["fuse", "--from-mcap"])
+                .arg(dir.path().join("a.mcap"))
+                .arg(dir.path().join("b.mcap"))
+                .arg("--output")
+                .arg(dir.path().join("fused.jsonl"))
+                .args(extra),
+        );
+        let rows: Vec<Value> = crate::helpers::read_jsonl(&dir.path().join("fused.jsonl"));
+        (String::from_utf8_lossy(&out.stderr).into_owned(), rows)
+    };
+    let (stderr, rows) = fuse(&[]);
+    let said = stderr
+        .lines()
+        .find_map(|l| l.strip_prefix("clock offsets from the motion, against a: b "))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    let offset: f64 = said.split(' ').next().unwrap().parse().unwrap();
+    assert!((offset + 1.5).abs() < 0.005, "{said}");
+    let both = rows
+        .iter()
+        .filter(|r| r["cells"].as_array().unwrap().len() == 2)
+        .count();
+    assert!(
+        both * 10 >= rows.len() * 9,
+        "{both} of {} rows fused from both cells",
+        rows.len()
+    );
+    let ids: std::collections::BTreeSet<u64> = rows
+        .iter()
+        .map(|r| r["track_id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 2, "one fused track per object: {ids:?}");
+    let (stderr, rows) = fuse(&["--clock-offsets", "none"]);
+    assert!(
+        !stderr.contains("clock offsets from the motion"),
+        "{stderr}"
+    );
+    // Without: b's cup is 1.5 s behind a's on the circle (37 cm), so the two are never one object.
+    assert!(
+        rows.iter()
+            .filter(|r| r["label"] == "cup")
+            .all(|r| r["cells"].as_array().unwrap().len() == 1),
+        "the cup fused across 1.5 s of clock difference"
+    );
+    let ids: std::collections::BTreeSet<u64> = rows
+        .iter()
+        .map(|r| r["track_id"].as_u64().unwrap())
+        .collect();
+    assert!(ids.len() >= 3, "the cup is two tracks: {ids:?}");
+}
