@@ -187,21 +187,10 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
             );
         };
         let shown = path.display().to_string();
-        let mut source = crate::source::video::open_frames(&shown)
-            .with_context(|| format!("opening {shown}"))?;
-        let frame = source.read(0).with_context(|| format!("reading {shown}"))?;
-        if [frame.width_px, frame.height_px] != [lens.width_px, lens.height_px] {
-            bail!(
-                "{shown} is {}×{} px but the profile's [camera] is {}×{}",
-                frame.width_px,
-                frame.height_px,
-                lens.width_px,
-                lens.height_px
-            );
-        }
-        let gray = frame.gray();
-        let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
-            .with_context(|| format!("{shown}: the decoded frame"))?;
+        let (gray, [w, h]) =
+            super::calibrate_tag::gray_frame(&shown, [lens.width_px, lens.height_px])?;
+        let view =
+            GrayView::new(w, h, &gray).with_context(|| format!("{shown}: the decoded frame"))?;
         let found = detect_tags_seeking(view, family, &TagOptions::default(), Some(&lens), args.id);
         let candidates: Vec<_> = found
             .iter()

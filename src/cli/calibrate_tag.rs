@@ -96,6 +96,30 @@ pub fn parse_tag_sizes(text: &str) -> Result<TagSizes, String> {
     Ok(TagSizes(sizes))
 }
 
+/// The first frame of image or video `name`, grey, with its size — refused unless it is
+/// `size_px` (the profile's `[camera]`: the intrinsics hold for that mode only).
+///
+/// # Errors
+/// It cannot be opened or decoded, or it is another size.
+pub(super) fn gray_frame(name: &str, size_px: [u32; 2]) -> Result<(Vec<u8>, [usize; 2])> {
+    let mut source =
+        crate::source::video::open_frames(name).with_context(|| format!("opening {name}"))?;
+    let frame = source.read(0).with_context(|| format!("reading {name}"))?;
+    if [frame.width_px, frame.height_px] != size_px {
+        bail!(
+            "{name} is {}×{} px but the profile's [camera] is {}×{}: use a frame of the calibrated mode",
+            frame.width_px,
+            frame.height_px,
+            size_px[0],
+            size_px[1]
+        );
+    }
+    Ok((
+        frame.gray(),
+        [frame.width_px as usize, frame.height_px as usize],
+    ))
+}
+
 /// Whether a detection is wide and face-on enough to trust (the rules of [`choose_tag`]).
 fn trusted(tag: &TagDetection) -> bool {
     tag.max_side_px >= MIN_TRUSTED_WIDTH_PX
@@ -190,21 +214,8 @@ pub(super) fn run(args: &TagArgs) -> Result<()> {
         .intrinsics()
         .with_context(|| format!("{}: [camera]", args.profile.display()))?;
     let name = args.image.display().to_string();
-    let mut source =
-        crate::source::video::open_frames(&name).with_context(|| format!("opening {name}"))?;
-    let frame = source.read(0).with_context(|| format!("reading {name}"))?;
-    if [frame.width_px, frame.height_px] != [camera.width_px, camera.height_px] {
-        bail!(
-            "{name} is {}×{} px but the profile's [camera] is {}×{}: use a frame of the calibrated mode",
-            frame.width_px,
-            frame.height_px,
-            camera.width_px,
-            camera.height_px
-        );
-    }
-    let gray = frame.gray();
-    let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray)
-        .with_context(|| format!("{name}: the decoded frame"))?;
+    let (gray, [w, h]) = gray_frame(&name, [camera.width_px, camera.height_px])?;
+    let view = GrayView::new(w, h, &gray).with_context(|| format!("{name}: the decoded frame"))?;
     let mut found = detect_tags_seeking(view, family, &TagOptions::default(), Some(&lens), args.id);
     // A small tag beside a big one may be missed at half resolution: seek the ones listed.
     if let Some(missing) = args.sizes.as_ref().and_then(|s| {

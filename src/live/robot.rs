@@ -85,7 +85,11 @@ pub struct Client {
     /// Who it is.
     pub peer: Option<SocketAddr>,
     queue: SyncSender<Arc<str>>,
+    writer: std::thread::JoinHandle<()>,
 }
+
+/// How long [`ResultOutput::close`] waits for the clients' writers to send what is queued.
+pub const CLOSE_WAIT: Duration = Duration::from_secs(2);
 
 /// Where results go.
 #[derive(Debug)]
@@ -118,7 +122,10 @@ pub struct OutputStats {
 }
 
 /// A client's writer: lines from its queue to its connection until either end goes.
-fn spawn_writer(mut conn: Conn, lines: Receiver<Arc<str>>) -> std::io::Result<()> {
+fn spawn_writer(
+    mut conn: Conn,
+    lines: Receiver<Arc<str>>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
     std::thread::Builder::new()
         .name("deskrange-results-client".to_owned())
         .spawn(move || {
@@ -133,7 +140,6 @@ fn spawn_writer(mut conn: Conn, lines: Receiver<Arc<str>>) -> std::io::Result<()
             }
             conn.close();
         })
-        .map(|_| ())
 }
 
 /// What a results client must do before it gets any line.
@@ -216,11 +222,15 @@ fn admit(stream: TcpStream, access: &Access, clients: &Mutex<Vec<Client>>, refus
     let _ = stream.set_write_timeout(Some(Duration::from_secs(5)));
     let _ = stream.set_nodelay(true);
     let (queue, lines) = sync_channel(CLIENT_QUEUE_LINES);
-    if spawn_writer(conn, lines).is_ok() {
+    if let Ok(writer) = spawn_writer(conn, lines) {
         clients
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .push(Client { peer, queue });
+            .push(Client {
+                peer,
+                queue,
+                writer,
+            });
     }
 }
 
@@ -303,6 +313,29 @@ impl ResultOutput {
         };
         let socket = UdpSocket::bind(bind).map_err(OutputError::Udp)?;
         Ok(Self::Udp { socket, target })
+    }
+
+    /// The end of the run: every client's queue is closed, and its writer given up to
+    /// [`CLOSE_WAIT`] (all of them together) to send the lines still queued, so that a reading
+    /// client gets the last frame too; one still writing then is left (and ends with the
+    /// process).
+    pub fn close(&self) {
+        let Self::Tcp { clients, .. } = self else {
+            return;
+        };
+        let taken: Vec<Client> =
+            std::mem::take(&mut *clients.lock().unwrap_or_else(PoisonError::into_inner));
+        // Every queue closed first: each writer sends what it holds, then ends.
+        let writers: Vec<_> = taken.into_iter().map(|c| c.writer).collect();
+        let deadline = std::time::Instant::now() + CLOSE_WAIT;
+        for writer in writers {
+            while !writer.is_finished() && std::time::Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if writer.is_finished() {
+                let _ = writer.join();
+            }
+        }
     }
 
     /// How many TCP clients are connected (0 for UDP).

@@ -49,6 +49,9 @@ impl Sink for RobotSink {
 
     fn finish(&mut self) -> Result<Option<String>, Box<dyn std::error::Error + Send + Sync>> {
         use std::sync::atomic::Ordering;
+        for o in &self.outputs {
+            o.close();
+        }
         Ok(Some(format!(
             "{} frame lines sent, {} slow or closed clients dropped",
             self.stats.lines.load(Ordering::Relaxed),

@@ -17,22 +17,14 @@ use std::process::{Command, Stdio};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::common::TestCamera;
+use crate::tag::{lens, write_png};
 use deskrange::calib::apriltag::TagFamily;
+use deskrange::solver::Profile;
 use deskrange::solver::hand_eye::{GripperTagView, fit_gripper_tag};
 use deskrange::solver::transform::RigidTransform;
-use deskrange::solver::{Intrinsics, Profile};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deskrange"))
-}
-
-fn lens(cam: &TestCamera) -> Intrinsics {
-    Profile::from_toml_str(&cam.camera_toml())
-        .unwrap()
-        .camera
-        .unwrap()
-        .intrinsics()
-        .unwrap()
 }
 
 fn rigid(t: &Isometry3<f64>) -> RigidTransform {
@@ -387,13 +379,6 @@ fn render(cam: &TestCamera, world_from_tag: &Isometry3<f64>, size_m: f64, id: u3
         }
     }
     img
-}
-
-fn write_png(path: &std::path::Path, cam: &TestCamera, img: Vec<u8>) {
-    image::GrayImage::from_raw(cam.width_px, cam.height_px, img)
-        .unwrap()
-        .save(path)
-        .unwrap();
 }
 
 fn quaternion_row(name: &str, t: &Isometry3<f64>) -> String {

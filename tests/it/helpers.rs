@@ -26,6 +26,45 @@ pub fn run_ok(cmd: &mut Command) -> Output {
     out
 }
 
+/// A running command whose standard error is collected on a thread: the text after `prefix` of
+/// the first line that starts with it comes on the channel (e.g. the address `serving results
+/// on tcp://` names), and the thread returns the whole of it when the command ends.
+pub struct Announcing {
+    /// The command.
+    pub child: std::process::Child,
+    /// The announced text.
+    pub announced: std::sync::mpsc::Receiver<String>,
+    /// Its standard error, whole, once it ends.
+    pub stderr: std::thread::JoinHandle<String>,
+}
+
+/// Start `cmd`, watching its standard error for `prefix` ([`Announcing`]).
+pub fn spawn_announcing(cmd: &mut Command, prefix: &'static str) -> Announcing {
+    use std::io::BufRead as _;
+    let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, announced) = std::sync::mpsc::channel();
+    let stderr = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if let Some(a) = line.strip_prefix(prefix) {
+                let _ = tx.send(a.to_owned());
+            }
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    Announcing {
+        child,
+        announced,
+        stderr,
+    }
+}
+
 /// Every line of the JSON Lines file at `path`, parsed.
 pub fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Vec<T> {
     std::fs::read_to_string(path)

@@ -693,31 +693,21 @@ fn mjpeg_with_credentials_and_chunked_transfer() {
 #[ignore = "200 client threads and a 100-frame live run (about a minute in a debug build); CI runs it"]
 fn two_hundred_tcp_clients_twenty_never_reading_each_reader_gets_every_frame() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
-        .args(["live", "--replay"])
-        .arg(root.join("assets/demo"))
-        .args(["--replay-fps", "30", "--profile"])
-        .arg(root.join("assets/demo/profile.toml"))
-        .args(["--backend", "workspace", "--no-hands", "--background"])
-        .arg(root.join("assets/demo/background/empty.png"))
-        .args(["--serve-tcp", "0", "--frames", "100"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
+    let mut live = crate::helpers::spawn_announcing(
+        std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["live", "--replay"])
+            .arg(root.join("assets/demo"))
+            .args(["--replay-fps", "30", "--profile"])
+            .arg(root.join("assets/demo/profile.toml"))
+            .args(["--backend", "workspace", "--no-hands", "--background"])
+            .arg(root.join("assets/demo/background/empty.png"))
+            .args(["--serve-tcp", "0", "--frames", "100"]),
+        "serving results on tcp://",
+    );
+    let address = live
+        .announced
+        .recv_timeout(Duration::from_secs(60))
         .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    let log = std::thread::spawn(move || {
-        let mut all = String::new();
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(a) = line.strip_prefix("serving results on tcp://") {
-                let _ = tx.send(a.to_owned());
-            }
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
-    let address = rx.recv_timeout(Duration::from_secs(60)).unwrap();
     assert!(
         address.starts_with("127.0.0.1:"),
         "a port alone binds loopback: {address}"
@@ -742,8 +732,8 @@ fn two_hundred_tcp_clients_twenty_never_reading_each_reader_gets_every_frame() {
                 .collect::<Vec<u64>>()
         }));
     }
-    let status = child.wait().unwrap();
-    let log = log.join().unwrap();
+    let status = live.child.wait().unwrap();
+    let log = live.stderr.join().unwrap();
     assert!(status.success(), "{log}");
     assert!(log.contains("100 frames processed"), "{log}");
     let got: Vec<Vec<u64>> = readers.into_iter().map(|r| r.join().unwrap()).collect();

@@ -265,3 +265,123 @@ fn with_a_robot_the_recording_names_its_base_frame() {
     assert_eq!(tf["parent"], "ur5_base", "{tf}");
     assert_eq!(tf["child"], "deskrange_camera_optical", "{tf}");
 }
+
+/// `tools/compare-opencv-touch.py`: OpenCV's Umeyama fit (`estimateAffine3D`, force_rotation, a
+/// free scale) on the same touch files as `calibrate robot --touch`, eight points spread over
+/// the table and above it, the robot's coordinates off by up to ±0.5 mm (a 1 mm repeatability
+/// band): both against the true pose over the workspace, ten files. deskrange's rigid fit is at
+/// least as near the truth, and every residual is under 1 mm.
+#[test]
+#[ignore = "needs OpenCV's Python package (DESKRANGE_CV_PYTHON; .ci/run installs it)"]
+fn touch_points_fit_at_least_as_well_as_opencvs_umeyama() {
+    let python = std::env::var("DESKRANGE_CV_PYTHON").unwrap_or_else(|_| {
+        format!(
+            "{}/.cache/deskrange/py/cv/bin/python3",
+            std::env::var("HOME").unwrap()
+        )
+    });
+    let script = crate::helpers::root().join("tools/compare-opencv-touch.py");
+    let world: [[f64; 3]; 8] = [
+        [0.85, 0.05, 0.0],
+        [0.85, -0.05, 0.0],
+        [0.95, -0.05, 0.0],
+        [0.95, 0.05, 0.0],
+        [0.60, 0.30, 0.0],
+        [1.20, -0.35, 0.0],
+        [0.70, 0.20, 0.12],
+        [1.10, -0.25, 0.30],
+    ];
+    // The error of a fit over the workspace: RMS distance from the truth at a grid of points.
+    let grid: Vec<[f64; 3]> = (0..5)
+        .flat_map(|i| {
+            (0..5).flat_map(move |j| {
+                (0..3).map(move |k| {
+                    [
+                        0.5 + 0.2 * f64::from(i),
+                        -0.4 + 0.2 * f64::from(j),
+                        0.15 * f64::from(k),
+                    ]
+                })
+            })
+        })
+        .collect();
+    let error = |m: &[f64]| {
+        (grid
+            .iter()
+            .map(|p| {
+                let (a, b) = (apply(m, *p), apply(&pose(), *p));
+                (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>()
+            })
+            .sum::<f64>()
+            / grid.len() as f64)
+            .sqrt()
+    };
+    let (mut ours_sq, mut theirs_sq) = (0.0, 0.0);
+    let mut state = 0x1234_5678_9abc_def1u64;
+    let mut uniform = move || {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64) / (1u64 << 53) as f64
+    };
+    for trial in 0..10 {
+        let dir = tempfile::tempdir().unwrap();
+        let mut text = format!("{HEADER}\n");
+        for w in &world {
+            let r = apply(&pose(), *w);
+            let r = r.map(|v| v + 0.001 * (uniform() - 0.5));
+            text.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                w[0], w[1], w[2], r[0], r[1], r[2]
+            ));
+        }
+        let out = calibrate(dir.path(), &text, &[]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stderr}");
+        let largest_mm: f64 = stderr
+            .lines()
+            .find_map(|l| l.split("; largest ").nth(1))
+            .and_then(|s| s.split(" mm").next())
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        assert!(largest_mm <= 1.0, "trial {trial}: {stderr}");
+        let profile = Profile::from_toml_str(
+            &std::fs::read_to_string(dir.path().join("robot.toml")).unwrap(),
+        )
+        .unwrap();
+        let ours = profile.robot.unwrap().robot_from_world;
+        let peer = Command::new(&python)
+            .arg(&script)
+            .arg(dir.path().join("points.csv"))
+            .output()
+            .unwrap();
+        assert!(
+            peer.status.success(),
+            "{}",
+            String::from_utf8_lossy(&peer.stderr)
+        );
+        let theirs: Value = serde_json::from_slice(&peer.stdout).unwrap();
+        let theirs: Vec<f64> = theirs["robot_from_world"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let (e_ours, e_theirs) = (error(&ours), error(&theirs));
+        eprintln!(
+            "trial {trial}: deskrange {:.3} mm, OpenCV {:.3} mm over the workspace; largest residual {largest_mm:.3} mm",
+            e_ours * 1e3,
+            e_theirs * 1e3
+        );
+        ours_sq += e_ours * e_ours;
+        theirs_sq += e_theirs * e_theirs;
+    }
+    assert!(
+        ours_sq <= theirs_sq,
+        "deskrange {:.3} mm vs OpenCV {:.3} mm (RMS over ten files)",
+        (ours_sq / 10.0).sqrt() * 1e3,
+        (theirs_sq / 10.0).sqrt() * 1e3
+    );
+}

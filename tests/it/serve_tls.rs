@@ -197,34 +197,24 @@ fn live_serves_its_lines_over_tls() {
     let pki = Pki::new(dir.path(), "results");
     let (cert, key) = pki.issue(dir.path(), "server", &["localhost"]);
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
-        .args(["live", "--replay"])
-        .arg(root.join("assets/demo"))
-        .args(["--replay-fps", "10", "--profile"])
-        .arg(root.join("assets/demo/profile.toml"))
-        .args(["--backend", "workspace", "--no-hands", "--background"])
-        .arg(root.join("assets/demo/background/empty.png"))
-        .args(["--serve-tcp", "0", "--frames", "40", "--serve-tls-cert"])
-        .arg(&cert)
-        .arg("--serve-tls-key")
-        .arg(&key)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
+    let mut live = crate::helpers::spawn_announcing(
+        std::process::Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["live", "--replay"])
+            .arg(root.join("assets/demo"))
+            .args(["--replay-fps", "10", "--profile"])
+            .arg(root.join("assets/demo/profile.toml"))
+            .args(["--backend", "workspace", "--no-hands", "--background"])
+            .arg(root.join("assets/demo/background/empty.png"))
+            .args(["--serve-tcp", "0", "--frames", "40", "--serve-tls-cert"])
+            .arg(&cert)
+            .arg("--serve-tls-key")
+            .arg(&key),
+        "serving results on tls://",
+    );
+    let address = live
+        .announced
+        .recv_timeout(Duration::from_secs(120))
         .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    let log = std::thread::spawn(move || {
-        let mut all = String::new();
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(a) = line.strip_prefix("serving results on tls://") {
-                let _ = tx.send(a.to_owned());
-            }
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
-    let address = rx.recv_timeout(Duration::from_secs(120)).unwrap();
     let client = tls_client(&address, &pki.ca, None);
     let frames: Vec<u64> = BufReader::new(client)
         .lines()
@@ -235,8 +225,8 @@ fn live_serves_its_lines_over_tls() {
                 .unwrap()
         })
         .collect();
-    let status = child.wait().unwrap();
-    let log = log.join().unwrap();
+    let status = live.child.wait().unwrap();
+    let log = live.stderr.join().unwrap();
     assert!(status.success(), "{log}");
     assert!(!frames.is_empty(), "no line over TLS: {log}");
     assert!(frames.windows(2).all(|w| w[1] > w[0]), "{frames:?}");

@@ -23,7 +23,7 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deskrange"))
 }
 
-fn lens(cam: &TestCamera) -> Intrinsics {
+pub(crate) fn lens(cam: &TestCamera) -> Intrinsics {
     Profile::from_toml_str(&cam.camera_toml())
         .unwrap()
         .camera
@@ -284,7 +284,7 @@ fn opencvs_drawing_of_a_tag_reads_as_the_same_id() {
     }
 }
 
-fn write_png(path: &std::path::Path, cam: &TestCamera, img: Vec<u8>) {
+pub(crate) fn write_png(path: &std::path::Path, cam: &TestCamera, img: Vec<u8>) {
     image::GrayImage::from_raw(cam.width_px, cam.height_px, img)
         .unwrap()
         .save(path)
