@@ -13,8 +13,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, Result, bail};
 use clap::Args;
 
-use crate::fuse::mcap_in::{decode_detections, read_recording};
-use crate::fuse::output::{detections_array, rows};
+use crate::fuse::hands::{FusedHand, HandFuser, HandsFrame};
+use crate::fuse::mcap_in::{decode_detections, decode_hands, read_recording_with_hands};
+use crate::fuse::output::{detections_array, hand_rows, hands_array, rows};
 use crate::fuse::{CellFrame, FuseConfig, FusedFrame, Fuser};
 use crate::sinks::ros2::{Detection3DArray, RosMessage as _};
 
@@ -76,6 +77,7 @@ struct FusedMcap {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
     channel: u16,
+    hands_channel: u16,
     sequence: u32,
 }
 
@@ -98,22 +100,29 @@ impl FusedMcap {
             "cdr",
             &BTreeMap::new(),
         )?;
+        let hands_channel =
+            writer.add_channel(schema, &format!("/{cell}/hands"), "cdr", &BTreeMap::new())?;
         Ok(Self {
             path: path.to_owned(),
             writer,
             channel,
+            hands_channel,
             sequence: 0,
         })
     }
 
     fn write(&mut self, array: &Detection3DArray) -> Result<()> {
+        self.write_to(self.channel, array)
+    }
+
+    fn write_to(&mut self, channel_id: u16, array: &Detection3DArray) -> Result<()> {
         let t_ns = array.header.stamp.as_unix_ns();
         self.sequence = self.sequence.wrapping_add(1);
         let data = array.to_cdr()?;
         self.writer
             .write_to_known_channel(
                 &mcap::records::MessageHeader {
-                    channel_id: self.channel,
+                    channel_id,
                     sequence: self.sequence,
                     log_time: t_ns,
                     publish_time: t_ns,
@@ -140,6 +149,7 @@ struct Outputs {
     fused_frames: u64,
     rows_written: u64,
     ids: std::collections::BTreeSet<u64>,
+    hand_ids: std::collections::BTreeSet<u64>,
     seen_by_many: u64,
     rerun: Option<crate::rerun_log::fused::FusedLogger>,
 }
@@ -173,6 +183,23 @@ impl Outputs {
         Ok(array)
     }
 
+    /// A fused hands frame: its rows (label `hand`) and `/<cell>/hands` in the MCAP file; the
+    /// array, for Zenoh.
+    fn hands(&mut self, f: &FusedFrame, hands: &[FusedHand]) -> Result<Detection3DArray> {
+        let first = *self.first_stamp_s.get_or_insert(f.stamp_s);
+        for row in hand_rows(f, hands, first) {
+            serde_json::to_writer(&mut self.rows, &row)?;
+            self.rows.write_all(b"\n")?;
+            self.rows_written += 1;
+            self.hand_ids.insert(row.track_id);
+        }
+        let array = hands_array(f, hands, Some(&self.frame_id));
+        if let Some(m) = self.mcap.as_mut() {
+            m.write_to(m.hands_channel, &array)?;
+        }
+        Ok(array)
+    }
+
     fn finish(mut self) -> Result<String> {
         self.rows.flush()?;
         if let Some(m) = self.mcap.take() {
@@ -182,11 +209,13 @@ impl Outputs {
             r.finish()?;
         }
         Ok(format!(
-            "{} fused frames, {} rows ({} seen by more than one cell), {} fused tracks",
+            "{} fused frames, {} rows ({} objects seen by more than one cell), {} fused tracks, \
+             {} fused hands",
             self.fused_frames,
             self.rows_written,
             self.seen_by_many,
-            self.ids.len()
+            self.ids.len(),
+            self.hand_ids.len()
         ))
     }
 }
@@ -217,6 +246,7 @@ pub(super) fn run(args: &FuseArgs) -> Result<()> {
         fused_frames: 0,
         rows_written: 0,
         ids: Default::default(),
+        hand_ids: Default::default(),
         seen_by_many: 0,
         rerun: args
             .rerun
@@ -239,13 +269,15 @@ pub(super) fn run(args: &FuseArgs) -> Result<()> {
 /// Offline: every recording's frames merged in stamp order through the fuser.
 fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()> {
     let mut frames: Vec<CellFrame> = Vec::new();
+    let mut hands: Vec<HandsFrame> = Vec::new();
     let mut per_cell: BTreeMap<String, usize> = BTreeMap::new();
     for path in &args.from_mcap {
-        let got = read_recording(path)?;
+        let (got, got_hands) = read_recording_with_hands(path)?;
         for f in &got {
             *per_cell.entry(f.cell.clone()).or_default() += 1;
         }
         frames.extend(got);
+        hands.extend(got_hands);
     }
     if per_cell.len() < 2 {
         eprintln!(
@@ -255,10 +287,18 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
     }
     frames.sort_by(|a, b| a.stamp_s.total_cmp(&b.stamp_s));
     if args.clock_offsets == "motion" {
-        shift_clocks_by_motion(&mut frames, &per_cell);
+        let offsets = shift_clocks_by_motion(&mut frames, &per_cell);
+        // A cell's hands are on its clock too.
+        for h in &mut hands {
+            h.frame.stamp_s += offsets.get(&h.frame.cell).copied().unwrap_or(0.0);
+        }
     }
-    // Frames with one stamp (captured together) go in together.
+    hands.sort_by(|a, b| a.frame.stamp_s.total_cmp(&b.frame.stamp_s));
+    // Frames with one stamp (captured together) go in together; each cell's hands after the
+    // objects of their stamp (a hand holds an object the objects' fuser already has).
     let mut fuser = Fuser::new(config);
+    let mut hand_fuser = HandFuser::new(config);
+    let mut hands = hands.into_iter().peekable();
     let mut frames = frames.into_iter().peekable();
     while let Some(first) = frames.next() {
         let stamp = first.stamp_s.to_bits();
@@ -272,6 +312,12 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
         if let Some(out) = fuser.push_all(batch) {
             outputs.frame(&out)?;
         }
+        let next_objects = frames.peek().map_or(f64::INFINITY, |f| f.stamp_s);
+        while let Some(h) = hands.next_if(|h| h.frame.stamp_s < next_objects) {
+            if let Some((frame, fused)) = hand_fuser.push(h, &fuser) {
+                outputs.hands(&frame, &fused)?;
+            }
+        }
     }
     let cells: Vec<String> = per_cell.iter().map(|(c, n)| format!("{c}: {n}")).collect();
     let summary = outputs.finish()?;
@@ -281,15 +327,19 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
 
 /// Each cell's stamps moved onto the reference cell's clock (the one with the most frames) by
 /// the offset its objects' motion gives ([`estimate_offset`]), and the offsets said.
-fn shift_clocks_by_motion(frames: &mut [CellFrame], per_cell: &BTreeMap<String, usize>) {
+fn shift_clocks_by_motion(
+    frames: &mut [CellFrame],
+    per_cell: &BTreeMap<String, usize>,
+) -> BTreeMap<String, f64> {
     use crate::fuse::clock::{ClockEstimate, estimate_offset};
     let Some(reference) = per_cell
         .iter()
         .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
         .map(|(c, _)| c.clone())
     else {
-        return;
+        return BTreeMap::new();
     };
+    let mut offsets = BTreeMap::new();
     let of = |cell: &str, frames: &[CellFrame]| -> Vec<CellFrame> {
         frames.iter().filter(|f| f.cell == cell).cloned().collect()
     };
@@ -303,6 +353,7 @@ fn shift_clocks_by_motion(frames: &mut [CellFrame], per_cell: &BTreeMap<String, 
                 for f in frames.iter_mut().filter(|f| f.cell == *cell) {
                     f.stamp_s += offset_s;
                 }
+                offsets.insert(cell.clone(), offset_s);
                 said.push(format!("{cell} {offset_s:+.4} s ({matched} readings)"));
             }
             ClockEstimate::Unobservable { .. } => said.push(format!(
@@ -318,6 +369,7 @@ fn shift_clocks_by_motion(frames: &mut [CellFrame], per_cell: &BTreeMap<String, 
         );
     }
     frames.sort_by(|a, b| a.stamp_s.total_cmp(&b.stamp_s));
+    offsets
 }
 
 /// The largest clock offset `--clock-offsets motion` searches for, seconds.
@@ -342,25 +394,34 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         DETECTION_3D_ARRAY.dds_type_name,
         DETECTION_3D_ARRAY.type_hash,
     )?;
-    // (cell, payload, the publisher's clock at publish (rmw_zenoh's attachment), ours at receipt)
-    type Sample = (String, Vec<u8>, Option<i64>, i64);
+    let hands_topic = format!("/{}/hands", args.cell);
+    let hands_handle = publisher.declare(
+        &hands_topic,
+        DETECTION_3D_ARRAY.dds_type_name,
+        DETECTION_3D_ARRAY.type_hash,
+    )?;
+    // (cell, whether `/<cell>/hands`, payload, the publisher's clock at publish (rmw_zenoh's
+    // attachment), ours at receipt)
+    type Sample = (String, bool, Vec<u8>, Option<i64>, i64);
     let (tx, rx) = std::sync::mpsc::sync_channel::<Sample>(1024);
     let mut subscribers = Vec::new();
     for cell in &args.cells {
         crate::sinks::rmw_zenoh::validate_topic(&format!("/{cell}/detections"))
             .with_context(|| format!("--cells: {cell:?}"))?;
-        let key = format!("{}/{cell}/detections/**", args.ros_domain_id);
-        let tx = tx.clone();
-        let name = cell.clone();
-        subscribers.push(publisher.subscribe(&key, move |payload, attachment| {
-            let received = i64::try_from(crate::sinks::zenoh_pub::now_unix_ns()).unwrap_or(0);
-            let sent = attachment
-                .as_deref()
-                .and_then(crate::sinks::rmw_zenoh::attachment_source_timestamp_ns);
-            // A full queue drops the newest sample: the fuser is behind, and the next one
-            // replaces it.
-            let _ = tx.try_send((name.clone(), payload, sent, received));
-        })?);
+        for (topic, is_hands) in [("detections", false), ("hands", true)] {
+            let key = format!("{}/{cell}/{topic}/**", args.ros_domain_id);
+            let tx = tx.clone();
+            let name = cell.clone();
+            subscribers.push(publisher.subscribe(&key, move |payload, attachment| {
+                let received = i64::try_from(crate::sinks::zenoh_pub::now_unix_ns()).unwrap_or(0);
+                let sent = attachment
+                    .as_deref()
+                    .and_then(crate::sinks::rmw_zenoh::attachment_source_timestamp_ns);
+                // A full queue drops the newest sample: the fuser is behind, and the next one
+                // replaces it.
+                let _ = tx.try_send((name.clone(), is_hands, payload, sent, received));
+            })?);
+        }
     }
     drop(tx);
     let stop = Arc::new(AtomicBool::new(false));
@@ -375,6 +436,7 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
     );
     let started = Instant::now();
     let mut fuser = Fuser::new(config);
+    let mut hand_fuser = HandFuser::new(config);
     let mut latencies_ms: Vec<f64> = Vec::new();
     let mut bad = 0usize;
     let mut clocks: BTreeMap<String, ClockOffset> = BTreeMap::new();
@@ -382,7 +444,8 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds)
         && (args.frames == 0 || outputs.fused_frames < args.frames)
     {
-        let Ok((cell, payload, sent_ns, received_ns)) = rx.recv_timeout(Duration::from_millis(100))
+        let Ok((cell, is_hands, payload, sent_ns, received_ns)) =
+            rx.recv_timeout(Duration::from_millis(100))
         else {
             continue;
         };
@@ -393,6 +456,26 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
                 .or_default()
                 .update(received_ns - s)
         });
+        if is_hands {
+            match decode_hands(&cell, &payload) {
+                Ok(mut h) => {
+                    h.frame.stamp_s += offset_s.unwrap_or(0.0);
+                    if let Some((frame, fused)) = hand_fuser.push(h, &fuser) {
+                        let array = outputs.hands(&frame, &fused)?;
+                        publisher.publish(
+                            &hands_handle,
+                            &array.to_cdr()?,
+                            crate::sinks::zenoh_pub::now_unix_ns(),
+                        )?;
+                    }
+                }
+                Err(e) => {
+                    bad += 1;
+                    eprintln!("/{cell}/hands: a message that does not decode ({e}): skipped");
+                }
+            }
+            continue;
+        }
         let frame = match decode_detections(&cell, &payload) {
             // The cell's capture stamp on this machine's clock.
             Ok(mut f) => {

@@ -184,6 +184,81 @@ pub fn cell_of_topic(topic: &str) -> Option<&str> {
     (!cell.is_empty() && !cell.contains('/')).then_some(cell)
 }
 
+/// The cell of a `/<cell>/hands` topic.
+pub fn hands_cell_of_topic(topic: &str) -> Option<&str> {
+    let cell = topic.strip_prefix('/')?.strip_suffix("/hands")?;
+    (!cell.is_empty() && !cell.contains('/')).then_some(cell)
+}
+
+/// The position of a hypothesis with the top-left 3×3 of its covariance.
+fn gaussian_of(r: &ObjectHypothesisWithPose) -> Gaussian {
+    let c = &r.pose.covariance.0;
+    let p = &r.pose.pose.position;
+    Gaussian {
+        mean_m: [p.x, p.y, p.z],
+        covariance_m2: [
+            [c[0], c[1], c[2]],
+            [c[6], c[7], c[8]],
+            [c[12], c[13], c[14]],
+        ],
+    }
+}
+
+/// One `/<cell>/hands` Detection3DArray (CDR) as cell `cell`'s hands frame: each hand's grasp
+/// point (its first result, whose class says what it does) and, while holding, the held object's
+/// track (`track:<id>`, its second result). Hands of an unknown class or an unknown covariance
+/// are left out.
+///
+/// # Errors
+/// The bytes are not a Detection3DArray.
+pub fn decode_hands(cell: &str, cdr_bytes: &[u8]) -> Result<super::hands::HandsFrame, String> {
+    use super::hands::{Activity, HAND_LABEL, HandState, HandsFrame};
+    let array: Detection3DArray = cdr::deserialize(cdr_bytes).map_err(|e| e.to_string())?;
+    let stamp = &array.header.stamp;
+    let stamp_s = f64::from(stamp.sec) + 1e-9 * f64::from(stamp.nanosec);
+    let mut observations = Vec::new();
+    let mut states = std::collections::BTreeMap::new();
+    for (i, d) in array.detections.into_iter().enumerate() {
+        let mut results = d.results.into_iter();
+        let Some(first) = results.next() else {
+            continue;
+        };
+        let Some(activity) = Activity::from_class_id(&first.hypothesis.class_id) else {
+            continue;
+        };
+        let position = gaussian_of(&first);
+        if !position.is_valid() {
+            continue;
+        }
+        let holds = results.next().and_then(|r| {
+            r.hypothesis
+                .class_id
+                .strip_prefix("track:")
+                .map(str::to_owned)
+        });
+        // An untracked hand still needs a key for its state within the frame.
+        let id = if d.id.is_empty() {
+            format!("#{i}")
+        } else {
+            d.id
+        };
+        states.insert(id.clone(), HandState { activity, holds });
+        observations.push(CellObservation {
+            cell_track_id: id,
+            label: HAND_LABEL.to_owned(),
+            position,
+        });
+    }
+    Ok(HandsFrame {
+        frame: CellFrame {
+            cell: cell.to_owned(),
+            stamp_s,
+            observations,
+        },
+        states,
+    })
+}
+
 /// One Detection3DArray (CDR, with its encapsulation header) as cell `cell`'s frame: each
 /// detection's first result's position and the top-left 3×3 of its covariance. Detections
 /// whose covariance is unknown (not positive definite) are left out.
@@ -199,16 +274,7 @@ pub fn decode_detections(cell: &str, cdr_bytes: &[u8]) -> Result<CellFrame, Stri
         .into_iter()
         .filter_map(|d| {
             let r = d.results.into_iter().next()?;
-            let c = &r.pose.covariance.0;
-            let p = &r.pose.pose.position;
-            let position = Gaussian {
-                mean_m: [p.x, p.y, p.z],
-                covariance_m2: [
-                    [c[0], c[1], c[2]],
-                    [c[6], c[7], c[8]],
-                    [c[12], c[13], c[14]],
-                ],
-            };
+            let position = gaussian_of(&r);
             position.is_valid().then_some(CellObservation {
                 cell_track_id: d.id,
                 label: r.hypothesis.class_id,
@@ -242,6 +308,7 @@ struct Records {
     /// Channel id → topic, and whether it carries Detection3DArray in CDR.
     channels: std::collections::HashMap<u16, (String, bool)>,
     frames: Vec<CellFrame>,
+    hands: Vec<super::hands::HandsFrame>,
     counts: std::collections::BTreeMap<String, usize>,
 }
 
@@ -266,17 +333,26 @@ impl Records {
                 let Some((topic, true)) = self.channels.get(&header.channel_id) else {
                     return Ok(());
                 };
+                let decode_error = |index: usize| {
+                    let topic = topic.clone();
+                    move |message| FuseInputError::Decode {
+                        where_: path.display().to_string(),
+                        topic,
+                        index,
+                        message,
+                    }
+                };
+                if let Some(cell) = hands_cell_of_topic(topic) {
+                    let index = self.hands.len();
+                    let hands = decode_hands(cell, &data).map_err(decode_error(index))?;
+                    self.hands.push(hands);
+                    return Ok(());
+                }
                 let Some(cell) = cell_of_topic(topic) else {
                     return Ok(());
                 };
                 let index = self.counts.entry(topic.clone()).or_default();
-                let frame =
-                    decode_detections(cell, &data).map_err(|message| FuseInputError::Decode {
-                        where_: path.display().to_string(),
-                        topic: topic.clone(),
-                        index: *index,
-                        message,
-                    })?;
+                let frame = decode_detections(cell, &data).map_err(decode_error(*index))?;
                 *index += 1;
                 self.frames.push(frame);
             }
@@ -366,6 +442,28 @@ fn parse_wanted(opcode: u8, body: &[u8]) -> mcap::McapResult<Option<mcap::record
 /// # Errors
 /// [`FuseInputError`] naming the file.
 pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, FuseInputError> {
+    recording(bytes, path).map(|(frames, _)| frames)
+}
+
+/// Every cell frame and every hands frame (`/<cell>/hands`) in the MCAP file at `path`, each in
+/// the file's order.
+///
+/// # Errors
+/// [`FuseInputError`] naming the file.
+pub fn read_recording_with_hands(
+    path: &Path,
+) -> Result<(Vec<CellFrame>, Vec<super::hands::HandsFrame>), FuseInputError> {
+    let bytes = std::fs::read(path).map_err(|source| FuseInputError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    recording(&bytes, path)
+}
+
+fn recording(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<(Vec<CellFrame>, Vec<super::hands::HandsFrame>), FuseInputError> {
     let mcap_error = |source| FuseInputError::Mcap {
         path: path.to_owned(),
         source,
@@ -414,7 +512,7 @@ pub fn frames_of_recording(bytes: &[u8], path: &Path) -> Result<Vec<CellFrame>, 
             path: path.to_owned(),
         });
     }
-    Ok(records.frames)
+    Ok((records.frames, records.hands))
 }
 
 /// The largest MCAP record or (decompressed) chunk `fuse` reads: a recording's chunks hold about

@@ -12,6 +12,7 @@
 
 pub mod clock;
 mod gaussian;
+pub mod hands;
 #[cfg(feature = "cli")]
 pub mod mcap_in;
 #[cfg(feature = "cli")]
@@ -138,12 +139,18 @@ pub struct Fuser {
 impl Fuser {
     /// No cell seen yet.
     pub fn new(config: FuseConfig) -> Self {
+        Self::with_first_id(config, 1)
+    }
+
+    /// A fuser whose track ids start at `first_id` (the hands' fuser: ids apart from the
+    /// objects').
+    pub fn with_first_id(config: FuseConfig, first_id: u64) -> Self {
         Self {
             config,
             latest: BTreeMap::new(),
             stamps: BTreeMap::new(),
             tracks: Vec::new(),
-            next_id: 1,
+            next_id: first_id,
             frame: 0,
             newest_s: f64::NEG_INFINITY,
             pace: None,
@@ -153,6 +160,22 @@ impl Fuser {
     /// The settings.
     pub fn config(&self) -> &FuseConfig {
         &self.config
+    }
+
+    /// The cells' own track ids last associated with fused track `track_id`, by cell.
+    pub fn cell_ids(&self, track_id: u64) -> Option<&BTreeMap<String, String>> {
+        self.tracks
+            .iter()
+            .find(|t| t.id == track_id)
+            .map(|t| &t.cell_ids)
+    }
+
+    /// The fused track cell `cell`'s track `cell_track_id` was last associated with.
+    pub fn track_of(&self, cell: &str, cell_track_id: &str) -> Option<u64> {
+        self.tracks
+            .iter()
+            .find(|t| t.cell_ids.get(cell).is_some_and(|id| id == cell_track_id))
+            .map(|t| t.id)
     }
 
     /// The cell whose frames pace the fused stream: the fastest (most frames in the last

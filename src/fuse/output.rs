@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use super::hands::FusedHand;
 use super::{FusedFrame, FusedObject};
 use crate::sinks::ros2::{
     BoundingBox3D, Detection3D, Detection3DArray, F64Array, Header, ObjectHypothesis,
@@ -32,6 +33,13 @@ pub struct FusedRow {
     pub covariance_world_m2: [f64; 9],
     /// The cells that saw it in this frame.
     pub cells: Vec<String>,
+    /// A hand's (label `hand`): what it does (`hand_open`, `hand_closed`, `holding`,
+    /// `handover_ready`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub activity: Option<&'static str>,
+    /// A hand's: the fused object it holds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub holding_track_id: Option<u64>,
 }
 
 /// Stamps after 2001 are taken as Unix times (a cell's capture clock); earlier ones are a
@@ -43,23 +51,39 @@ pub fn rows(frame: &FusedFrame, first_stamp_s: f64) -> Vec<FusedRow> {
     frame
         .objects
         .iter()
-        .map(|o| {
-            let c = o.position.covariance_m2;
-            FusedRow {
-                frame: frame.frame,
-                time_s: frame.stamp_s - first_stamp_s,
-                capture_time_unix_s: (frame.stamp_s > UNIX_AFTER_S).then_some(frame.stamp_s),
-                track_id: o.track_id,
-                label: o.label.clone(),
-                status: "ok",
-                point_in_world_m: o.position.mean_m,
-                covariance_world_m2: [
-                    c[0][0], c[0][1], c[0][2], c[1][0], c[1][1], c[1][2], c[2][0], c[2][1], c[2][2],
-                ],
-                cells: o.cells.clone(),
-            }
+        .map(|o| row(frame.frame, frame.stamp_s, first_stamp_s, o))
+        .collect()
+}
+
+/// The rows of one fused hands frame (label `hand`, with `activity` and `holding_track_id`).
+pub fn hand_rows(frame: &FusedFrame, hands: &[FusedHand], first_stamp_s: f64) -> Vec<FusedRow> {
+    hands
+        .iter()
+        .map(|h| FusedRow {
+            activity: Some(h.activity.class_id()),
+            holding_track_id: h.holding_track_id,
+            ..row(frame.frame, frame.stamp_s, first_stamp_s, &h.hand)
         })
         .collect()
+}
+
+fn row(frame: u64, stamp_s: f64, first_stamp_s: f64, o: &FusedObject) -> FusedRow {
+    let c = o.position.covariance_m2;
+    FusedRow {
+        frame,
+        time_s: stamp_s - first_stamp_s,
+        capture_time_unix_s: (stamp_s > UNIX_AFTER_S).then_some(stamp_s),
+        track_id: o.track_id,
+        label: o.label.clone(),
+        status: "ok",
+        point_in_world_m: o.position.mean_m,
+        covariance_world_m2: [
+            c[0][0], c[0][1], c[0][2], c[1][0], c[1][1], c[1][2], c[2][0], c[2][1], c[2][2],
+        ],
+        cells: o.cells.clone(),
+        activity: None,
+        holding_track_id: None,
+    }
 }
 
 fn detection(header: &Header, o: &FusedObject) -> Detection3D {
@@ -97,6 +121,42 @@ fn detection(header: &Header, o: &FusedObject) -> Detection3D {
             size: Xyz::default(),
         },
         id: o.track_id.to_string(),
+    }
+}
+
+/// The fused hands as the cells' `/<cell>/hands`: per hand its class (what it does) and the fused
+/// point, and while holding a second result `track:<fused object id>`.
+pub fn hands_array(
+    frame: &FusedFrame,
+    hands: &[FusedHand],
+    frame_id: Option<&str>,
+) -> Detection3DArray {
+    let header = Header {
+        stamp: Time::from_unix_s(frame.stamp_s),
+        frame_id: frame_id.unwrap_or(WORLD_FRAME_ID).to_owned(),
+    };
+    Detection3DArray {
+        detections: hands
+            .iter()
+            .map(|h| {
+                let mut d = detection(&header, &h.hand);
+                if let Some(first) = d.results.first_mut() {
+                    first.hypothesis.class_id = h.activity.class_id().to_owned();
+                }
+                if let (Some(held), Some(first)) = (h.holding_track_id, d.results.first().cloned())
+                {
+                    d.results.push(ObjectHypothesisWithPose {
+                        hypothesis: ObjectHypothesis {
+                            class_id: format!("track:{held}"),
+                            score: 1.0,
+                        },
+                        pose: first.pose,
+                    });
+                }
+                d
+            })
+            .collect(),
+        header,
     }
 }
 

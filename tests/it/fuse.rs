@@ -67,6 +67,11 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
         .with(zenoh::handlers::FifoChannel::default())
         .wait()
         .unwrap();
+    let fused_hands_sub = plain
+        .declare_subscriber("0/fused/hands/**")
+        .with(zenoh::handlers::FifoChannel::default())
+        .wait()
+        .unwrap();
     let mut fuse = Command::new(env!("CARGO_BIN_EXE_deskrange"))
         .args([
             "fuse",
@@ -98,13 +103,20 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
                 DETECTION_3D_ARRAY.type_hash,
             )
             .unwrap();
-        cells.push((cell, p, h));
+        let hands = p
+            .declare(
+                &format!("/{cell}/hands"),
+                DETECTION_3D_ARRAY.dds_type_name,
+                DETECTION_3D_ARRAY.type_hash,
+            )
+            .unwrap();
+        cells.push((cell, p, h, hands));
     }
     // Publish at 30 fps until the fuser has its 40 fused frames (or 30 s pass: a failure).
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut k = 0;
     while fuse.try_wait().unwrap().is_none() && Instant::now() < deadline {
-        for (cell, p, h) in &cells {
+        for (cell, p, h, hands) in &cells {
             let bytes = detections_array(&reading(cell, k), None).to_cdr().unwrap();
             // rmw_zenoh's attachment carries the publisher's clock: b's is ahead.
             let ahead_ns = if *cell == "b" {
@@ -113,6 +125,19 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
                 0
             };
             p.publish(h, &bytes, now_unix_ns() + ahead_ns).unwrap();
+            // Cell a also sees the hand holding its cup (its track 7), 4 cm above it.
+            if *cell == "a" {
+                let mut hand = reading(cell, k);
+                hand.objects[0].label = "holding".to_owned();
+                hand.objects[0].track_id = 1;
+                hand.objects[0].position.mean_m[2] += 0.04;
+                let mut array = detections_array(&hand, None);
+                let mut held = array.detections[0].results[0].clone();
+                held.hypothesis.class_id = "track:7".to_owned();
+                array.detections[0].results.push(held);
+                p.publish(hands, &array.to_cdr().unwrap(), now_unix_ns())
+                    .unwrap();
+            }
         }
         k += 1;
         std::thread::sleep(Duration::from_millis(33));
@@ -129,12 +154,24 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
         "{stderr}"
     );
     eprintln!("{stderr}");
-    let rows: Vec<Value> = std::fs::read_to_string(&rows_path)
+    let (hands, rows): (Vec<Value>, Vec<Value>) = std::fs::read_to_string(&rows_path)
         .unwrap()
         .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .partition(|r| r["label"] == "hand");
     assert!(rows.len() >= 40, "{} rows: {stderr}", rows.len());
+    // The hand a sees holds the one fused cup.
+    assert!(!hands.is_empty(), "no fused hand: {stderr}");
+    let cup = rows[0]["track_id"].as_u64().unwrap();
+    for h in &hands {
+        assert_eq!(h["activity"], "holding", "{h}");
+        assert_eq!(h["holding_track_id"].as_u64(), Some(cup), "{h}");
+    }
+    assert!(
+        fused_hands_sub
+            .recv_timeout(Duration::from_secs(10))
+            .is_ok()
+    );
     let both: Vec<&Value> = rows
         .iter()
         .filter(|r| r["cells"].as_array().unwrap().len() == 2)
@@ -262,6 +299,17 @@ fn offline_fusion_logs_the_cells_and_the_fused_tracks_to_rerun() {
 /// rest, 5 s at 30 fps, its stamps on a clock `late_s` behind; written as `solve --mcap` writes
 /// `/<cell>/detections`.
 fn circling_recording(path: &std::path::Path, cell: &str, late_s: f64) {
+    recording_with_hand(path, cell, late_s, None);
+}
+
+/// As [`circling_recording`], with `/<cell>/hands` too when `hand` is given: one hand (the cell's
+/// id 5) 4 cm above the cup, doing `hand.0` (a class id), holding the cell's track `hand.1`.
+fn recording_with_hand(
+    path: &std::path::Path,
+    cell: &str,
+    late_s: f64,
+    hand: Option<(&str, Option<u64>)>,
+) {
     use deskrange::sinks::ros2::Detection3DArray;
     let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut w = mcap::WriteOptions::new()
@@ -279,6 +327,14 @@ fn circling_recording(path: &std::path::Path, cell: &str, late_s: f64) {
         .add_channel(
             schema,
             &format!("/{cell}/detections"),
+            "cdr",
+            &Default::default(),
+        )
+        .unwrap();
+    let hands_channel = w
+        .add_channel(
+            schema,
+            &format!("/{cell}/hands"),
             "cdr",
             &Default::default(),
         )
@@ -326,8 +382,113 @@ fn circling_recording(path: &std::path::Path, cell: &str, late_s: f64) {
             &array.to_cdr().unwrap(),
         )
         .unwrap();
+        if let Some((activity, holds)) = hand {
+            let cup = frame.objects[0].position.mean_m;
+            let mut hand_frame = frame.clone();
+            hand_frame.objects = vec![FusedObject {
+                track_id: 5,
+                label: activity.to_owned(),
+                position: Gaussian {
+                    mean_m: [cup[0], cup[1], cup[2] + 0.04],
+                    covariance_m2: cov,
+                },
+                cells: vec![cell.to_owned()],
+            }];
+            let mut hands = detections_array(&hand_frame, None);
+            if let (Some(held), Some(d)) = (holds, hands.detections.first_mut()) {
+                let mut second = d.results[0].clone();
+                second.hypothesis.class_id = format!("track:{held}");
+                d.results.push(second);
+            }
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: hands_channel,
+                    sequence: k,
+                    log_time: ns,
+                    publish_time: ns,
+                },
+                &hands.to_cdr().unwrap(),
+            )
+            .unwrap();
+        }
     }
     w.finish().unwrap();
+}
+
+/// Offline, two cells each see the hand carrying the cup: cell a says it holds its track 1
+/// (the cup), cell b only that it is closed. The fused rows have one hand (label `hand`, one id
+/// apart from the objects') that is `holding` the one fused cup, and the fused recording carries
+/// `/fused/hands` (read back by fuse's own reader).
+#[test]
+fn a_hand_two_cells_see_is_one_fused_hand_holding_the_fused_cup() {
+    let dir = tempfile::tempdir().unwrap();
+    recording_with_hand(
+        &dir.path().join("a.mcap"),
+        "a",
+        0.0,
+        Some(("holding", Some(1))),
+    );
+    recording_with_hand(
+        &dir.path().join("b.mcap"),
+        "b",
+        0.0,
+        Some(("hand_closed", None)),
+    );
+    let out = crate::helpers::run_ok(
+        Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["fuse", "--from-mcap"])
+            .arg(dir.path().join("a.mcap"))
+            .arg(dir.path().join("b.mcap"))
+            .arg("--output")
+            .arg(dir.path().join("fused.jsonl"))
+            .arg("--mcap")
+            .arg(dir.path().join("fused.mcap")),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("1 fused hands"), "{stderr}");
+    let rows: Vec<Value> = crate::helpers::read_jsonl(&dir.path().join("fused.jsonl"));
+    let cups: std::collections::BTreeSet<u64> = rows
+        .iter()
+        .filter(|r| r["label"] == "cup")
+        .map(|r| r["track_id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(cups.len(), 1, "{cups:?}");
+    let hands: Vec<&Value> = rows.iter().filter(|r| r["label"] == "hand").collect();
+    assert!(hands.len() >= 140, "{} hand rows: {stderr}", hands.len());
+    let cup = *cups.first().unwrap();
+    for h in &hands {
+        assert_eq!(h["activity"], "holding", "{h}");
+        assert_eq!(h["holding_track_id"].as_u64(), Some(cup), "{h}");
+        assert!(h["track_id"].as_u64().unwrap() > 1_000_000, "{h}");
+    }
+    let two = hands
+        .iter()
+        .filter(|h| h["cells"].as_array().unwrap().len() == 2)
+        .count();
+    assert!(
+        two * 10 >= hands.len() * 9,
+        "{two} of {} seen by both",
+        hands.len()
+    );
+    let ids: std::collections::BTreeSet<u64> = hands
+        .iter()
+        .map(|h| h["track_id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 1, "one fused hand: {ids:?}");
+    // Object rows carry no hand fields.
+    assert!(
+        rows.iter()
+            .filter(|r| r["label"] != "hand")
+            .all(|r| r.get("activity").is_none())
+    );
+    let (_, back) =
+        deskrange::fuse::mcap_in::read_recording_with_hands(&dir.path().join("fused.mcap"))
+            .unwrap();
+    assert_eq!(back.len(), hands.len());
+    let first = &back[0];
+    assert_eq!(first.frame.cell, "fused");
+    let state = first.states.values().next().unwrap();
+    assert_eq!(state.holds.as_deref(), Some(cup.to_string().as_str()));
 }
 
 /// Offline, cell b's clock 1.5 s behind a's (three times the cell timeout): `--clock-offsets
