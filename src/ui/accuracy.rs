@@ -21,6 +21,9 @@ pub enum SheetError {
     /// The corners give no plane below the camera.
     #[error(transparent)]
     Plane(#[from] PlaneError),
+    /// The tags found give no common plane.
+    #[error(transparent)]
+    Tags(#[from] crate::solver::tags::TagsError),
 }
 
 /// Why *Find the tag* found nothing to use.
@@ -84,6 +87,9 @@ pub struct SheetState {
     pub tag_size: String,
     /// What the last *Find the tag* found.
     pub tag_message: Option<Result<String, TagError>>,
+    /// With several tags found: all of them (each of the typed size), fitted together; the
+    /// corners above are then the biggest's (drawn).
+    pub tags: Vec<super::tag_live::TagSeen>,
 }
 
 impl SheetState {
@@ -94,6 +100,7 @@ impl SheetState {
 
     /// A click on the image while picking.
     pub fn click(&mut self, at: [f64; 2]) {
+        self.tags.clear();
         if self.corners_px.len() >= 4 {
             self.corners_px.clear();
         }
@@ -120,6 +127,23 @@ fn fit(app: &super::App) -> Option<Result<SheetPlane, SheetError>> {
     let Some(k) = form_intrinsics(app) else {
         return Some(Err(SheetError::NoIntrinsics));
     };
+    if s.tags.len() >= 2 {
+        let size_m = s.size().0;
+        let tags: Vec<crate::solver::tags::TagOnTable> = s
+            .tags
+            .iter()
+            .map(|t| crate::solver::tags::TagOnTable {
+                id: t.id,
+                size_m,
+                corners_px: t.corners_px,
+            })
+            .collect();
+        return Some(
+            crate::solver::tags::plane_from_tags(&k, &tags)
+                .map(|fit| fit.plane)
+                .map_err(SheetError::from),
+        );
+    }
     let (w, d) = s.size();
     Some(plane_from_sheet(&k, corners, w, d).map_err(SheetError::from))
 }
@@ -247,8 +271,38 @@ fn find_tag(app: &mut super::App) -> Result<String, TagError> {
     tag_size_m(app)?;
     let frame = app.work.playback.shown.clone().ok_or(TagError::NoFrame)?;
     let lens = form_intrinsics(app);
-    let tag = super::tag_live::find_in(&frame, lens.as_ref()).ok_or(TagError::NotFound)?;
-    use_tag(app, &tag)
+    let tags = super::tag_live::find_all_in(&frame, lens.as_ref());
+    match tags.as_slice() {
+        [] => Err(TagError::NotFound),
+        [tag] => use_tag(app, tag),
+        many => use_tags(app, many),
+    }
+}
+
+/// Several tags found, each of the size typed: the plane from all of them together (the corners
+/// drawn are the biggest's).
+fn use_tags(app: &mut super::App, tags: &[super::tag_live::TagSeen]) -> Result<String, TagError> {
+    let size_m = tag_size_m(app)?;
+    let Some(biggest) = tags
+        .iter()
+        .max_by(|a, b| a.max_side_px.total_cmp(&b.max_side_px))
+    else {
+        return Err(TagError::NotFound);
+    };
+    use_tag(app, biggest)?;
+    app.work.sheet.tags = tags.to_vec();
+    let ids: Vec<String> = tags.iter().map(|t| t.id.to_string()).collect();
+    Ok(format!(
+        "{} tags (ids {}) found, each {:.1} cm: their common plane is below{}",
+        tags.len(),
+        ids.join(", "),
+        100.0 * size_m,
+        if form_intrinsics(app).is_none() {
+            " (no intrinsics yet: complete [camera] for the plane)"
+        } else {
+            ""
+        }
+    ))
 }
 
 /// The tag's size as typed (empty: 10 cm).
@@ -271,6 +325,7 @@ pub(super) fn use_tag(
     let lens = form_intrinsics(app);
     let corners = crate::solver::sheet::near_edge_first(tag.corners_px);
     let sheet = &mut app.work.sheet;
+    sheet.tags.clear();
     sheet.corners_px = corners.to_vec();
     sheet.picking = false;
     sheet.size_m = Some((size_m, size_m));
@@ -320,10 +375,12 @@ fn sheet_ui(ui: &mut Ui, app: &mut super::App) {
     ui.horizontal(|ui| {
         if ui.button("Pick sheet corners").clicked() {
             sheet.corners_px.clear();
+            sheet.tags.clear();
             sheet.picking = true;
         }
         if ui.button("Clear corners").clicked() {
             sheet.corners_px.clear();
+            sheet.tags.clear();
             sheet.picking = false;
         }
     });

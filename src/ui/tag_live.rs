@@ -46,14 +46,23 @@ impl TagFinder {
 
 /// The first tag36h11 tag in `frame` (with `lens`, refined on the undistorted corners).
 pub fn find_in(frame: &Frame, lens: Option<&Intrinsics>) -> Option<TagSeen> {
+    find_all_in(frame, lens).into_iter().next()
+}
+
+/// Every tag36h11 tag in `frame`, the detector's order (the best first).
+pub fn find_all_in(frame: &Frame, lens: Option<&Intrinsics>) -> Vec<TagSeen> {
     let gray = frame.gray();
-    let view = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray).ok()?;
-    let found = detect_tags(view, TagFamily::Tag36h11, &TagOptions::default(), lens);
-    found.first().map(|t| TagSeen {
-        id: t.id,
-        corners_px: t.corners_px,
-        max_side_px: t.max_side_px,
-    })
+    let Ok(view) = GrayView::new(frame.width_px as usize, frame.height_px as usize, &gray) else {
+        return Vec::new();
+    };
+    detect_tags(view, TagFamily::Tag36h11, &TagOptions::default(), lens)
+        .iter()
+        .map(|t| TagSeen {
+            id: t.id,
+            corners_px: t.corners_px,
+            max_side_px: t.max_side_px,
+        })
+        .collect()
 }
 
 impl App {

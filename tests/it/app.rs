@@ -967,22 +967,15 @@ fn ctrl_o_and_ctrl_shift_s_open_the_path_dialogs() {
     }
 }
 
-/// *Find the tag*: a tag36h11 tag drawn onto the demo's table (lens distortion aside) is found
-/// on the frame on screen and calibrates H and θ through the sheet machinery.
-#[test]
-fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
+/// Draw tag36h11 `id` onto `frame` (the demo's camera), lens distortion aside: a square of side
+/// `size_m` flat on the table, centred across the view, its near edge `near_m` out; AprilTag's
+/// bottom-left, bottom-right, top-right, top-left at its near-left, near-right, far-right,
+/// far-left.
+fn draw_tag(frame: &mut deskrange::source::Frame, near_m: f64, size_m: f64, id: u32) {
     use nalgebra::{SMatrix, SVector};
-    let mut h = harness_sized(
-        AppArgs::default(),
-        State::default(),
-        egui::vec2(1400.0, 1500.0),
-    );
-    calibrate_demo(&mut h);
     let scene = deskrange::synth::Scene::demo().unwrap();
     let cam = scene.camera().unwrap();
-    // A 10 cm square whose near edge is 0.8 m out: AprilTag's bottom-left, bottom-right,
-    // top-right, top-left at its near-left, near-right, far-right, far-left.
-    let corners = cam.sheet_corners_px(0.80, 0.10, 0.10).unwrap();
+    let corners = cam.sheet_corners_px(near_m, size_m, size_m).unwrap();
     let tag = [[-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]];
     let mut a = SMatrix::<f64, 8, 8>::zeros();
     let mut b = SVector::<f64, 8>::zeros();
@@ -999,9 +992,8 @@ fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
     let hm = nalgebra::Matrix3::new(hv[0], hv[1], hv[2], hv[3], hv[4], hv[5], hv[6], hv[7], 1.0);
     let inv = hm.try_inverse().unwrap();
     let grid = deskrange::calib::apriltag::TagFamily::Tag36h11
-        .pattern(17)
+        .pattern(id)
         .unwrap();
-    let mut frame = (**h.state().work.playback.shown.as_ref().unwrap()).clone();
     let w = frame.width_px as usize;
     for y in 0..frame.height_px as usize {
         for x in 0..w {
@@ -1034,6 +1026,52 @@ fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
             }
         }
     }
+}
+
+/// *Find the tag* with two tags in view: both, each of the size typed, give one plane.
+#[test]
+fn find_the_tag_fits_every_tag_in_view() {
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 1500.0),
+    );
+    calibrate_demo(&mut h);
+    let mut frame = (**h.state().work.playback.shown.as_ref().unwrap()).clone();
+    draw_tag(&mut frame, 0.70, 0.08, 17);
+    draw_tag(&mut frame, 0.95, 0.08, 23);
+    h.state_mut().work.playback.shown = Some(std::sync::Arc::new(frame));
+    h.run_steps(2);
+    h.get_by_label("Sheet calibration (no tape measure)")
+        .click();
+    h.run_steps(10);
+    h.state_mut().work.sheet.tag_size = "8cm".to_owned();
+    h.get_by_label("Find the tag").click();
+    h.run_steps(5);
+    h.get_by_label_contains("2 tags (ids ");
+    assert_eq!(h.state().work.sheet.tags.len(), 2);
+    let mut ids: Vec<u32> = h.state().work.sheet.tags.iter().map(|t| t.id).collect();
+    ids.sort_unstable();
+    assert_eq!(ids, [17, 23]);
+    h.get_by_label_contains("H = 0.60");
+    // Picking corners by hand leaves the tags.
+    h.get_by_label("Pick sheet corners").click();
+    h.run_steps(2);
+    assert!(h.state().work.sheet.tags.is_empty());
+}
+
+/// *Find the tag*: a tag36h11 tag drawn onto the demo's table (lens distortion aside) is found
+/// on the frame on screen and calibrates H and θ through the sheet machinery.
+#[test]
+fn find_the_tag_calibrates_the_plane_from_the_frame_on_screen() {
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 1500.0),
+    );
+    calibrate_demo(&mut h);
+    let mut frame = (**h.state().work.playback.shown.as_ref().unwrap()).clone();
+    draw_tag(&mut frame, 0.80, 0.10, 17);
     h.state_mut().work.playback.shown = Some(std::sync::Arc::new(frame));
     h.run_steps(2);
     // Re-marking by the tag: the table moved, so the old plane is set aside and the tag gives the
