@@ -15,7 +15,7 @@ mod args;
 mod calibrate;
 mod calibrate_gripper;
 mod calibrate_live;
-mod calibrate_robot;
+pub(crate) mod calibrate_robot;
 mod calibrate_tag;
 mod demo;
 mod detect;

@@ -22,6 +22,7 @@ pub mod hands;
 pub mod live;
 mod panels;
 mod playback;
+pub mod robot_register;
 pub mod robots;
 pub mod smooth;
 mod state;

@@ -283,6 +283,8 @@ pub struct Work {
     pub(super) smoothed_for: Option<(bool, Profile, usize)>,
     /// The robot outputs, when started.
     pub robots: Option<super::robots::RobotRun>,
+    /// *Robot: register it*: the touch table and its fit.
+    pub robot_register: super::robot_register::RobotRegister,
     /// Sheet calibration in progress.
     pub sheet: accuracy::SheetState,
     /// *Compare with a second camera*: its fields and the last comparison.
@@ -342,6 +344,7 @@ impl Work {
             rerun: None,
             table_grid: None,
             camera_calib: super::camera_calib::CameraCalib::default(),
+            robot_register: super::robot_register::RobotRegister::default(),
             smoothed: Vec::new(),
             hand_states: Vec::new(),
             tag_finder: super::tag_live::TagFinder::default(),

@@ -14,11 +14,12 @@ use std::net::TcpStream;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use crate::app::{calibrate_demo, harness, wait_for_frame};
+use crate::app::{calibrate_demo, harness, harness_sized, wait_for_frame};
 
 use deskrange::ui::robots::RobotForm;
 use deskrange::ui::{App, AppArgs, Command, State};
 use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable as _;
 use serde_json::Value;
 
 /// Step the app until `done` or 10 s.
@@ -168,4 +169,85 @@ fn the_apps_recording_reads_back_with_the_positions_it_sent() {
             }
         }
     }
+}
+
+/// *Robot: register it*: a touch table pasted in (the CLI's CSV: the tag's corners and two points
+/// above the table, touched by a robot turned 120° and 0.42 m off), *Fit* lists each point's
+/// residual, *Apply* puts `[robot]` into the profile with the frame typed, and the evaluated
+/// calibration has it; a table with a bad line says which.
+#[test]
+fn the_robot_is_registered_in_the_app_from_touched_points() {
+    // Tall enough for the side panel's last sections.
+    let mut h = harness_sized(
+        AppArgs::default(),
+        State::default(),
+        egui::vec2(1400.0, 3200.0),
+    );
+    calibrate_demo(&mut h);
+    let (s, c) = 120f64.to_radians().sin_cos();
+    let pose = |p: [f64; 3]| {
+        [
+            c * p[0] - s * p[1] + 0.42,
+            s * p[0] + c * p[1] - 0.10,
+            p[2] - 0.05,
+        ]
+    };
+    let mut csv = deskrange::ui::robot_register::touch_header();
+    csv.push('\n');
+    for w in [
+        [0.85, 0.05, 0.0],
+        [0.85, -0.05, 0.0],
+        [0.95, -0.05, 0.0],
+        [0.95, 0.05, 0.0],
+        [0.70, 0.20, 0.12],
+        [1.10, -0.25, 0.30],
+    ] {
+        let r = pose(w);
+        csv.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            w[0], w[1], w[2], r[0], r[1], r[2]
+        ));
+    }
+    h.get_by_label("Robot: register it (touch points)").click();
+    h.run_steps(3);
+    h.get_by_label_contains("no [robot]");
+    h.state_mut().work.robot_register.csv = "world_x_m,world_y_m\n".to_owned();
+    h.get_by_label("Fit").click();
+    h.run_steps(3);
+    h.get_by_label_contains("the touch table line 1: the header must be exactly");
+    h.state_mut().work.robot_register.csv = csv;
+    h.state_mut().work.robot_register.frame = "ur5_base".to_owned();
+    h.run_steps(2);
+    h.get_by_label("Fit").click();
+    h.run_steps(3);
+    assert!(
+        matches!(h.state().work.robot_register.fit, Some(Ok(_))),
+        "{:?}",
+        h.state().work.robot_register.fit
+    );
+    h.get_by_label_contains("RMS residual 0.000 mm over 6 points");
+    h.get_by_label("Apply [robot] to the profile").click();
+    h.run_steps(5);
+    h.get_by_label_contains("[robot] frame ur5_base");
+    let cal = h.state().work.eval.calibration.as_ref().unwrap().clone();
+    let robot = cal.robot().unwrap();
+    assert_eq!(robot.frame, "ur5_base");
+    let p = robot.robot_from_world.transform_point([0.85, 0.05, 0.0]);
+    let want = pose([0.85, 0.05, 0.0]);
+    assert!(
+        p.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+        "{p:?}"
+    );
+    h.get_by_label("Remove [robot]").click();
+    h.run_steps(5);
+    assert!(
+        h.state()
+            .work
+            .eval
+            .calibration
+            .as_ref()
+            .unwrap()
+            .robot()
+            .is_none()
+    );
 }

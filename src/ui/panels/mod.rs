@@ -51,6 +51,7 @@ pub fn workspace_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command
                 detector::detector_section_ui(ui, app, commands);
                 live::live_section_ui(ui, app);
                 robots::robots_section_ui(ui, app);
+                crate::ui::robot_register::robot_register_ui(ui, app);
                 crate::ui::compare::compare_section_ui(ui, app);
             });
         });
