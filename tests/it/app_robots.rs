@@ -184,25 +184,11 @@ fn the_robot_is_registered_in_the_app_from_touched_points() {
         egui::vec2(1400.0, 3200.0),
     );
     calibrate_demo(&mut h);
-    let (s, c) = 120f64.to_radians().sin_cos();
-    let pose = |p: [f64; 3]| {
-        [
-            c * p[0] - s * p[1] + 0.42,
-            s * p[0] + c * p[1] - 0.10,
-            p[2] - 0.05,
-        ]
-    };
+    use crate::robot::{WORLD, apply, pose};
     let mut csv = deskrange::ui::robot_register::touch_header();
     csv.push('\n');
-    for w in [
-        [0.85, 0.05, 0.0],
-        [0.85, -0.05, 0.0],
-        [0.95, -0.05, 0.0],
-        [0.95, 0.05, 0.0],
-        [0.70, 0.20, 0.12],
-        [1.10, -0.25, 0.30],
-    ] {
-        let r = pose(w);
+    for w in WORLD {
+        let r = apply(&pose(), w);
         csv.push_str(&format!(
             "{},{},{},{},{},{}\n",
             w[0], w[1], w[2], r[0], r[1], r[2]
@@ -233,7 +219,7 @@ fn the_robot_is_registered_in_the_app_from_touched_points() {
     let robot = cal.robot().unwrap();
     assert_eq!(robot.frame, "ur5_base");
     let p = robot.robot_from_world.transform_point([0.85, 0.05, 0.0]);
-    let want = pose([0.85, 0.05, 0.0]);
+    let want = apply(&pose(), [0.85, 0.05, 0.0]);
     assert!(
         p.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
         "{p:?}"

@@ -50,6 +50,20 @@ fn reading(cell: &str, k: u64) -> FusedFrame {
     }
 }
 
+/// How many of `rows` name two cells.
+fn seen_by_both<'a>(rows: impl IntoIterator<Item = &'a Value>) -> usize {
+    rows.into_iter()
+        .filter(|r| r["cells"].as_array().unwrap().len() == 2)
+        .count()
+}
+
+/// The fused track ids of `rows`.
+fn track_ids<'a>(rows: impl IntoIterator<Item = &'a Value>) -> std::collections::BTreeSet<u64> {
+    rows.into_iter()
+        .map(|r| r["track_id"].as_u64().unwrap())
+        .collect()
+}
+
 #[test]
 fn two_live_cells_through_a_router_are_fused_into_one_track() {
     let (_router, endpoint) = crate::helpers::zenoh_router();
@@ -160,13 +174,26 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
         .map(|l| serde_json::from_str::<Value>(l).unwrap())
         .partition(|r| r["label"] == "hand");
     assert!(rows.len() >= 40, "{} rows: {stderr}", rows.len());
-    // The hand a sees holds the one fused cup.
+    // The hand a sees holds the one fused cup (once the objects' fuser has it: a hand that
+    // arrives before the first fused frame of its object holds nothing known yet).
     assert!(!hands.is_empty(), "no fused hand: {stderr}");
     let cup = rows[0]["track_id"].as_u64().unwrap();
+    let mut holding = 0;
     for h in &hands {
         assert_eq!(h["activity"], "holding", "{h}");
-        assert_eq!(h["holding_track_id"].as_u64(), Some(cup), "{h}");
+        match h["holding_track_id"].as_u64() {
+            Some(id) => {
+                assert_eq!(id, cup, "{h}");
+                holding += 1;
+            }
+            None => assert_eq!(holding, 0, "the cup forgotten after it was known: {h}"),
+        }
     }
+    assert!(
+        holding * 10 >= hands.len() * 9,
+        "{holding} of {} hold the cup",
+        hands.len()
+    );
     assert!(
         fused_hands_sub
             .recv_timeout(Duration::from_secs(10))
@@ -461,19 +488,13 @@ fn a_hand_two_cells_see_is_one_fused_hand_holding_the_fused_cup() {
         assert_eq!(h["holding_track_id"].as_u64(), Some(cup), "{h}");
         assert!(h["track_id"].as_u64().unwrap() > 1_000_000, "{h}");
     }
-    let two = hands
-        .iter()
-        .filter(|h| h["cells"].as_array().unwrap().len() == 2)
-        .count();
+    let two = seen_by_both(hands.iter().copied());
     assert!(
         two * 10 >= hands.len() * 9,
         "{two} of {} seen by both",
         hands.len()
     );
-    let ids: std::collections::BTreeSet<u64> = hands
-        .iter()
-        .map(|h| h["track_id"].as_u64().unwrap())
-        .collect();
+    let ids = track_ids(hands.iter().copied());
     assert_eq!(ids.len(), 1, "one fused hand: {ids:?}");
     // Object rows carry no hand fields.
     assert!(
@@ -519,19 +540,13 @@ fn offline_clock_offsets_are_found_from_the_motion() {
         .unwrap_or_else(|| panic!("{stderr}"));
     let offset: f64 = said.split(' ').next().unwrap().parse().unwrap();
     assert!((offset + 1.5).abs() < 0.005, "{said}");
-    let both = rows
-        .iter()
-        .filter(|r| r["cells"].as_array().unwrap().len() == 2)
-        .count();
+    let both = seen_by_both(&rows);
     assert!(
         both * 10 >= rows.len() * 9,
         "{both} of {} rows fused from both cells",
         rows.len()
     );
-    let ids: std::collections::BTreeSet<u64> = rows
-        .iter()
-        .map(|r| r["track_id"].as_u64().unwrap())
-        .collect();
+    let ids = track_ids(&rows);
     assert_eq!(ids.len(), 2, "one fused track per object: {ids:?}");
     let (stderr, rows) = fuse(&["--clock-offsets", "none"]);
     assert!(

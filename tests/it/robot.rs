@@ -21,7 +21,7 @@ fn bin() -> Command {
 
 /// A robot base turned by 120° about the table's up axis, 0.42 m ahead and 5 cm below the table
 /// top: `robot_from_world`, row-major.
-fn pose() -> [f64; 16] {
+pub(crate) fn pose() -> [f64; 16] {
     let (s, c) = 120f64.to_radians().sin_cos();
     [
         c, -s, 0.0, 0.42, //
@@ -31,12 +31,12 @@ fn pose() -> [f64; 16] {
     ]
 }
 
-fn apply(m: &[f64], p: [f64; 3]) -> [f64; 3] {
+pub(crate) fn apply(m: &[f64], p: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|i| m[4 * i] * p[0] + m[4 * i + 1] * p[1] + m[4 * i + 2] * p[2] + m[4 * i + 3])
 }
 
 /// World points an operator might touch: a tag's corners on the table, and two points above it.
-const WORLD: [[f64; 3]; 6] = [
+pub(crate) const WORLD: [[f64; 3]; 6] = [
     [0.85, 0.05, 0.0],
     [0.85, -0.05, 0.0],
     [0.95, -0.05, 0.0],
