@@ -237,3 +237,37 @@ fn the_robot_is_registered_in_the_app_from_touched_points() {
             .is_none()
     );
 }
+
+/// With `[robot]`, *View › Table grid* also draws the robot base's axes where the registration
+/// puts them: a base 0.8 m ahead of the demo camera's foot, its axes from its origin's pixel;
+/// without `[robot]`, none.
+#[test]
+fn the_robot_base_axes_are_drawn_where_the_registration_puts_them() {
+    use deskrange::solver::Profile;
+    use deskrange::ui::table_grid::{ROBOT_AXIS_M, pixel_of, robot_axes_polylines};
+    let text = std::fs::read_to_string(crate::helpers::demo("profile.toml")).unwrap();
+    let plain = Profile::from_toml_str(&text).unwrap().validate().unwrap();
+    assert!(robot_axes_polylines(&plain).is_empty());
+    // robot_from_world: the base 0.8 m ahead (World x), turned 90°.
+    let robot = "\n[robot]\nrobot_from_world = [0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.8, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]\n";
+    let cal = Profile::from_toml_str(&format!("{text}{robot}"))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let axes = robot_axes_polylines(&cal);
+    let drawn: std::collections::BTreeSet<usize> = axes.iter().map(|(a, _)| *a).collect();
+    assert_eq!(drawn, [0, 1, 2].into(), "{axes:?}");
+    let origin = pixel_of(&cal, [0.0; 3]).unwrap();
+    for (axis, line) in &axes {
+        let first = line[0];
+        assert!(
+            (first[0] - origin[0]).abs() < 1e-9 && (first[1] - origin[1]).abs() < 1e-9,
+            "axis {axis} starts at {first:?}, the origin is at {origin:?}"
+        );
+        let mut tip = [0.0; 3];
+        tip[*axis] = ROBOT_AXIS_M;
+        let end = pixel_of(&cal, tip).unwrap();
+        let last = line[line.len() - 1];
+        assert!((last[0] - end[0]).abs() < 1e-9 && (last[1] - end[1]).abs() < 1e-9);
+    }
+}

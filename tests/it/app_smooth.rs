@@ -57,7 +57,7 @@ fn the_table_grid_lies_on_the_calibrated_plane() {
     h.state_mut().state.overlay.table_grid = true;
     h.run_steps(2);
     let app = h.state();
-    let (_, lines) = app.work.table_grid.as_ref().expect("the grid");
+    let (_, lines, _) = app.work.table_grid.as_ref().expect("the grid");
     assert!(lines.len() >= 10, "{} lines", lines.len());
     // The projection the grid is drawn with puts the marker's table ends where they were clicked.
     let cal = app.work.eval.calibration.as_ref().unwrap();
