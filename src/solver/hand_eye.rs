@@ -20,6 +20,9 @@ use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SymmetricEigen, Vector3};
 use thiserror::Error;
 
 use crate::solver::camera::Intrinsics;
+use crate::solver::robot::nearest_rotation;
+use crate::solver::sheet::planar_pose;
+use crate::solver::tags::local_corners;
 use crate::solver::transform::RigidTransform;
 
 /// The fewest views a fit accepts (two robot motions about different axes fix both unknowns;
@@ -131,59 +134,21 @@ fn inverse(a: &Pose) -> Pose {
     (rt, -(rt * a.1))
 }
 
-/// The rotation nearest to `m` (Frobenius), never a reflection.
-fn nearest_rotation(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
-    let svd = m.svd(true, true);
-    let (u, v_t) = (svd.u?, svd.v_t?);
-    let d = (u * v_t).determinant().signum();
-    Some(u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * v_t)
-}
-
 /// The tag's corners in its own frame (x right, y up the print, z out of it), AprilTag's order.
 fn tag_corners(size_m: f64) -> [Vector3<f64>; 4] {
-    let h = 0.5 * size_m;
-    [[-h, -h], [h, -h], [h, h], [-h, h]].map(|[x, y]| Vector3::new(x, y, 0.0))
+    local_corners(size_m).map(|[x, y]| Vector3::new(x, y, 0.0))
 }
 
 /// `camera_from_tag` from the corners' homography (undistorted, normalised), or `None`.
 fn tag_pose(k: &Intrinsics, size_m: f64, corners_px: &[[f64; 2]; 4]) -> Option<Pose> {
-    let local = tag_corners(size_m);
-    let mut a = DMatrix::<f64>::zeros(9, 9);
-    for (i, (raw, p)) in corners_px.iter().zip(&local).enumerate() {
-        let ideal = k.undistort_pixel(*raw).ok()?.pixel_px;
-        let u = (ideal[0] - k.cx_px) / k.fx_px;
-        let v = (ideal[1] - k.cy_px) / k.fy_px;
-        let (x, y) = (p[0], p[1]);
-        let rows = [
-            [x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u],
-            [0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y, -v],
-        ];
-        for (r, row) in rows.iter().enumerate() {
-            for (c, value) in row.iter().enumerate() {
-                a[(2 * i + r, c)] = *value;
-            }
-        }
+    let mut normalised = [[0.0; 2]; 4];
+    for (raw, n) in corners_px.iter().zip(&mut normalised) {
+        let [x, y, _] = k.back_project(k.undistort_pixel(*raw).ok()?.pixel_px, 1.0);
+        *n = [x, y];
     }
-    // The ninth row stays zero: the SVD of a square matrix gives the whole null space.
-    let svd = a.svd(false, true);
-    let v_t = svd.v_t?;
-    let (smallest, _) = svd
-        .singular_values
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let h = v_t.row(smallest);
-    let h1 = Vector3::new(h[0], h[3], h[6]);
-    let h2 = Vector3::new(h[1], h[4], h[7]);
-    let h3 = Vector3::new(h[2], h[5], h[8]);
-    let mut lambda = 2.0 / (h1.norm() + h2.norm());
-    if (lambda * h3)[2] < 0.0 {
-        lambda = -lambda;
-    }
-    let (r1, r2) = (lambda * h1, lambda * h2);
-    let r = nearest_rotation(&Matrix3::from_columns(&[r1, r2, r1.cross(&r2)]))?;
-    let t = lambda * h3;
-    (t.iter().all(|v| v.is_finite()) && t[2] > 0.0).then_some((r, t))
+    let (r, t) = planar_pose(&local_corners(size_m), &normalised)?;
+    let t = Vector3::from(t);
+    (t[2] > 0.0).then(|| (Matrix3::from_fn(|i, j| r[i][j]), t))
 }
 
 /// RMS spread of the gripper's rotations (relative to the first view) about their second

@@ -197,6 +197,27 @@ fn check_spread(points: &[Vector3<f64>], frame: PointFrame) -> Result<(), Regist
     Ok(())
 }
 
+/// The rotation nearest to `m` (Frobenius), never a reflection: with `m = U Σ Vᵀ`,
+/// `U · diag(1, 1, d) · Vᵀ`, `d` flipping the direction of the smallest singular value when
+/// `U Vᵀ` is a reflection (Kabsch's fix); `None` when the decomposition fails.
+pub(crate) fn nearest_rotation(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let svd = m.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let mut d = Vector3::repeat(1.0);
+    if (u * v_t).determinant() < 0.0 {
+        let smallest = svd
+            .singular_values
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map_or(2, |(i, _)| i);
+        if let Some(v) = d.get_mut(smallest) {
+            *v = -1.0;
+        }
+    }
+    Some(u * Matrix3::from_diagonal(&d) * v_t)
+}
+
 /// Fit `robot_from_world` (rigid, no scale) to touched point pairs.
 ///
 /// # Errors
@@ -236,24 +257,7 @@ pub fn fit_robot_from_world(pairs: &[PointPair]) -> Result<RobotFit, Registratio
         .zip(&robot)
         .map(|(w, r)| (r - robot_mean) * (w - world_mean).transpose())
         .sum();
-    let svd = m.svd(true, true);
-    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(RegistrationError::Decomposition);
-    };
-    // The det fix: flip the direction of the smallest singular value when U Vᵀ is a reflection.
-    let mut d = Vector3::repeat(1.0);
-    if (u * v_t).determinant() < 0.0 {
-        let smallest = svd
-            .singular_values
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))
-            .map_or(2, |(i, _)| i);
-        if let Some(v) = d.get_mut(smallest) {
-            *v = -1.0;
-        }
-    }
-    let rotation = u * Matrix3::from_diagonal(&d) * v_t;
+    let rotation = nearest_rotation(&m).ok_or(RegistrationError::Decomposition)?;
     let translation = robot_mean - rotation * world_mean;
     if !(rotation.iter().all(|v| v.is_finite()) && translation.iter().all(|v| v.is_finite())) {
         return Err(RegistrationError::Decomposition);

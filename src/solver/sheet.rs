@@ -220,8 +220,25 @@ fn homography(src: &[[f64; 2]; 4], dst: &[[f64; 2]; 4]) -> Option<[[f64; 3]; 3]>
     Some([[h[0], h[1], h[2]], [h[3], h[4], h[5]], [h[6], h[7], 1.0]])
 }
 
+/// The pose of a planar square or sheet from its four corners: `camera_from_plane` as a
+/// row-major rotation and a translation, from the homography of its own plane's points
+/// (`plane_pts`, z = 0) to the corners' normalised image points; `None` when degenerate.
+pub(crate) fn planar_pose(
+    plane_pts: &[[f64; 2]; 4],
+    normalised: &[[f64; 2]; 4],
+) -> Option<([V3; 3], V3)> {
+    frame_from_homography(&homography(plane_pts, normalised)?)
+}
+
 /// Pose (rotation vector, translation) of the sheet from a homography in normalised coordinates.
 fn pose_from_homography(h: &[[f64; 3]; 3]) -> Option<(V3, V3)> {
+    let (r, t) = frame_from_homography(h)?;
+    let w = rotation_vector(&r);
+    (w.iter().all(|v| v.is_finite())).then_some((w, t))
+}
+
+/// Rotation (row-major) and translation of the plane from a homography in normalised coordinates.
+fn frame_from_homography(h: &[[f64; 3]; 3]) -> Option<([V3; 3], V3)> {
     let h1 = [h[0][0], h[1][0], h[2][0]];
     let h2 = [h[0][1], h[1][1], h[2][1]];
     let h3 = [h[0][2], h[1][2], h[2][2]];
@@ -243,8 +260,7 @@ fn pose_from_homography(h: &[[f64; 3]; 3]) -> Option<(V3, V3)> {
         [r1[1], r2[1], r3[1]],
         [r1[2], r2[2], r3[2]],
     ];
-    let w = rotation_vector(&r);
-    (w.iter().chain(&t).all(|v| v.is_finite())).then_some((w, t))
+    (r.iter().flatten().chain(&t).all(|v| v.is_finite())).then_some((r, t))
 }
 
 /// Undistorted pixel of a point in camera coordinates.

@@ -76,7 +76,7 @@ pub struct TagsPlane {
 }
 
 /// The square's corners in its own frame (x right, y up the print), AprilTag's order.
-fn local_corners(size_m: f64) -> [[f64; 2]; 4] {
+pub(crate) fn local_corners(size_m: f64) -> [[f64; 2]; 4] {
     let h = 0.5 * size_m;
     [[-h, -h], [h, -h], [h, h], [-h, h]]
 }
