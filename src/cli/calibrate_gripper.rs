@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::{Context as _, Result, bail};
 use nalgebra::{Quaternion, UnitQuaternion};
 
-use super::calibrate_robot::RobotArgs;
+use super::calibrate_robot::{RobotArgs, csv_records, finite_field};
 use crate::calib::apriltag::{GrayView, TagFamily, TagOptions, detect_tags_seeking};
 use crate::session;
 use crate::solver::hand_eye::{GripperTagView, fit_gripper_tag};
@@ -39,52 +39,14 @@ pub struct GripperPose {
 /// finite, a quaternion that is not of unit length, an image named twice — each named by `name`,
 /// its line (from 1) and its column.
 pub fn parse_poses_csv(text: &str, name: &str) -> Result<Vec<GripperPose>> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((header_index, header)) = lines.next() else {
-        bail!(
-            "{name} is empty: its first line must be {}",
-            POSES_HEADER.join(",")
-        );
-    };
-    let columns: Vec<&str> = header
-        .trim_start_matches('\u{feff}')
-        .split(',')
-        .map(str::trim)
-        .collect();
-    if columns != POSES_HEADER {
-        bail!(
-            "{name} line {}: the header must be exactly {}, got {}",
-            header_index + 1,
-            POSES_HEADER.join(","),
-            header.trim()
-        );
-    }
     let mut poses: Vec<GripperPose> = Vec::new();
-    for (i, line) in lines {
-        let number = i + 1;
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    for (number, fields) in csv_records(text, name, &POSES_HEADER)? {
         let [image, numbers @ ..] = fields.as_slice() else {
             continue;
         };
-        if fields.len() != POSES_HEADER.len() {
-            bail!(
-                "{name} line {number}: must have {} comma-separated fields ({}), got {}",
-                POSES_HEADER.len(),
-                POSES_HEADER.join(","),
-                fields.len()
-            );
-        }
         let mut values = [0.0; 7];
         for ((value, field), column) in values.iter_mut().zip(numbers).zip(&POSES_HEADER[1..]) {
-            *value = match field.parse::<f64>() {
-                Ok(v) if v.is_finite() => v,
-                _ => bail!(
-                    "{name} line {number}, column {column}: must be a finite number, got \"{field}\""
-                ),
-            };
+            *value = finite_field(field, name, number, column, "")?;
         }
         let [x, y, z, qx, qy, qz, qw] = values;
         let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();

@@ -69,59 +69,87 @@ pub struct RobotArgs {
     pub robot_frame: Option<String>,
 }
 
-/// The point pairs of a touch file, or the line and column that is wrong.
+/// The records of a CSV file whose first non-blank line must be exactly `header`: each later
+/// non-blank line's number (from 1) and its fields, trimmed, `header.len()` of them.
 ///
 /// # Errors
-/// A header other than [`TOUCH_HEADER`], a line without six fields, a field that is not a finite
-/// number — each named by `name`, its line (from 1) and its column.
-pub fn parse_touch_csv(text: &str, name: &str) -> Result<Vec<PointPair>> {
-    let mut lines = text.lines().enumerate();
-    let header = loop {
-        match lines.next() {
-            None => bail!(
-                "{name} is empty: its first line must be {}",
-                TOUCH_HEADER.join(",")
-            ),
-            Some((_, l)) if l.trim().is_empty() => {}
-            Some((i, l)) => break (i + 1, l),
-        }
+/// An empty file, another header, a line with another number of fields — each named by `name`
+/// and its line.
+pub(super) fn csv_records<'a>(
+    text: &'a str,
+    name: &str,
+    header: &[&str],
+) -> Result<Vec<(usize, Vec<&'a str>)>> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((header_index, first)) = lines.next() else {
+        bail!(
+            "{name} is empty: its first line must be {}",
+            header.join(",")
+        );
     };
-    let (header_line, header) = header;
-    let columns: Vec<&str> = header
+    let columns: Vec<&str> = first
         .trim_start_matches('\u{feff}')
         .split(',')
         .map(str::trim)
         .collect();
-    if columns != TOUCH_HEADER {
+    if columns != header {
         bail!(
-            "{name} line {header_line}: the header must be exactly {}, got {}",
-            TOUCH_HEADER.join(","),
-            header.trim()
+            "{name} line {}: the header must be exactly {}, got {}",
+            header_index + 1,
+            header.join(","),
+            first.trim()
         );
     }
+    lines
+        .map(|(i, line)| {
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            if fields.len() != header.len() {
+                bail!(
+                    "{name} line {}: must have {} comma-separated fields ({}), got {}",
+                    i + 1,
+                    header.len(),
+                    header.join(","),
+                    fields.len()
+                );
+            }
+            Ok((i + 1, fields))
+        })
+        .collect()
+}
+
+/// A CSV field that must be a finite number (`unit` said in the refusal, e.g. ` (metres)`).
+///
+/// # Errors
+/// Anything else, named by `name`, its line and its column.
+pub(super) fn finite_field(
+    field: &str,
+    name: &str,
+    line: usize,
+    column: &str,
+    unit: &str,
+) -> Result<f64> {
+    match field.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => bail!(
+            "{name} line {line}, column {column}: must be a finite number{unit}, got \"{field}\""
+        ),
+    }
+}
+
+/// The point pairs of a touch file, or the line and column that is wrong.
+///
+/// # Errors
+/// A header other than [`TOUCH_HEADER`], a line without six fields, a field that is not a
+/// finite number — each named by `name`, its line (from 1) and its column.
+pub fn parse_touch_csv(text: &str, name: &str) -> Result<Vec<PointPair>> {
     let mut pairs = Vec::new();
-    for (i, line) in lines {
-        let number = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if fields.len() != TOUCH_HEADER.len() {
-            bail!(
-                "{name} line {number}: must have {} comma-separated fields ({}), got {}",
-                TOUCH_HEADER.len(),
-                TOUCH_HEADER.join(","),
-                fields.len()
-            );
-        }
+    for (number, fields) in csv_records(text, name, &TOUCH_HEADER)? {
         let mut values = [0.0; 6];
         for ((value, field), column) in values.iter_mut().zip(&fields).zip(TOUCH_HEADER) {
-            *value = match field.parse::<f64>() {
-                Ok(v) if v.is_finite() => v,
-                _ => bail!(
-                    "{name} line {number}, column {column}: must be a finite number (metres), got \"{field}\""
-                ),
-            };
+            *value = finite_field(field, name, number, column, " (metres)")?;
         }
         let [wx, wy, wz, rx, ry, rz] = values;
         pairs.push(PointPair {
@@ -197,6 +225,14 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
     )
 }
 
+/// The frame name `[robot]` gets: the one given, else the profile's, else `base_link`.
+pub(crate) fn robot_frame_name(given: Option<&str>, current: Option<&RobotSection>) -> String {
+    given.map_or_else(
+        || current.map_or_else(|| DEFAULT_ROBOT_FRAME.to_owned(), |r| r.frame.clone()),
+        str::to_owned,
+    )
+}
+
 /// `[robot]` with `robot_from_world` and its residual written into `profile`, saved to
 /// `--output`.
 pub(super) fn write_robot(
@@ -206,11 +242,7 @@ pub(super) fn write_robot(
     residual_m: f64,
     name: &str,
 ) -> Result<()> {
-    let frame = args
-        .robot_frame
-        .clone()
-        .or_else(|| profile.robot.as_ref().map(|r| r.frame.clone()))
-        .unwrap_or_else(|| DEFAULT_ROBOT_FRAME.to_owned());
+    let frame = robot_frame_name(args.robot_frame.as_deref(), profile.robot.as_ref());
     profile.robot = Some(RobotSection {
         frame,
         robot_from_world: robot_from_world.to_matrix_row_major().to_vec(),

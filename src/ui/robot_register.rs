@@ -105,17 +105,11 @@ pub fn robot_register_ui(ui: &mut Ui, app: &mut super::App) {
             None => {}
         }
         if let Some(fit) = apply {
-            let typed = app.work.robot_register.frame.trim().to_owned();
-            let frame = if typed.is_empty() {
-                app.work
-                    .form
-                    .passthrough
-                    .robot
-                    .as_ref()
-                    .map_or_else(|| DEFAULT_ROBOT_FRAME.to_owned(), |r| r.frame.clone())
-            } else {
-                typed
-            };
+            let typed = app.work.robot_register.frame.trim();
+            let frame = crate::cli::calibrate_robot::robot_frame_name(
+                (!typed.is_empty()).then_some(typed),
+                app.work.form.passthrough.robot.as_ref(),
+            );
             app.work.form.passthrough.robot = Some(RobotSection {
                 frame,
                 robot_from_world: fit.robot_from_world.to_matrix_row_major().to_vec(),
