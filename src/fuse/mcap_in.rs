@@ -204,6 +204,14 @@ fn gaussian_of(r: &ObjectHypothesisWithPose) -> Gaussian {
     }
 }
 
+/// A Detection3DArray from CDR (with its encapsulation header), and its header's stamp, seconds.
+fn parse_array(cdr_bytes: &[u8]) -> Result<(Detection3DArray, f64), String> {
+    let array: Detection3DArray = cdr::deserialize(cdr_bytes).map_err(|e| e.to_string())?;
+    let stamp = &array.header.stamp;
+    let stamp_s = f64::from(stamp.sec) + 1e-9 * f64::from(stamp.nanosec);
+    Ok((array, stamp_s))
+}
+
 /// One `/<cell>/hands` Detection3DArray (CDR) as cell `cell`'s hands frame: each hand's grasp
 /// point (its first result, whose class says what it does) and, while holding, the held object's
 /// track (`track:<id>`, its second result). Hands of an unknown class or an unknown covariance
@@ -213,9 +221,7 @@ fn gaussian_of(r: &ObjectHypothesisWithPose) -> Gaussian {
 /// The bytes are not a Detection3DArray.
 pub fn decode_hands(cell: &str, cdr_bytes: &[u8]) -> Result<super::hands::HandsFrame, String> {
     use super::hands::{Activity, HAND_LABEL, HandState, HandsFrame};
-    let array: Detection3DArray = cdr::deserialize(cdr_bytes).map_err(|e| e.to_string())?;
-    let stamp = &array.header.stamp;
-    let stamp_s = f64::from(stamp.sec) + 1e-9 * f64::from(stamp.nanosec);
+    let (array, stamp_s) = parse_array(cdr_bytes)?;
     let mut observations = Vec::new();
     let mut states = std::collections::BTreeMap::new();
     for (i, d) in array.detections.into_iter().enumerate() {
@@ -266,9 +272,7 @@ pub fn decode_hands(cell: &str, cdr_bytes: &[u8]) -> Result<super::hands::HandsF
 /// # Errors
 /// The bytes are not a Detection3DArray.
 pub fn decode_detections(cell: &str, cdr_bytes: &[u8]) -> Result<CellFrame, String> {
-    let array: Detection3DArray = cdr::deserialize(cdr_bytes).map_err(|e| e.to_string())?;
-    let stamp = &array.header.stamp;
-    let stamp_s = f64::from(stamp.sec) + 1e-9 * f64::from(stamp.nanosec);
+    let (array, stamp_s) = parse_array(cdr_bytes)?;
     let observations = array
         .detections
         .into_iter()
@@ -287,18 +291,6 @@ pub fn decode_detections(cell: &str, cdr_bytes: &[u8]) -> Result<CellFrame, Stri
         stamp_s,
         observations,
     })
-}
-
-/// Every cell frame in `path`, in the file's order.
-///
-/// # Errors
-/// [`FuseInputError`] naming the file.
-pub fn read_recording(path: &Path) -> Result<Vec<CellFrame>, FuseInputError> {
-    let bytes = std::fs::read(path).map_err(|source| FuseInputError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
-    frames_of_recording(&bytes, path)
 }
 
 /// What the records seen so far say.
