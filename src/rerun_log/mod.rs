@@ -434,6 +434,8 @@ fn run(
 pub const ROBOT_AXIS_M: f64 = 0.15;
 /// Length of the table World frame's axes (`world/table/axes`), metres.
 pub const TABLE_AXIS_M: f64 = 0.1;
+/// The colours of drawn x, y, z axes (red, green, blue), here and in the app's overlay.
+pub const AXIS_RGB: [[u8; 3]; 3] = [[230, 40, 40], [40, 200, 40], [40, 90, 230]];
 
 pub(crate) fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
@@ -493,11 +495,7 @@ fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunErr
             };
             [[l, 0.0, 0.0], [0.0, l, 0.0], [0.0, 0.0, l]].map(|e| f32x3(turn.transform_point(e)))
         };
-        let rgb = [
-            rerun::Color::from_rgb(230, 40, 40),
-            rerun::Color::from_rgb(40, 200, 40),
-            rerun::Color::from_rgb(40, 90, 230),
-        ];
+        let rgb = AXIS_RGB.map(|[r, g, b]| rerun::Color::from_rgb(r, g, b));
         rec.log_static(
             "world/robot_base",
             &rerun::Arrows3D::from_vectors(axes(&RigidTransform::IDENTITY, ROBOT_AXIS_M))

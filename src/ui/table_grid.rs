@@ -62,8 +62,8 @@ pub fn grid_polylines(calibration: &Calibration) -> Vec<Vec<[f64; 2]>> {
     )
 }
 
-/// Length of the robot base's axes drawn, metres.
-pub const ROBOT_AXIS_M: f64 = 0.15;
+/// Length of the robot base's axes drawn, metres: as long as in Rerun.
+pub use crate::rerun_log::ROBOT_AXIS_M;
 
 /// With `[robot]`: the robot base's x, y, z axes (each [`ROBOT_AXIS_M`] from its origin) as
 /// raw-pixel polylines, the visible parts of each, by axis (0 = x); empty without `[robot]`.
@@ -118,11 +118,7 @@ pub(crate) fn table_grid_overlay_ui(painter: &Painter, app: &App) {
         let pts: Vec<egui::Pos2> = line.iter().map(|p| v.screen_from_image(*p)).collect();
         painter.add(egui::Shape::line(pts, stroke));
     }
-    let colours = [
-        egui::Color32::from_rgb(230, 40, 40),
-        egui::Color32::from_rgb(40, 200, 40),
-        egui::Color32::from_rgb(40, 90, 230),
-    ];
+    let colours = crate::rerun_log::AXIS_RGB.map(|[r, g, b]| egui::Color32::from_rgb(r, g, b));
     for (axis, line) in axes {
         let colour = colours.get(*axis).copied().unwrap_or(theme::TABLE_GRID);
         let pts: Vec<egui::Pos2> = line.iter().map(|p| v.screen_from_image(*p)).collect();
