@@ -399,16 +399,19 @@ fn recording_with_hand(
         };
         let array = detections_array(&frame, None);
         let ns = array.header.stamp.as_unix_ns();
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: k,
-                log_time: ns,
-                publish_time: ns,
-            },
-            &array.to_cdr().unwrap(),
-        )
-        .unwrap();
+        let mut write = |channel_id: u16, array: &Detection3DArray| {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: k,
+                    log_time: ns,
+                    publish_time: ns,
+                },
+                &array.to_cdr().unwrap(),
+            )
+            .unwrap();
+        };
+        write(channel, &array);
         if let Some((activity, holds)) = hand {
             let cup = frame.objects[0].position.mean_m;
             let mut hand_frame = frame.clone();
@@ -427,16 +430,7 @@ fn recording_with_hand(
                 second.hypothesis.class_id = format!("track:{held}");
                 d.results.push(second);
             }
-            w.write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id: hands_channel,
-                    sequence: k,
-                    log_time: ns,
-                    publish_time: ns,
-                },
-                &hands.to_cdr().unwrap(),
-            )
-            .unwrap();
+            write(hands_channel, &hands);
         }
     }
     w.finish().unwrap();

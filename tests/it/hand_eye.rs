@@ -415,7 +415,7 @@ fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
     std::fs::write(dir.path().join("poses.csv"), &poses).unwrap();
     let profile = dir.path().join("cell.toml");
     std::fs::write(&profile, cell.cam.profile_toml(0.8, 0.0, 0.2, "")).unwrap();
-    let run = |poses: &str, extra: &[&str]| {
+    let run = |images: &str, poses: &str, extra: &[&str]| {
         std::fs::write(dir.path().join("p.csv"), poses).unwrap();
         bin()
             .args([
@@ -426,7 +426,7 @@ fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
                 "8cm",
                 "--images",
             ])
-            .arg(dir.path().join("pose*.png"))
+            .arg(dir.path().join(images))
             .arg("--poses")
             .arg(dir.path().join("p.csv"))
             .arg("--profile")
@@ -437,7 +437,7 @@ fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
             .output()
             .unwrap()
     };
-    let out = run(&poses, &[]);
+    let out = run("pose*.png", &poses, &[]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(
@@ -460,7 +460,7 @@ fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
 
     // Refusals, each naming what is wrong.
     let err = |poses: &str, extra: &[&str]| {
-        let out = run(poses, extra);
+        let out = run("pose*.png", poses, extra);
         assert!(!out.status.success());
         String::from_utf8_lossy(&out.stderr).into_owned()
     };
@@ -485,27 +485,7 @@ fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
         "{e}"
     );
     let two: String = poses.lines().take(3).map(|l| format!("{l}\n")).collect();
-    let out = bin()
-        .args([
-            "calibrate",
-            "robot",
-            "--gripper-tag",
-            "--size",
-            "8cm",
-            "--images",
-        ])
-        .arg(dir.path().join("pose0[01].png"))
-        .arg("--poses")
-        .arg({
-            std::fs::write(dir.path().join("two.csv"), &two).unwrap();
-            dir.path().join("two.csv")
-        })
-        .arg("--profile")
-        .arg(&profile)
-        .arg("--output")
-        .arg(dir.path().join("robot.toml"))
-        .output()
-        .unwrap();
+    let out = run("pose0[01].png", &two, &[]);
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(
         e.contains("2 views of the gripper's tag: at least 3"),
