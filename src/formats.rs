@@ -132,7 +132,7 @@ pub struct DetectionRecord {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HandRecord {
-    /// The grasp point, halfway between the thumb tip and the index tip, raw image pixels.
+    /// The grasp point, the centroid of the thumb, index and middle fingertips, raw image pixels.
     pub grasp_point_px: [f64; 2],
     /// Open (some fingertip far from the wrist) or closed.
     pub open: bool,

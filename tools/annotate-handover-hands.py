@@ -13,8 +13,10 @@ that the hand-found rate counts them.
 Usage (the mediapipe wheel in its own venv):
     python3 tools/annotate-handover-hands.py tests/data/handover [--overlays DIR]
 writes hands1.jsonl and hands2.jsonl: one line per frame, {"frame", "hands": [{"handedness",
-"bbox_xyxy_px", "landmarks_px", "grasp_point_px"}]} (grasp point: halfway between the thumb tip
-and the index tip, as deskrange defines it).
+"bbox_xyxy_px", "landmarks_px", "grasp_point_px"}]} (grasp point: the centroid of the thumb,
+index and middle fingertips, landmarks 4, 8 and 12, as deskrange defines it; the files were
+written with the thumb–index midpoint first and their grasp points recomputed from their landmarks
+when the definition changed).
 """
 import argparse
 import json
@@ -62,7 +64,7 @@ def main():
                             "handedness": hd.classification[0].label.lower(),
                             "bbox_xyxy_px": [round(float(v), 2) for v in box],
                             "landmarks_px": [[round(float(a), 2), round(float(b), 2)] for a, b in pts],
-                            "grasp_point_px": [round(float(v), 2) for v in (pts[4] + pts[8]) / 2],
+                            "grasp_point_px": [round(float(v), 2) for v in (pts[4] + pts[8] + pts[12]) / 3],
                         })
                     line = {"frame": k, "hands": found}
                     if k in MISSED[view]:

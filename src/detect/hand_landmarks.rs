@@ -1,7 +1,8 @@
 //! MediaPipe's hand landmark model (`hand_landmark_full`, Apache-2.0, converted to ONNX by
 //! `tools/convert-hand-landmarks.sh`): 21 keypoints per hand from a rotated crop around each palm
 //! that the [palm detector](super::palm) found, with MediaPipe's hand presence and handedness;
-//! from them the grasp point between thumb and index tips, and whether the hand is open.
+//! from them the grasp point (the thumb, index and middle fingertips' centroid), and whether the
+//! hand is open.
 //!
 //! Per frame: [`PalmDetector::palms`](super::palm::PalmDetector::palms), then
 //! [`HandLandmarker::hands`] with those palms; with [`tracking`], the landmark model on the
@@ -13,7 +14,7 @@ pub mod tracking;
 
 use std::path::{Path, PathBuf};
 
-pub use hand::{Hand, Handedness, openness};
+pub use hand::{Hand, Handedness, grasp_point_px, openness};
 pub use roi::{HandRoi, crop_tensor};
 pub use tracking::{HandTracks, TrackingOptions};
 

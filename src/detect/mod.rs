@@ -199,7 +199,8 @@ pub struct YoloSettings {
 pub struct PalmSettings {
     /// The model (default: the shipped `assets/models/palm_detection_full.onnx`).
     pub model: Option<PathBuf>,
-    /// Minimum score.
+    /// Minimum score (default 0.4 with the landmark model, which drops a palm box with no hand
+    /// in it; 0.5, MediaPipe's, without).
     pub score_min: Option<f64>,
     /// Run the hand landmark model on each palm (21 keypoints, grasp point, open or closed, what
     /// the hand holds); default on.
@@ -338,6 +339,17 @@ impl DetectSettings {
         self.runs_palms() && self.palm.landmarks.unwrap_or(true)
     }
 
+    /// The palm detector's minimum score: `[palm] score_min`, or by default
+    /// [`palm::SCORE_MIN_VERIFIED`] when the landmark model checks every palm (it drops a palm
+    /// box with no hand in it) and MediaPipe's 0.5 when nothing does.
+    pub fn palm_score_min(&self) -> f64 {
+        self.palm.score_min.unwrap_or(if self.runs_landmarks() {
+            palm::SCORE_MIN_VERIFIED
+        } else {
+            palm::PalmOptions::default().score_min
+        })
+    }
+
     /// The whole detection pipeline: the detector ([`Self::build_with_background`]), the filter,
     /// the tracker, and the hand landmark model when [`Self::runs_landmarks`].
     ///
@@ -384,10 +396,10 @@ impl DetectSettings {
         captured: Option<&PixelsRef<'_>>,
     ) -> Result<Box<dyn Detector>, DetectError> {
         let palm = || -> Result<palm::PalmDetector, PalmError> {
-            let mut options = palm::PalmOptions::default();
-            if let Some(s) = self.palm.score_min {
-                options.score_min = s;
-            }
+            let options = palm::PalmOptions {
+                score_min: self.palm_score_min(),
+                ..palm::PalmOptions::default()
+            };
             palm::PalmDetector::load(self.palm.model.as_deref(), self.engine, options)
         };
         Ok(match self.backend {

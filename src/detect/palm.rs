@@ -122,6 +122,13 @@ pub struct Palm {
     pub keypoints: [[f64; 2]; 7],
 }
 
+/// The palm detector's minimum score when the hand landmark model checks each palm: a hand 35 px
+/// wide at 1280×720 (6 px in the detector's input) scores 0.43–0.48, and the landmark model's
+/// presence then drops what is not a hand (faces score 0.8 and more). On the real handover's
+/// view 2 it found the hand in 27 of 28 frames (21 at 0.5), with no false hand in either view;
+/// at 0.3 a false hand came through in 8 of 77 frames (docs/accuracy.md).
+pub const SCORE_MIN_VERIFIED: f64 = 0.4;
+
 /// Decoding settings (MediaPipe's defaults for the palm model).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PalmOptions {

@@ -154,13 +154,15 @@ fn check_hands_in_photos(engine: EngineChoice) {
                 ));
             }
         }
-        // The grasp point is halfway between the thumb tip and the index tip.
-        let (t, i) = (
-            hand.landmarks_px[landmark::THUMB_TIP],
-            hand.landmarks_px[landmark::INDEX_TIP],
-        );
-        let mid = [0.5 * (t[0] + i[0]), 0.5 * (t[1] + i[1])];
-        assert!(distance(hand.grasp_point_px, mid) < 1e-9, "{name}");
+        // The grasp point is the thumb, index and middle fingertips' centroid.
+        let tips = [
+            landmark::THUMB_TIP,
+            landmark::INDEX_TIP,
+            landmark::MIDDLE_TIP,
+        ]
+        .map(|i| hand.landmarks_px[i]);
+        let centroid = [0, 1].map(|a| tips.iter().map(|p| p[a]).sum::<f64>() / 3.0);
+        assert!(distance(hand.grasp_point_px, centroid) < 1e-9, "{name}");
         report.push_str(&format!(
             "{name}: openness {:.2}, open {}, handedness {:?} ({:.2} right), presence {:.3}\n",
             hand.openness, hand.open, hand.handedness, hand.right_hand_score, hand.score
@@ -430,14 +432,22 @@ fn a_hand_is_tracked_by_its_landmarks_lost_when_it_leaves_and_found_when_it_come
 /// every frame through a tracking pipeline and, beside it, one that runs the palm detector on
 /// every frame. Tracking finds a hand wherever the fresh detection does (and, in view 2, where the
 /// cup hides the palm from the detector, more often), its landmarks within 3 px (median) of the
-/// fresh detection's on the same frame, with the palm detector on at most half the frames.
+/// fresh detection's on the same frame in view 1 and 4 px in view 2, with the palm detector on at
+/// most half the frames. Against MediaPipe's own pipeline (the annotation, hands1/2.jsonl), the
+/// tracked landmarks are no farther than the fresh ones: in view 2, whose hand is 35 px wide, the
+/// fresh detection's crop is the less accurate (docs/benchmarks.md).
 #[test]
 #[ignore = "needs ffmpeg and the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
 fn on_the_real_handover_tracked_hands_agree_with_fresh_detections() {
     use deskrange::detect::hand_landmarks::tracking::same_hand;
     use deskrange::detect::{BackendKind, DetectSettings, PalmSettings};
     let engine = require_ort();
-    for view in ["view1.mp4", "view2.mp4"] {
+    for (view, annotation, tracked_vs_fresh_max_px) in [
+        ("view1.mp4", "hands1.jsonl", 3.0),
+        ("view2.mp4", "hands2.jsonl", 4.0),
+    ] {
+        let mediapipe = mediapipe_landmarks(annotation);
+        let mut from_mediapipe = [Vec::new(), Vec::new()];
         let settings = |tracking: bool| DetectSettings {
             backend: BackendKind::Palm,
             engine,
@@ -462,6 +472,17 @@ fn on_the_real_handover_tracked_hands_agree_with_fresh_detections() {
             detector_frames += usize::from(t.detector_ran);
             let t_hands: Vec<Hand> = t.hands.into_iter().flatten().collect();
             let f_hands: Vec<Hand> = f.hands.into_iter().flatten().collect();
+            for (k, hands) in [&t_hands, &f_hands].into_iter().enumerate() {
+                for m in mediapipe.get(&(i as u64)).into_iter().flatten() {
+                    let nearest = hands
+                        .iter()
+                        .map(|h| median_distance(&h.landmarks_px, m))
+                        .fold(f64::INFINITY, f64::min);
+                    if nearest < 30.0 {
+                        from_mediapipe[k].push(nearest);
+                    }
+                }
+            }
             fresh_frames += usize::from(!f_hands.is_empty());
             tracked_frames += usize::from(!t_hands.is_empty());
             both += usize::from(!f_hands.is_empty() && !t_hands.is_empty());
@@ -490,7 +511,19 @@ fn on_the_real_handover_tracked_hands_agree_with_fresh_detections() {
             both as f64 >= 0.95 * fresh_frames as f64,
             "{view}: tracking lost hands the detector finds"
         );
-        assert!(median <= 3.0, "{view}: {median:.2} px");
+        assert!(median <= tracked_vs_fresh_max_px, "{view}: {median:.2} px");
+        let [tracked_mp, fresh_mp] = from_mediapipe.map(|mut d| {
+            d.sort_by(f64::total_cmp);
+            d[d.len() / 2]
+        });
+        eprintln!(
+            "{view}: from MediaPipe's landmarks, median: tracked {tracked_mp:.2} px, fresh \
+             {fresh_mp:.2} px"
+        );
+        assert!(
+            tracked_mp <= fresh_mp + 0.1,
+            "{view}: {tracked_mp} vs {fresh_mp}"
+        );
         // The palm detector where no hand is tracked, and on at most every other frame where
         // one is (every third while one hand of two is tracked, at once when one is lost).
         assert!(
@@ -499,4 +532,30 @@ fn on_the_real_handover_tracked_hands_agree_with_fresh_detections() {
              with a hand tracked"
         );
     }
+}
+
+/// MediaPipe's landmarks in a hand annotation of the real handover, by frame.
+fn mediapipe_landmarks(name: &str) -> std::collections::BTreeMap<u64, Vec<Vec<[f64; 2]>>> {
+    let path = root().join("tests/data/handover").join(name);
+    let mut out = std::collections::BTreeMap::new();
+    for line in std::fs::read_to_string(path).unwrap().lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let hands = v["hands"].as_array().unwrap();
+        let landmarks = hands
+            .iter()
+            .filter_map(|h| serde_json::from_value(h["landmarks_px"].clone()).ok())
+            .collect();
+        out.insert(v["frame"].as_u64().unwrap(), landmarks);
+    }
+    out
+}
+
+/// The median of the landmark-by-landmark distances between two hands, pixels.
+fn median_distance(a: &[[f64; 2]; 21], b: &[[f64; 2]]) -> f64 {
+    let mut d: Vec<f64> = a.iter().zip(b).map(|(p, q)| distance(*p, *q)).collect();
+    if d.len() < 21 {
+        return f64::INFINITY;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
 }

@@ -249,32 +249,54 @@ fn triangulation_agrees_with_opencv_on_the_real_boxes() {
 #[test]
 #[ignore = "needs ffmpeg and the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
 fn on_the_real_handover_the_hands_are_found_and_hold_the_cup() {
-    crate::detect::require_ort();
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
-    run_ok(
-        multiview_cmd(&handover("calibration.json"))
-            .arg("--view1")
-            .arg(handover("view1.mp4"))
-            .arg("--view2")
-            .arg(handover("view2.mp4"))
-            .arg("--hand-truth")
-            .arg(handover("hands1.jsonl"))
-            .arg("--out")
-            .arg(&out),
-    );
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("multiview.json")).unwrap())
-            .unwrap();
+    let r = eval_handover_hands(1);
     let h = &r["hands"];
     let frac = |a: &str, b: &str| f(h, &[a]) / f(h, &[b]);
     assert!(f(h, &["truth_frames"]) >= 60.0, "{h}");
     assert!(frac("found_frames", "truth_frames") >= 0.95, "{h}");
     assert!(frac("false_hand_frames", "frames") <= 0.02, "{h}");
     assert!(frac("holding_rows", "in_hand_rows") >= 0.9, "{h}");
-    assert!(f(h, &["grasp_median_m"]) <= 0.06, "{h}");
+    assert!(f(h, &["grasp_median_m"]) <= 0.05, "{h}");
     // The objects' figures are those without hands.
     check_handover_goals(&r);
+}
+
+/// View 2's hands: the hand is small (35 px) and mostly behind the cup; it is found wherever
+/// MediaPipe finds it (the palm detector at 0.4 with the landmark model checking each palm), and
+/// no face or cup is taken for a hand. Holding is not asserted: the hand is out of sight for most
+/// of the hold (docs/accuracy.md).
+#[test]
+#[ignore = "needs ffmpeg and the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
+fn on_the_real_handover_view_2_finds_its_hands_and_no_false_one() {
+    let r = eval_handover_hands(2);
+    let h = &r["hands"];
+    let frac = |a: &str, b: &str| f(h, &[a]) / f(h, &[b]);
+    assert!(f(h, &["truth_frames"]) >= 25.0, "{h}");
+    assert!(frac("found_frames", "truth_frames") >= 0.95, "{h}");
+    assert!(frac("false_hand_frames", "frames") <= 0.02, "{h}");
+    check_handover_goals(&r);
+}
+
+/// `eval multiview --mono VIEW` with deskrange's own hands found in the monocular view's frames
+/// and that view's hand annotation.
+fn eval_handover_hands(view: u32) -> Value {
+    crate::detect::require_ort();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    run_ok(
+        multiview_cmd(&handover("calibration.json"))
+            .arg("--mono")
+            .arg(view.to_string())
+            .arg("--view1")
+            .arg(handover("view1.mp4"))
+            .arg("--view2")
+            .arg(handover("view2.mp4"))
+            .arg("--hand-truth")
+            .arg(handover(&format!("hands{view}.jsonl")))
+            .arg("--out")
+            .arg(&out),
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("multiview.json")).unwrap()).unwrap()
 }
 
 /// `deskrange fuse` on the real handover: each view solved alone into its own MCAP recording

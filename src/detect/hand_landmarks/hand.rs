@@ -33,7 +33,8 @@ pub struct Hand {
     pub right_hand_score: f64,
     /// `Right` when [`Self::right_hand_score`] > 0.5.
     pub handedness: Handedness,
-    /// Where a held object is: halfway between the thumb tip and the index tip, image pixels.
+    /// Where a held object is: the centroid of the thumb, index and middle fingertips
+    /// ([`grasp_point_px`]), image pixels.
     pub grasp_point_px: [f64; 2],
     /// The largest distance from the wrist to the four fingertips (index to little finger, not
     /// the thumb) over the palm size (wrist to the middle finger's base), measured in 3D on
@@ -157,8 +158,6 @@ pub(super) fn hand_from_outputs(
         let [wx, wy, wz] = xyz(raw.world, i);
         *world = [cos * wx - sin * wy, sin * wx + cos * wy, wz];
     }
-    let thumb = landmarks_px[landmark::THUMB_TIP];
-    let index = landmarks_px[landmark::INDEX_TIP];
     let openness = openness(&world_landmarks_m);
     let right_hand_score = f64::from(raw.right);
     Hand {
@@ -172,11 +171,31 @@ pub(super) fn hand_from_outputs(
         } else {
             Handedness::Left
         },
-        grasp_point_px: [0.5 * (thumb[0] + index[0]), 0.5 * (thumb[1] + index[1])],
+        grasp_point_px: grasp_point_px(&landmarks_px),
         openness,
         open: openness >= options.open_ratio_min,
         roi: *roi,
     }
+}
+
+/// The grasp point: the centroid of the thumb, index and middle fingertips. A hand's grip closes
+/// round what it holds between those three, so their centroid lies inside the object for a pinch
+/// (where it is halfway between thumb and index) as for a hand wrapped round a cup; halfway
+/// between the thumb and index tips alone lay on the cup's side, its radius from its axis, on
+/// the real handover (docs/accuracy.md: 5.3 cm median from the cup's centre against 4.1 cm).
+pub fn grasp_point_px(landmarks_px: &[[f64; 2]; landmark::COUNT]) -> [f64; 2] {
+    let tips = [
+        landmark::THUMB_TIP,
+        landmark::INDEX_TIP,
+        landmark::MIDDLE_TIP,
+    ];
+    let mut sum = [0.0; 2];
+    for p in tips.iter().filter_map(|&i| landmarks_px.get(i)) {
+        sum[0] += p[0];
+        sum[1] += p[1];
+    }
+    let n = tips.len() as f64;
+    [sum[0] / n, sum[1] / n]
 }
 
 #[cfg(test)]
@@ -244,8 +263,15 @@ mod tests {
             let w = hand.world_landmarks_m[i];
             assert!(w[0].abs() < 1e-9 && (w[1] - 0.001 * i as f64).abs() < 1e-6);
         }
-        let (t, x) = (hand.landmarks_px[4], hand.landmarks_px[8]);
-        assert!((hand.grasp_point_px[0] - 0.5 * (t[0] + x[0])).abs() < 1e-12);
+        let (t, x, m) = (
+            hand.landmarks_px[4],
+            hand.landmarks_px[8],
+            hand.landmarks_px[12],
+        );
+        for axis in 0..2 {
+            let centroid = (t[axis] + x[axis] + m[axis]) / 3.0;
+            assert!((hand.grasp_point_px[axis] - centroid).abs() < 1e-9);
+        }
         assert!((hand.score - 0.9).abs() < 1e-6 && hand.handedness == Handedness::Left);
         assert!(raw_outputs(&outputs[..3]).is_none());
     }

@@ -22,7 +22,7 @@ use crate::formats::{DetectionRecord, FrameRecord};
 pub struct TruthHand {
     /// Its box, raw pixels.
     pub bbox_xyxy_px: [f64; 4],
-    /// Halfway between the thumb tip and the index tip, raw pixels.
+    /// The centroid of the thumb, index and middle fingertips, raw pixels (as deskrange's).
     pub grasp_point_px: [f64; 2],
 }
 
