@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Reproduces assets/models/hand_landmark_full.onnx from MediaPipe's Apache-2.0 hand landmark model.
+# Reproduces assets/models/hand_landmark_full.onnx (VARIANT=lite: hand_landmark_lite.onnx, the
+# smaller model MediaPipe runs with model_complexity=0) from MediaPipe's Apache-2.0 hand landmark
+# models.
 #
 # The same route as tools/convert-palm-detector.sh: offline apart from PyPI, downloads the
 # mediapipe==0.10.21 wheel (without installing it), takes
@@ -12,12 +14,16 @@
 # the shipped model is ~1.4e-4 off), or the script fails and leaves assets/models/ as it was.
 #
 #   tools/convert-hand-landmarks.sh [WORKDIR]
+#   VARIANT=lite tools/convert-hand-landmarks.sh
 #   MAX_DIFF=1e-4 tools/convert-hand-landmarks.sh
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="${1:-$HOME/.cache/deskrange/landmark-convert}"
 max_diff="${MAX_DIFF:-1e-3}"
-tflite=mp/mediapipe/modules/hand_landmark/hand_landmark_full.tflite
+variant="${VARIANT:-full}"
+case "$variant" in full | lite) ;; *) echo "VARIANT must be full or lite, got $variant" >&2; exit 2 ;; esac
+name="hand_landmark_$variant"
+tflite="mp/mediapipe/modules/hand_landmark/$name.tflite"
 mkdir -p "$work"
 cd "$work"
 
@@ -27,16 +33,16 @@ venv/bin/pip install -q tensorflow-cpu tf2onnx onnx numpy
   venv/bin/pip download -q --no-deps mediapipe==0.10.21 -d wheels
 rm -rf mp && mkdir mp
 (cd mp && unzip -q ../wheels/mediapipe-0.10.21-*.whl \
-  'mediapipe/modules/hand_landmark/hand_landmark_full.tflite' 'mediapipe-0.10.21.dist-info/LICENSE')
+  "mediapipe/modules/hand_landmark/$name.tflite" 'mediapipe-0.10.21.dist-info/LICENSE')
 
-venv/bin/python -m tf2onnx.convert --opset 13 --tflite "$tflite" --output hand_landmark_full.onnx
+venv/bin/python -m tf2onnx.convert --opset 13 --tflite "$tflite" --output "$name.onnx"
 
-venv/bin/python - "$max_diff" "$tflite" <<'PY'
+venv/bin/python - "$max_diff" "$tflite" "$name.onnx" <<'PY'
 import sys
 import numpy as np, onnx, tensorflow as tf
 from onnx import reference
-max_diff, tflite = float(sys.argv[1]), sys.argv[2]
-m = onnx.load("hand_landmark_full.onnx")
+max_diff, tflite, onnx_path = float(sys.argv[1]), sys.argv[2], sys.argv[3]
+m = onnx.load(onnx_path)
 interp = tf.lite.Interpreter(model_path=tflite)
 interp.allocate_tensors()
 inp = interp.get_input_details()[0]
@@ -75,7 +81,7 @@ if not worst <= max_diff:
              f"(> MAX_DIFF = {max_diff:g}); assets/models/ left as it was")
 print(f"OK: max |onnx - tflite| = {worst:.3g} <= MAX_DIFF = {max_diff:g}")
 PY
-cp hand_landmark_full.onnx "$root/assets/models/hand_landmark_full.onnx"
+cp "$name.onnx" "$root/assets/models/$name.onnx"
 # The same licence file as the palm detector's (same wheel).
 cp mp/mediapipe-0.10.21.dist-info/LICENSE "$root/assets/models/LICENSE-mediapipe-Apache-2.0"
-echo "wrote $root/assets/models/hand_landmark_full.onnx"
+echo "wrote $root/assets/models/$name.onnx"

@@ -53,6 +53,10 @@ pub struct DetectArgs {
     /// Do not run the hand landmark model on the palms (no `hand` landmarks in the boxes file).
     #[arg(long)]
     pub no_landmarks: bool,
+    /// The hand landmark model: `full` (the default), `lite` (MediaPipe's smaller model, about
+    /// 2.5× faster, less sure of small hands) or a `.onnx` file (`[palm] landmark_model`).
+    #[arg(long, value_name = "full|lite|FILE")]
+    pub landmark_model: Option<std::path::PathBuf>,
     /// ONNX Runtime's threads block when idle, as in `live` and the app, instead of spinning
     /// between frames (the default for `--backend yolo`, whose inference dominates a batch run;
     /// the palm and hand models, small and interleaved with decoding, always block).
@@ -149,6 +153,7 @@ fn detect_settings(args: &DetectArgs) -> Result<crate::detect::DetectSettings> {
     if args.no_landmarks {
         s.palm.landmarks = Some(false);
     }
+    s.palm.landmark_model = args.landmark_model.clone().or(s.palm.landmark_model);
     if args.no_hand_tracking {
         s.palm.tracking = Some(false);
     }

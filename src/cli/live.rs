@@ -63,6 +63,10 @@ pub struct LiveArgs {
     /// Do not run the hand landmark model on the palms (no grasp point, hold or handover state).
     #[arg(long)]
     pub no_landmarks: bool,
+    /// The hand landmark model: `full` (the default), `lite` (MediaPipe's smaller model, about
+    /// 2.5× faster, less sure of small hands) or a `.onnx` file (`[palm] landmark_model`).
+    #[arg(long, value_name = "full|lite|FILE")]
+    pub landmark_model: Option<std::path::PathBuf>,
     /// Run the palm detector on every frame instead of tracking hands by their landmarks
     /// (`[palm] tracking = false`).
     #[arg(long)]
@@ -151,6 +155,10 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
     if args.no_landmarks {
         settings.palm.landmarks = Some(false);
     }
+    settings.palm.landmark_model = args
+        .landmark_model
+        .clone()
+        .or(settings.palm.landmark_model.take());
     if args.no_hand_tracking {
         settings.palm.tracking = Some(false);
     }

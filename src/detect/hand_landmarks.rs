@@ -119,22 +119,41 @@ pub enum HandLandmarkError {
 /// The shipped model, relative to the crate root.
 pub const HAND_LANDMARK_MODEL: &str = "assets/models/hand_landmark_full.onnx";
 
+/// The shipped smaller model (MediaPipe's `hand_landmark_lite`, its `model_complexity = 0`):
+/// about 2.5× faster on these CPUs, less sure of small hands (docs/benchmarks.md).
+pub const HAND_LANDMARK_LITE_MODEL: &str = "assets/models/hand_landmark_lite.onnx";
+
 /// The model shipped with deskrange: next to the executable's `assets/models`, in the current
 /// folder's, or in the source tree it was built from.
 pub fn default_model_path() -> PathBuf {
+    shipped_model_path(HAND_LANDMARK_MODEL)
+}
+
+/// `[palm] landmark_model` as a file: `"full"` and `"lite"` name the shipped models, anything
+/// else is a path.
+pub fn model_path(setting: &Path) -> PathBuf {
+    match setting.to_str() {
+        Some("full") => default_model_path(),
+        Some("lite") => shipped_model_path(HAND_LANDMARK_LITE_MODEL),
+        _ => setting.to_path_buf(),
+    }
+}
+
+/// A shipped file (`relative` to the crate root), found as [`default_model_path`] says.
+fn shipped_model_path(relative: &str) -> PathBuf {
     let candidates = [
         std::env::current_exe()
             .ok()
-            .and_then(|p| p.parent().map(|d| d.join(HAND_LANDMARK_MODEL))),
-        Some(PathBuf::from(HAND_LANDMARK_MODEL)),
-        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join(HAND_LANDMARK_MODEL)),
+            .and_then(|p| p.parent().map(|d| d.join(relative))),
+        Some(PathBuf::from(relative)),
+        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)),
     ];
     candidates
         .iter()
         .flatten()
         .find(|p| p.is_file())
         .cloned()
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(HAND_LANDMARK_MODEL))
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(relative))
 }
 
 /// Settings (MediaPipe's defaults, and the open/closed threshold).

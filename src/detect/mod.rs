@@ -205,7 +205,9 @@ pub struct PalmSettings {
     /// Run the hand landmark model on each palm (21 keypoints, grasp point, open or closed, what
     /// the hand holds); default on.
     pub landmarks: Option<bool>,
-    /// A replacement landmark model (default: the shipped `assets/models/hand_landmark_full.onnx`).
+    /// The landmark model: `"full"` (the default, the shipped
+    /// `assets/models/hand_landmark_full.onnx`), `"lite"` (the shipped
+    /// `hand_landmark_lite.onnx`, about 2.5× faster, less sure of small hands), or a file.
     pub landmark_model: Option<PathBuf>,
     /// Track hands by their landmarks (the palm backend with landmarks): the palm detector only
     /// when a hand may be new ([`hand_landmarks::tracking`]); default on for video, off for a
@@ -365,7 +367,11 @@ impl DetectSettings {
         Ok(if self.runs_landmarks() {
             pipeline
                 .with_landmarks(hand_landmarks::HandLandmarker::load(
-                    self.palm.landmark_model.as_deref(),
+                    self.palm
+                        .landmark_model
+                        .as_deref()
+                        .map(hand_landmarks::model_path)
+                        .as_deref(),
                     self.engine,
                     hand_landmarks::HandOptions::default(),
                 )?)
