@@ -15,7 +15,7 @@ pub struct SynthArgs {
     /// The scene (TOML, `deskrange/scene@1`); the embedded demo scene when absent.
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// Output folder (created).
+    /// Output folder (created); a scene with `[[view]]`s writes one sub-folder per camera.
     #[arg(long)]
     pub out: PathBuf,
     /// Write `support` hints into the detections.
@@ -58,23 +58,27 @@ pub(super) fn run(args: &SynthArgs) -> Result<()> {
         box_px: args.box_noise_px,
         seed: args.seed,
     };
-    let bar = progress_bar(scene.frame_count() as u64, "rendering");
-    let out = synth::write_dir(
+    let views = scene.views.len().max(1);
+    let frames = scene.frame_count();
+    let bar = progress_bar((frames * views) as u64, "rendering");
+    let out = synth::views::write_views(
         &scene,
         &noise,
         args.hints,
         !args.no_images,
         &args.out,
-        |done, _| {
-            bar.set_position(done as u64);
+        |view, done, _| {
+            bar.set_position((view * frames + done) as u64);
         },
     )?;
     bar.finish_and_clear();
-    eprintln!(
-        "wrote {} frames, {} detections to {}",
-        out.frames.len(),
-        out.truth.len(),
-        args.out.display()
-    );
+    for (name, synth) in &out {
+        eprintln!(
+            "wrote {} frames, {} detections to {}",
+            synth.frames.len(),
+            synth.truth.len(),
+            args.out.join(name).display()
+        );
+    }
     Ok(())
 }

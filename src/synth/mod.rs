@@ -13,6 +13,7 @@
 
 pub mod render;
 pub mod rng;
+pub mod views;
 
 use std::path::PathBuf;
 
@@ -127,6 +128,29 @@ pub enum SynthError {
     /// A file that cannot be written (the error of [`crate::session`], naming the file).
     #[error(transparent)]
     Write(Box<dyn std::error::Error + Send + Sync>),
+    /// A `[[view]]` name that is empty, repeated, or not letters, digits and `_`.
+    #[error("view name {name:?} must be unique and made of letters, digits and _")]
+    ViewName {
+        /// The name.
+        name: String,
+    },
+    /// An object's `in_views` naming no `[[view]]`.
+    #[error("object {track_id}: in_views names {name:?}, which is no [[view]]")]
+    UnknownView {
+        /// The object's `track_id`.
+        track_id: u64,
+        /// The name.
+        name: String,
+    },
+    /// One view of a multi-camera scene.
+    #[error("view {name:?}")]
+    View {
+        /// The view's name.
+        name: String,
+        /// What went wrong in it.
+        #[source]
+        source: Box<SynthError>,
+    },
 }
 
 impl SynthError {
@@ -168,6 +192,15 @@ pub struct Scene {
     /// The objects.
     #[serde(default, rename = "object")]
     pub objects: Vec<SceneObject>,
+    /// More than one camera (`[[view]]`): each renders the same objects into its own folder
+    /// ([`views`]); `[workspace]` and `[marker]` are then the defaults of each view's.
+    #[serde(default, rename = "view", skip_serializing_if = "Vec::is_empty")]
+    pub views: Vec<views::SceneView>,
+    /// Set on a view's scene ([`Scene::view_scene`]): where this camera's own frame (x along its
+    /// heading) lies in the scene's shared World, so that the table is drawn where it is in that
+    /// World and the profile and truth are given in it.
+    #[serde(skip)]
+    pub world_from_view: Option<views::PlanarPose>,
 }
 
 fn default_rate() -> f64 {
@@ -261,6 +294,15 @@ pub struct SceneObject {
     /// Per frame: world `[x, y, lift]` of the bottom-edge centre, metres. The last entry holds
     /// for later frames.
     pub path: Vec<[f64; 3]>,
+    /// An occluder (a hand or an arm passing in front of a camera): drawn, never detected, and
+    /// an object whose box it covers by half or more from nearer the camera is not detected in
+    /// that frame. It may leave the image.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub occluder: bool,
+    /// With `[[view]]`s: the views it is in (empty: every view), e.g. a hand close to one camera
+    /// and out of the others' sight.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub in_views: Vec<String>,
 }
 
 fn default_label() -> String {
@@ -448,6 +490,16 @@ impl Scene {
             .copied()
     }
 
+    /// The occluders' boxes at `frame` (raw pixels, not clipped to the image) with their depth.
+    fn occluder_boxes(&self, camera: &SceneCamera, frame: usize) -> Vec<([f64; 4], f64)> {
+        (0..self.objects.len())
+            .filter(|&i| self.objects.get(i).is_some_and(|o| o.occluder))
+            .filter_map(|i| self.card_in_camera(camera, i, frame))
+            .filter(|card| card[4] > 0.0)
+            .map(|card| (card_box(&camera.intrinsics, card), card[4]))
+            .collect()
+    }
+
     /// The object's card in the camera frame at `frame`: `(x_left, x_right, y_top, y_bottom, z)`.
     pub fn card_in_camera(
         &self,
@@ -503,7 +555,16 @@ impl Scene {
             right_px: Some(click(right)),
             ..MarkerSection::default()
         };
-        let profile = self.profile_template(marker);
+        let mut profile = self.profile_template(marker);
+        if let Some(pose) = &self.world_from_view {
+            profile.world_from_camera = Some(crate::solver::profile::WorldFromCameraSection {
+                matrix: pose
+                    .transform()
+                    .compose(&camera.world_from_camera)
+                    .to_matrix_row_major()
+                    .to_vec(),
+            });
+        }
         profile.validate().map_err(SynthError::Profile)?;
 
         let mut frames = Vec::new();
@@ -515,7 +576,11 @@ impl Scene {
                 capture_time_unix_s: None,
                 detections: Vec::new(),
             };
+            let occluders = self.occluder_boxes(&camera, frame);
             for (index, object) in self.objects.iter().enumerate() {
+                if object.occluder {
+                    continue;
+                }
                 if !(object.width_m > 0.0 && object.height_m > 0.0) {
                     return Err(SynthError::ObjectSize {
                         track_id: object.track_id,
@@ -548,14 +613,19 @@ impl Scene {
                         bbox_xyxy_px: bbox,
                     });
                 }
+                if views::occluded(bbox, z, &occluders) {
+                    continue;
+                }
                 let support = if lift > 0.0 {
                     SupportRecord::Air
                 } else {
                     SupportRecord::Desk
                 };
                 let noisy = bbox.map(|v| v + noise.box_px * rng.gaussian());
-                let point_in_world_m = [x, y, lift];
-                let point_in_camera_m = camera.camera_from_world(point_in_world_m);
+                let point_in_camera_m = camera.camera_from_world([x, y, lift]);
+                let point_in_world_m = self.world_from_view.map_or([x, y, lift], |pose| {
+                    pose.transform().transform_point([x, y, lift])
+                });
                 record.detections.push(DetectionRecord {
                     track_id: Some(object.track_id),
                     label: Some(object.label.clone()),

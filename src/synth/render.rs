@@ -50,12 +50,16 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
         );
         if ray_world[2] < 0.0 {
             let t = -c[2] / ray_world[2];
-            let px = c[0] + t * ray_world[0];
-            let py = c[1] + t * ray_world[1];
-            let on_table = px >= style.table_x_m[0]
-                && px <= style.table_x_m[1]
-                && py >= style.table_y_m[0]
-                && py <= style.table_y_m[1];
+            let (px, py) = (c[0] + t * ray_world[0], c[1] + t * ray_world[1]);
+            // The table and its grid where they are in the shared World (a view's own frame
+            // turned and moved); the marker is the view's own.
+            let [tx, ty, _] = scene.world_from_view.map_or([px, py, 0.0], |pose| {
+                pose.transform().transform_point([px, py, 0.0])
+            });
+            let on_table = tx >= style.table_x_m[0]
+                && tx <= style.table_x_m[1]
+                && ty >= style.table_y_m[0]
+                && ty <= style.table_y_m[1];
             if on_table {
                 rgb = style.table_rgb;
                 if style.grid_m > 0.0 {
@@ -63,7 +67,7 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
                         let f = (q / style.grid_m).rem_euclid(1.0);
                         !(0.01..=0.99).contains(&f)
                     };
-                    if near_line(px) || near_line(py) {
+                    if near_line(tx) || near_line(ty) {
                         rgb = shade(rgb, 0.93);
                     }
                 }

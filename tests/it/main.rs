@@ -38,6 +38,7 @@ mod handover;
 #[cfg(feature = "gui")]
 mod live;
 mod mcap;
+mod multicam;
 mod multiview;
 mod plane_model;
 mod plane_sources;
