@@ -50,10 +50,14 @@ impl Scene {
         };
         let table_grid_m = intrinsics
             .map(|k| {
-                table_grid(&table_world_from_camera, &k)
-                    .into_iter()
-                    .map(|[a, b]| [out(a), out(b)])
-                    .collect()
+                table_grid(
+                    &table_world_from_camera,
+                    &k,
+                    calibration.robot().map(|r| &r.robot_from_world),
+                )
+                .into_iter()
+                .map(|[a, b]| [out(a), out(b)])
+                .collect()
             })
             .unwrap_or_default();
         Self {
@@ -92,8 +96,15 @@ fn table_point(
     p.iter().all(|v| v.is_finite()).then_some(p)
 }
 
-/// Grid lines over the table area the image sees, at most [`GRID_REACH_M`] from the camera foot.
-fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 3]; 2]> {
+/// Grid lines over the table area the image sees, at most [`GRID_REACH_M`] from the camera foot:
+/// lines of constant World x and y, or with `[robot]` (`robot_from_world`) of constant robot x
+/// and y where they cross the table (so the grid reads in the robot's coordinates), table World
+/// metres.
+fn table_grid(
+    world_from_camera: &RigidTransform,
+    k: &Intrinsics,
+    robot_from_world: Option<&RigidTransform>,
+) -> Vec<[[f64; 3]; 2]> {
     let c = world_from_camera.translation_m;
     let (w, h) = (f64::from(k.width_px), f64::from(k.height_px));
     let mut xs = Vec::new();
@@ -128,6 +139,9 @@ fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 
     let (Some(y0), Some(y1)) = (min(&ys), max(&ys)) else {
         return Vec::new();
     };
+    if let Some(robot) = robot_from_world {
+        return robot_grid(robot, [x0, x1, y0, y1]);
+    }
     let snap = |v: f64, up: bool| {
         let q = v / GRID_STEP_M;
         (if up { q.ceil() } else { q.floor() }) * GRID_STEP_M
@@ -149,6 +163,71 @@ fn table_grid(world_from_camera: &RigidTransform, k: &Intrinsics) -> Vec<[[f64; 
         lines.push([[x0, y, 0.0], [x1, y, 0.0]]);
     }
     lines
+}
+
+/// Lines of constant robot x and y (every [`GRID_STEP_M`]) on the table, within the table World
+/// rectangle `[x0, x1, y0, y1]`. A robot axis within about 11° of the table's normal crosses
+/// the table in lines too dense to read: that family is left out.
+fn robot_grid(robot_from_world: &RigidTransform, rect: [f64; 4]) -> Vec<[[f64; 3]; 2]> {
+    let [x0, x1, y0, y1] = rect;
+    let corners = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
+    let mut lines = Vec::new();
+    for axis in 0..2 {
+        let (Some(row), Some(t)) = (
+            robot_from_world.rotation.get(axis),
+            robot_from_world.translation_m.get(axis),
+        ) else {
+            continue;
+        };
+        // robot coordinate = n · (u, v) + t on the table (z = 0).
+        let n = [row[0], row[1]];
+        if n[0].hypot(n[1]) < 0.2 {
+            continue;
+        }
+        let values: Vec<f64> = corners
+            .iter()
+            .map(|c| n[0] * c[0] + n[1] * c[1] + t)
+            .collect();
+        let (Some(lo), Some(hi)) = (min(&values), max(&values)) else {
+            continue;
+        };
+        let first = (lo / GRID_STEP_M).ceil() as i64;
+        let last = (hi / GRID_STEP_M).floor() as i64;
+        for i in first..=last {
+            let c = i as f64 * GRID_STEP_M;
+            if let Some([a, b]) = clip_to_rect(n, c - t, rect) {
+                lines.push([[a[0], a[1], 0.0], [b[0], b[1], 0.0]]);
+            }
+        }
+    }
+    lines
+}
+
+/// The part of the line `n · p = d` inside the rectangle `[x0, x1, y0, y1]`, if any.
+fn clip_to_rect(n: [f64; 2], d: f64, rect: [f64; 4]) -> Option<[[f64; 2]; 2]> {
+    let [x0, x1, y0, y1] = rect;
+    let mut hits: Vec<[f64; 2]> = Vec::new();
+    for x in [x0, x1] {
+        if n[1].abs() > 1e-12 {
+            let y = (d - n[0] * x) / n[1];
+            if (y0..=y1).contains(&y) {
+                hits.push([x, y]);
+            }
+        }
+    }
+    for y in [y0, y1] {
+        if n[0].abs() > 1e-12 {
+            let x = (d - n[1] * y) / n[0];
+            if (x0..=x1).contains(&x) {
+                hits.push([x, y]);
+            }
+        }
+    }
+    // The two hits farthest apart along the line.
+    let along = |p: &[f64; 2]| -n[1] * p[0] + n[0] * p[1];
+    let a = hits.iter().min_by(|p, q| along(p).total_cmp(&along(q)))?;
+    let b = hits.iter().max_by(|p, q| along(p).total_cmp(&along(q)))?;
+    ((a[0] - b[0]).hypot(a[1] - b[1]) > 1e-9).then_some([*a, *b])
 }
 
 fn min(v: &[f64]) -> Option<f64> {

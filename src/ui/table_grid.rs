@@ -1,8 +1,8 @@
 //! *View › Table grid*: the table plane the profile defines, drawn on the image as a 10 cm grid
 //! (the same grid Rerun shows in 3D), so an operator sees at a glance whether the calibrated plane
 //! lies on the real table: after *Find the tag*, after a sheet, after typing H and θ. With
-//! `[robot]`, the robot base's x, y, z axes (15 cm, red, green, blue) are drawn where the
-//! registration puts them.
+//! `[robot]`, the grid's lines are those of constant robot x and y, and the robot base's x, y, z
+//! axes (15 cm, red, green, blue) are drawn where the registration puts them.
 
 use egui::{Painter, Stroke};
 

@@ -271,3 +271,41 @@ fn the_robot_base_axes_are_drawn_where_the_registration_puts_them() {
         assert!((last[0] - end[0]).abs() < 1e-9 && (last[1] - end[1]).abs() < 1e-9);
     }
 }
+
+/// With `[robot]`, the table grid (the app's overlay and Rerun's `world/table`) reads in the
+/// robot's coordinates: every line is one of constant robot x or y, a multiple of 10 cm, on the
+/// table; a robot turned 30° against the World turns the grid with it.
+#[test]
+fn with_a_robot_the_table_grid_is_the_robots() {
+    use deskrange::solver::Profile;
+    let text = std::fs::read_to_string(crate::helpers::demo("profile.toml")).unwrap();
+    let (s, c) = 30f64.to_radians().sin_cos();
+    let robot = format!(
+        "\n[robot]\nrobot_from_world = [{c}, {s}, 0.0, -0.25, {}, {c}, 0.0, 0.43, 0.0, 0.0, 1.0, -0.05, 0.0, 0.0, 0.0, 1.0]\n",
+        -s
+    );
+    let cal = Profile::from_toml_str(&format!("{text}{robot}"))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let scene = deskrange::rerun_log::Scene::from_calibration(&cal);
+    let lines = &scene.table_grid_m;
+    let (mut along_x, mut along_y) = (0, 0);
+    for [a, b] in lines {
+        // On the table: robot z = −0.05 (the table World's z = 0).
+        assert!(
+            (a[2] + 0.05).abs() < 1e-9 && (b[2] + 0.05).abs() < 1e-9,
+            "{a:?} {b:?}"
+        );
+        let on_step = |v: f64| ((v / 0.1) - (v / 0.1).round()).abs() < 1e-9;
+        if (a[0] - b[0]).abs() < 1e-9 && on_step(a[0]) {
+            along_y += 1;
+        } else if (a[1] - b[1]).abs() < 1e-9 && on_step(a[1]) {
+            along_x += 1;
+        } else {
+            panic!("a line of neither constant robot x nor y: {a:?} {b:?}");
+        }
+    }
+    assert!(along_x >= 4 && along_y >= 4, "{along_x} {along_y}");
+    assert!(!deskrange::ui::table_grid::grid_polylines(&cal).is_empty());
+}
