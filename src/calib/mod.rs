@@ -7,6 +7,8 @@
 //! app feed them decoded frames and write what they find into the profile.
 
 pub mod apriltag;
+#[cfg(feature = "cli")]
+pub mod bag;
 pub mod chessboard;
 pub mod intrinsics;
 pub mod views;

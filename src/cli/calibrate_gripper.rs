@@ -93,28 +93,42 @@ fn table_tag_ids(profile: &crate::solver::Profile) -> Vec<u32> {
     })
 }
 
-pub(super) fn run(args: &RobotArgs) -> Result<()> {
-    let (Some(pattern), Some(poses_path), Some(size_m)) = (&args.images, &args.poses, args.size)
-    else {
-        bail!("--gripper-tag needs --images, --poses and --size");
-    };
-    let family = TagFamily::from_name(&args.family).with_context(|| {
-        format!(
-            "--family {}: not an AprilTag 3 family deskrange reads",
-            args.family
-        )
-    })?;
-    let profile = session::read_profile(&args.profile)?;
-    let calibration = profile
-        .validate()
-        .with_context(|| format!("profile {} is refused", args.profile.display()))?;
-    let Some(lens) = calibration.intrinsics().cloned() else {
-        bail!(
-            "{} has no [camera]: the tag's pose needs the intrinsics (run `deskrange calibrate \
-             intrinsics` first)",
-            args.profile.display()
-        );
-    };
+/// The gripper's tag found in one grey frame: its corners, none, or a refusal naming `shown`
+/// when several tags could be the gripper's.
+fn gripper_tag_in(
+    gray: &[u8],
+    [w, h]: [usize; 2],
+    shown: &str,
+    (lens, family, id, table_ids): (&crate::solver::Intrinsics, TagFamily, Option<u32>, &[u32]),
+) -> Result<Option<[[f64; 2]; 4]>> {
+    let view = GrayView::new(w, h, gray).with_context(|| format!("{shown}: the decoded frame"))?;
+    let found = detect_tags_seeking(view, family, &TagOptions::default(), Some(lens), id);
+    let candidates: Vec<_> = found
+        .iter()
+        .filter(|t| id.map_or(!table_ids.contains(&t.id), |id| t.id == id))
+        .collect();
+    match candidates.as_slice() {
+        [tag] => Ok(Some(tag.corners_px)),
+        [] => Ok(None),
+        many => bail!(
+            "{shown}: {} {family} tags that could be the gripper's (ids {}): give --id",
+            many.len(),
+            many.iter()
+                .map(|t| t.id.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// The views of `--images` and `--poses`: each image with its line's pose; the names of the
+/// views used, in order; the number of images.
+fn views_from_files(
+    pattern: &str,
+    poses_path: &Path,
+    tag: (&crate::solver::Intrinsics, TagFamily, Option<u32>, &[u32]),
+) -> Result<(Vec<GripperTagView>, Vec<String>, usize)> {
+    let lens = tag.0;
     let poses_name = poses_path.display().to_string();
     let text =
         std::fs::read_to_string(poses_path).with_context(|| format!("reading {poses_name}"))?;
@@ -136,7 +150,6 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
             );
         }
     }
-    let table_ids = table_tag_ids(&profile);
     let mut views = Vec::new();
     let mut used = Vec::new();
     let mut skipped = Vec::new();
@@ -149,32 +162,16 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
             );
         };
         let shown = path.display().to_string();
-        let (gray, [w, h]) =
-            super::calibrate_tag::gray_frame(&shown, [lens.width_px, lens.height_px])?;
-        let view =
-            GrayView::new(w, h, &gray).with_context(|| format!("{shown}: the decoded frame"))?;
-        let found = detect_tags_seeking(view, family, &TagOptions::default(), Some(&lens), args.id);
-        let candidates: Vec<_> = found
-            .iter()
-            .filter(|t| args.id.map_or(!table_ids.contains(&t.id), |id| t.id == id))
-            .collect();
-        match candidates.as_slice() {
-            [tag] => {
+        let (gray, wh) = super::calibrate_tag::gray_frame(&shown, [lens.width_px, lens.height_px])?;
+        match gripper_tag_in(&gray, wh, &shown, tag)? {
+            Some(corners_px) => {
                 views.push(GripperTagView {
                     base_from_gripper: pose.base_from_gripper,
-                    corners_px: tag.corners_px,
+                    corners_px,
                 });
                 used.push(shown);
             }
-            [] => skipped.push(shown),
-            many => bail!(
-                "{shown}: {} {family} tags that could be the gripper's (ids {}): give --id",
-                many.len(),
-                many.iter()
-                    .map(|t| t.id.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
+            None => skipped.push(shown),
         }
     }
     for s in &skipped {
@@ -186,6 +183,115 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
         images.len(),
         skipped.len()
     );
+    Ok((views, used, images.len()))
+}
+
+/// How still the robot must stand for an image of `--bag` to be a view: over ±0.2 s, within 0.5
+/// mm and 0.05°; a view within 2 mm and 0.2° of the last one used is the same stop again.
+const STILL_WINDOW_S: f64 = 0.2;
+const STILL_M: f64 = 5e-4;
+const STILL_DEG: f64 = 0.05;
+const SAME_STOP_M: f64 = 2e-3;
+const SAME_STOP_DEG: f64 = 0.2;
+
+/// The views of `--bag`: each image where the robot stood still, the gripper's pose in the base
+/// at its stamp; the views' names (`TOPIC #N at T s`).
+fn views_from_bag(
+    args: &RobotArgs,
+    bag: &Path,
+    base: &str,
+    tag: (&crate::solver::Intrinsics, TagFamily, Option<u32>, &[u32]),
+) -> Result<(Vec<GripperTagView>, Vec<String>, usize)> {
+    let gripper = args.gripper_frame.as_deref().unwrap_or("tool0");
+    let (topic, images, tree) = crate::calib::bag::read_bag(bag, args.image_topic.as_deref())?;
+    let (mut moving, mut again, mut no_tag) = (0, 0, 0);
+    let mut views: Vec<GripperTagView> = Vec::new();
+    let mut used = Vec::new();
+    for image in &images {
+        let shown = format!("{topic} #{} at {:.3} s", image.index, image.stamp_s);
+        let base_from_gripper = tree
+            .lookup(base, gripper, image.stamp_s)
+            .with_context(|| format!("{}: {shown}: {base} -> {gripper}", bag.display()))?;
+        if !tree.still(
+            base,
+            gripper,
+            image.stamp_s,
+            STILL_WINDOW_S,
+            STILL_M,
+            STILL_DEG,
+        )? {
+            moving += 1;
+            continue;
+        }
+        if views.last().is_some_and(|v| {
+            let (m, deg) = crate::calib::bag::difference(&v.base_from_gripper, &base_from_gripper);
+            m <= SAME_STOP_M && deg <= SAME_STOP_DEG
+        }) {
+            again += 1;
+            continue;
+        }
+        let wh = [image.width_px as usize, image.height_px as usize];
+        match gripper_tag_in(&image.gray, wh, &shown, tag)? {
+            Some(corners_px) => {
+                views.push(GripperTagView {
+                    base_from_gripper,
+                    corners_px,
+                });
+                used.push(shown);
+            }
+            None => {
+                eprintln!("no gripper tag found in {shown}: view skipped");
+                no_tag += 1;
+            }
+        }
+    }
+    eprintln!(
+        "{} of {} images used ({moving} skipped: the robot moving; {again}: the same stop again; \
+         {no_tag}: no gripper tag in view)",
+        views.len(),
+        images.len()
+    );
+    Ok((views, used, images.len()))
+}
+
+pub(super) fn run(args: &RobotArgs) -> Result<()> {
+    let Some(size_m) = args.size else {
+        bail!("--gripper-tag needs --size, and --images with --poses or --bag");
+    };
+    let family = TagFamily::from_name(&args.family).with_context(|| {
+        format!(
+            "--family {}: not an AprilTag 3 family deskrange reads",
+            args.family
+        )
+    })?;
+    let profile = session::read_profile(&args.profile)?;
+    let calibration = profile
+        .validate()
+        .with_context(|| format!("profile {} is refused", args.profile.display()))?;
+    let Some(lens) = calibration.intrinsics().cloned() else {
+        bail!(
+            "{} has no [camera]: the tag's pose needs the intrinsics (run `deskrange calibrate \
+             intrinsics` first)",
+            args.profile.display()
+        );
+    };
+    let table_ids = table_tag_ids(&profile);
+    let tag = (&lens, family, args.id, table_ids.as_slice());
+    let (views, used, source) = match (&args.images, &args.poses, &args.bag) {
+        (Some(pattern), Some(poses), None) => {
+            let (v, u, _) = views_from_files(pattern, poses, tag)?;
+            (v, u, poses.display().to_string())
+        }
+        (None, None, Some(bag)) => {
+            let base = super::calibrate_robot::robot_frame_name(
+                args.robot_frame.as_deref(),
+                profile.robot.as_ref(),
+            );
+            let (v, u, _) = views_from_bag(args, bag, &base, tag)?;
+            (v, u, bag.display().to_string())
+        }
+        _ => bail!("--gripper-tag needs --images with --poses, or --bag"),
+    };
     let fit = fit_gripper_tag(&lens, size_m, &views).with_context(|| {
         format!(
             "fitting the camera's pose in the robot base to {} views",
@@ -219,13 +325,7 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
     );
     let camera_from_world = calibration.table_world_from_camera().inverse();
     let robot_from_world = fit.base_from_camera.compose(&camera_from_world);
-    super::calibrate_robot::write_robot(
-        args,
-        profile,
-        &robot_from_world,
-        fit.residual_m,
-        &poses_name,
-    )
+    super::calibrate_robot::write_robot(args, profile, &robot_from_world, fit.residual_m, &source)
 }
 
 #[cfg(test)]

@@ -35,10 +35,25 @@ pub struct RobotArgs {
     )]
     pub touch: Option<PathBuf>,
     /// Eye-to-hand instead: a tag fixed to the gripper, seen by this camera in 5–20 robot poses
-    /// (`--images`, `--poses`, `--size`); the camera's pose in the robot base and the tag's on the
-    /// gripper are solved together (AX = ZB).
-    #[arg(long, requires_all = ["images", "poses", "size"])]
+    /// (`--images` and `--poses`, or a ROS 2 recording `--bag`; and `--size`); the camera's pose
+    /// in the robot base and the tag's on the gripper are solved together (AX = ZB).
+    #[arg(long)]
     pub gripper_tag: bool,
+    /// With `--gripper-tag`, instead of `--images` and `--poses`: a ROS 2 recording (MCAP, as
+    /// `ros2 bag record -s mcap /tf /tf_static /camera/image_raw` writes it) of the robot stopping
+    /// at each pose: each image where the robot stood still (±0.2 s) is a view, the gripper's
+    /// pose looked up in `/tf` at its stamp; images while it moves, or at the same stop again,
+    /// are skipped and counted.
+    #[arg(long, conflicts_with_all = ["images", "poses"])]
+    pub bag: Option<PathBuf>,
+    /// With `--bag`: the image topic (`sensor_msgs/msg/Image` or `CompressedImage`); default the
+    /// recording's one image topic.
+    #[arg(long, requires = "bag")]
+    pub image_topic: Option<String>,
+    /// With `--bag`: the gripper's tf frame, the tag fixed to it (default `tool0`); the base is
+    /// `--robot-frame`'s.
+    #[arg(long, requires = "bag")]
+    pub gripper_frame: Option<String>,
     /// With `--gripper-tag`: the images, one per robot pose (a glob, e.g. `'poses/*.png'`).
     #[arg(long)]
     pub images: Option<String>,

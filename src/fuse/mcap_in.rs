@@ -56,9 +56,16 @@ pub enum FuseInputError {
 
 /// `builtin_interfaces/msg/Time`.
 #[derive(Debug, Deserialize)]
-struct Time {
-    sec: i32,
-    nanosec: u32,
+pub(crate) struct Time {
+    pub(crate) sec: i32,
+    pub(crate) nanosec: u32,
+}
+
+impl Time {
+    /// Seconds.
+    pub(crate) fn seconds(&self) -> f64 {
+        f64::from(self.sec) + 1e-9 * f64::from(self.nanosec)
+    }
 }
 
 /// `std_msgs/msg/Header`.
@@ -66,7 +73,7 @@ struct Time {
 /// their NUL): the cdr crate's own string reader allocates whatever length the prefix claims
 /// before it reads a byte (up to 4 GiB from one hostile payload, found by fuzzing); a sequence
 /// grows only as its bytes come.
-fn cdr_string<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+pub(crate) fn cdr_string<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
     let mut bytes = <Vec<u8> as Deserialize>::deserialize(d)?;
     if bytes.last() == Some(&0) {
         bytes.pop();
@@ -75,27 +82,27 @@ fn cdr_string<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error
 }
 
 #[derive(Debug, Deserialize)]
-struct Header {
-    stamp: Time,
+pub(crate) struct Header {
+    pub(crate) stamp: Time,
     #[allow(dead_code)]
     #[serde(deserialize_with = "cdr_string")]
-    frame_id: String,
+    pub(crate) frame_id: String,
 }
 
 #[derive(Debug, Deserialize)]
-struct Xyz {
-    x: f64,
-    y: f64,
-    z: f64,
+pub(crate) struct Xyz {
+    pub(crate) x: f64,
+    pub(crate) y: f64,
+    pub(crate) z: f64,
 }
 
 #[derive(Debug, Deserialize)]
 #[allow(dead_code)]
-struct Quaternion {
-    x: f64,
-    y: f64,
-    z: f64,
-    w: f64,
+pub(crate) struct Quaternion {
+    pub(crate) x: f64,
+    pub(crate) y: f64,
+    pub(crate) z: f64,
+    pub(crate) w: f64,
 }
 
 #[derive(Debug, Deserialize)]
@@ -293,63 +300,93 @@ pub fn decode_detections(cell: &str, cdr_bytes: &[u8]) -> Result<CellFrame, Stri
     })
 }
 
-/// What the records seen so far say.
+/// One message of an MCAP file, with its channel's topic, schema name and encoding.
+#[derive(Debug, Clone, Copy)]
+pub struct McapMessage<'a> {
+    /// The channel's topic.
+    pub topic: &'a str,
+    /// The channel's schema name (`""` without one).
+    pub schema: &'a str,
+    /// The channel's message encoding (`cdr` for ROS 2).
+    pub encoding: &'a str,
+    /// The message's log time, nanoseconds.
+    pub log_time_ns: u64,
+    /// Its bytes.
+    pub data: &'a [u8],
+}
+
+/// The schemas and channels seen so far, and what to do with each message.
+struct Channels<F> {
+    schemas: std::collections::HashMap<u16, String>,
+    /// Channel id → topic, schema name, encoding.
+    channels: std::collections::HashMap<u16, (String, String, String)>,
+    on_message: F,
+}
+
+impl<F: FnMut(McapMessage<'_>) -> Result<(), FuseInputError>> Channels<F> {
+    fn take(&mut self, record: mcap::records::Record<'_>) -> Result<(), FuseInputError> {
+        match record {
+            mcap::records::Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            mcap::records::Record::Channel(c) => {
+                let schema = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                self.channels
+                    .insert(c.id, (c.topic, schema, c.message_encoding));
+            }
+            mcap::records::Record::Message { header, data } => {
+                let Some((topic, schema, encoding)) = self.channels.get(&header.channel_id) else {
+                    return Ok(());
+                };
+                (self.on_message)(McapMessage {
+                    topic,
+                    schema,
+                    encoding,
+                    log_time_ns: header.log_time,
+                    data: &data,
+                })?;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// What the cells' recordings say.
 #[derive(Default)]
 struct Records {
-    array_schemas: std::collections::HashSet<u16>,
-    /// Channel id → topic, and whether it carries Detection3DArray in CDR.
-    channels: std::collections::HashMap<u16, (String, bool)>,
     frames: Vec<CellFrame>,
     hands: Vec<super::hands::HandsFrame>,
     counts: std::collections::BTreeMap<String, usize>,
 }
 
 impl Records {
-    fn take(
-        &mut self,
-        record: mcap::records::Record<'_>,
-        path: &Path,
-    ) -> Result<(), FuseInputError> {
-        match record {
-            mcap::records::Record::Schema { header, .. }
-                if header.name == "vision_msgs/msg/Detection3DArray" =>
-            {
-                self.array_schemas.insert(header.id);
-            }
-            mcap::records::Record::Channel(c) => {
-                let is_array =
-                    self.array_schemas.contains(&c.schema_id) && c.message_encoding == "cdr";
-                self.channels.insert(c.id, (c.topic, is_array));
-            }
-            mcap::records::Record::Message { header, data } => {
-                let Some((topic, true)) = self.channels.get(&header.channel_id) else {
-                    return Ok(());
-                };
-                let decode_error = |index: usize| {
-                    let topic = topic.clone();
-                    move |message| FuseInputError::Decode {
-                        where_: path.display().to_string(),
-                        topic,
-                        index,
-                        message,
-                    }
-                };
-                if let Some(cell) = hands_cell_of_topic(topic) {
-                    let index = self.hands.len();
-                    let hands = decode_hands(cell, &data).map_err(decode_error(index))?;
-                    self.hands.push(hands);
-                    return Ok(());
-                }
-                let Some(cell) = cell_of_topic(topic) else {
-                    return Ok(());
-                };
-                let index = self.counts.entry(topic.clone()).or_default();
-                let frame = decode_detections(cell, &data).map_err(decode_error(*index))?;
-                *index += 1;
-                self.frames.push(frame);
-            }
-            _ => {}
+    fn take(&mut self, m: McapMessage<'_>, path: &Path) -> Result<(), FuseInputError> {
+        if m.schema != "vision_msgs/msg/Detection3DArray" || m.encoding != "cdr" {
+            return Ok(());
         }
+        let decode_error = |index: usize| {
+            let topic = m.topic.to_owned();
+            move |message| FuseInputError::Decode {
+                where_: path.display().to_string(),
+                topic,
+                index,
+                message,
+            }
+        };
+        if let Some(cell) = hands_cell_of_topic(m.topic) {
+            let index = self.hands.len();
+            let hands = decode_hands(cell, m.data).map_err(decode_error(index))?;
+            self.hands.push(hands);
+            return Ok(());
+        }
+        let Some(cell) = cell_of_topic(m.topic) else {
+            return Ok(());
+        };
+        let index = self.counts.entry(m.topic.to_owned()).or_default();
+        let frame = decode_detections(cell, m.data).map_err(decode_error(*index))?;
+        *index += 1;
+        self.frames.push(frame);
         Ok(())
     }
 }
@@ -456,6 +493,27 @@ fn recording(
     bytes: &[u8],
     path: &Path,
 ) -> Result<(Vec<CellFrame>, Vec<super::hands::HandsFrame>), FuseInputError> {
+    let mut records = Records::default();
+    each_message(bytes, path, |m| records.take(m, path))?;
+    if records.counts.is_empty() {
+        return Err(FuseInputError::NoDetections {
+            path: path.to_owned(),
+        });
+    }
+    Ok((records.frames, records.hands))
+}
+
+/// Every message of the MCAP `bytes` (read from `path`, which the errors name), in the file's
+/// order, to `on_message`; every record length and chunk checked as [`recording`] needs (the
+/// readers of `fuse --from-mcap` and `calibrate robot --bag`).
+///
+/// # Errors
+/// A damaged file, or `on_message`'s error.
+pub fn each_message(
+    bytes: &[u8],
+    path: &Path,
+    on_message: impl FnMut(McapMessage<'_>) -> Result<(), FuseInputError>,
+) -> Result<(), FuseInputError> {
     let mcap_error = |source| FuseInputError::Mcap {
         path: path.to_owned(),
         source,
@@ -469,7 +527,11 @@ fn recording(
             .with_emit_chunks(true),
     );
     let mut rest = bytes;
-    let mut records = Records::default();
+    let mut records = Channels {
+        schemas: std::collections::HashMap::new(),
+        channels: std::collections::HashMap::new(),
+        on_message,
+    };
     while let Some(event) = reader.next_event() {
         match event.map_err(mcap_error)? {
             mcap::sans_io::LinearReadEvent::ReadRequest(want) => {
@@ -487,24 +549,19 @@ fn recording(
                         each_record(
                             &inner,
                             |opcode, body| match parse_wanted(opcode, body).map_err(mcap_error)? {
-                                Some(record) => records.take(record, path),
+                                Some(record) => records.take(record),
                                 None => Ok(()),
                             },
                             mcap_error,
                         )?;
                     }
-                    Some(record) => records.take(record, path)?,
+                    Some(record) => records.take(record)?,
                     None => {}
                 }
             }
         }
     }
-    if records.counts.is_empty() {
-        return Err(FuseInputError::NoDetections {
-            path: path.to_owned(),
-        });
-    }
-    Ok((records.frames, records.hands))
+    Ok(())
 }
 
 /// The largest MCAP record or (decompressed) chunk `fuse` reads: a recording's chunks hold about

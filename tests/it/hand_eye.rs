@@ -513,3 +513,204 @@ fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("--touch"));
 }
+
+/// A ROS 2 recording of the robot stopping at each of the cell's poses (`/tf_static` base_link →
+/// link1, `/tf` link1 → tool0 at 20 Hz moving between the stops, a PNG frame of the camera in the
+/// middle of each stop, another later in the same stop, one while moving), as `ros2 bag record -s
+/// mcap` writes it; the writer is deskrange's ROS 2 message types through mcap's writer.
+fn write_bag(path: &std::path::Path, cell: &Cell, images: &[Vec<u8>]) {
+    use deskrange::sinks::ros2::{self as msg, RosMessage as _};
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(file)
+        .unwrap();
+    let tf_schema = w
+        .add_schema(
+            msg::TfMessage::TYPE_NAME,
+            "ros2msg",
+            msg::TfMessage::schema().as_bytes(),
+        )
+        .unwrap();
+    let image_schema = w
+        .add_schema(
+            msg::CompressedImage::TYPE_NAME,
+            "ros2msg",
+            msg::CompressedImage::schema().as_bytes(),
+        )
+        .unwrap();
+    let tf_static = w
+        .add_channel(tf_schema, "/tf_static", "cdr", &Default::default())
+        .unwrap();
+    let tf = w
+        .add_channel(tf_schema, "/tf", "cdr", &Default::default())
+        .unwrap();
+    let camera = w
+        .add_channel(
+            image_schema,
+            "/camera/image_raw/compressed",
+            "cdr",
+            &Default::default(),
+        )
+        .unwrap();
+    let stamped = |parent: &str, child: &str, t_s: f64, p: &Isometry3<f64>| {
+        let q = p.rotation.quaternion();
+        let v = p.translation.vector;
+        msg::TransformStamped {
+            header: msg::Header {
+                stamp: msg::Time::from_unix_s(t_s),
+                frame_id: parent.to_owned(),
+            },
+            child_frame_id: child.to_owned(),
+            transform: msg::Transform {
+                translation: msg::Xyz {
+                    x: v.x,
+                    y: v.y,
+                    z: v.z,
+                },
+                rotation: msg::Quaternion {
+                    x: q.i,
+                    y: q.j,
+                    z: q.k,
+                    w: q.w,
+                },
+            },
+        }
+    };
+    let mut messages: Vec<(f64, u16, Vec<u8>)> = Vec::new();
+    let cdr = |m: &msg::TfMessage| cdr::serialize::<_, _, cdr::CdrLe>(m, cdr::Infinite).unwrap();
+    let t0 = 1_700_000_000.0;
+    let base_from_link1 = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.15),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+    );
+    let transforms = vec![stamped("base_link", "link1", t0, &base_from_link1)];
+    messages.push((t0, tf_static, cdr(&msg::TfMessage { transforms })));
+    // Stop i from t0 + 2i to t0 + 2i + 1, moving to stop i + 1 in the second after.
+    let n = cell.base_from_gripper.len();
+    let at = |t: f64| -> Isometry3<f64> {
+        let s = ((t - t0) / 2.0).clamp(0.0, (n - 1) as f64);
+        let i = (s.floor() as usize).min(n - 1);
+        let f = (2.0 * (s - i as f64) - 1.0).clamp(0.0, 1.0);
+        let a = cell.base_from_gripper[i];
+        let b = cell.base_from_gripper[(i + 1).min(n - 1)];
+        a.lerp_slerp(&b, f)
+    };
+    for k in 0..=(40 * n) {
+        let t = t0 + 0.05 * k as f64;
+        let link1_from_tool0 = base_from_link1.inverse() * at(t);
+        let transforms = vec![stamped("link1", "tool0", t, &link1_from_tool0)];
+        messages.push((t, tf, cdr(&msg::TfMessage { transforms })));
+    }
+    let png = |gray: &Vec<u8>| {
+        let mut bytes = Vec::new();
+        image::GrayImage::from_raw(cell.cam.width_px, cell.cam.height_px, gray.clone())
+            .unwrap()
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
+            .unwrap();
+        bytes
+    };
+    let mut frame = |t: f64, data: Vec<u8>| {
+        let m = msg::CompressedImage {
+            header: msg::Header {
+                stamp: msg::Time::from_unix_s(t),
+                frame_id: "camera".to_owned(),
+            },
+            format: "png".to_owned(),
+            data,
+        };
+        messages.push((
+            t,
+            camera,
+            cdr::serialize::<_, _, cdr::CdrLe>(&m, cdr::Infinite).unwrap(),
+        ));
+    };
+    for (i, gray) in images.iter().enumerate() {
+        let stop = t0 + 2.0 * i as f64;
+        let bytes = png(gray);
+        frame(stop + 0.5, bytes.clone());
+        frame(stop + 0.8, bytes.clone());
+        if i == 0 {
+            frame(stop + 1.5, bytes);
+        }
+    }
+    messages.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (seq, (t, channel_id, data)) in messages.iter().enumerate() {
+        let ns = (t * 1e9) as u64;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: *channel_id,
+                sequence: seq as u32,
+                log_time: ns,
+                publish_time: ns,
+            },
+            data,
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn calibrate_robot_with_a_gripper_tag_reads_a_ros2_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let cell = Cell::new(12, 7);
+    let images: Vec<Vec<u8>> = (0..12)
+        .map(|i| render(&cell.cam, &cell.world_from_tag(i), SIZE_M, 42))
+        .collect();
+    let bag = dir.path().join("cell.mcap");
+    write_bag(&bag, &cell, &images);
+    let profile = dir.path().join("cell.toml");
+    std::fs::write(&profile, cell.cam.profile_toml(0.8, 0.0, 0.2, "")).unwrap();
+    let run = |extra: &[&str]| {
+        bin()
+            .args([
+                "calibrate",
+                "robot",
+                "--gripper-tag",
+                "--size",
+                "8cm",
+                "--bag",
+            ])
+            .arg(&bag)
+            .arg("--profile")
+            .arg(&profile)
+            .arg("--output")
+            .arg(dir.path().join("robot.toml"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(&[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(
+            "12 of 25 images used (1 skipped: the robot moving; 12: the same stop again; 0: no \
+             gripper tag in view)"
+        ),
+        "{stderr}"
+    );
+    let written =
+        Profile::from_toml_str(&std::fs::read_to_string(dir.path().join("robot.toml")).unwrap())
+            .unwrap();
+    let robot = written.robot.unwrap();
+    let (r, t) = error(
+        &from_row_major(&robot.robot_from_world),
+        &cell.world_from_base.inverse(),
+    );
+    assert!(r < 0.05 && t < 1e-3, "{r}° {t} m\n{stderr}");
+    // A gripper frame the recording does not have, and another image topic: named.
+    let out = run(&["--gripper-frame", "flange"]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && e.contains("flange"), "{e}");
+    let out = run(&["--image-topic", "/camera/image_raw"]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && e.contains("topics with images: /camera/image_raw/compressed"),
+        "{e}"
+    );
+}
