@@ -163,7 +163,7 @@ pub(super) fn run(args: &LiveArgs) -> Result<()> {
         settings.palm.tracking = Some(false);
     }
     super::detect::route_model(&mut settings, args.model.clone());
-    let detect = settings.build_pipeline(None, None)?;
+    let detect = settings.build_live_pipeline(None, None)?;
     eprintln!("detector: {}", detect.describe());
     let geometry = crate::sinks::ros2::CellGeometry::from_calibration(&calibration);
     let scene = crate::rerun_log::Scene::from_calibration(&calibration);

@@ -18,6 +18,7 @@ mod external_error;
 pub mod filter;
 pub mod hand_landmarks;
 pub mod palm;
+pub mod palm_worker;
 pub mod tracker;
 pub mod workspace;
 pub mod yolo;
@@ -214,6 +215,10 @@ pub struct PalmSettings {
     /// set of still images (`detect --images` without `--frame-rate`), like MediaPipe's VIDEO
     /// and IMAGE modes.
     pub tracking: Option<bool>,
+    /// Live (`live`, the app's live worker), with tracking: the palm search on its own thread,
+    /// so that no frame waits for the palm detector (default on; `detect` and `eval` always
+    /// search in line, frame by frame).
+    pub search_thread: Option<bool>,
     /// With tracking, the palm detector runs every this many frames while a hand more may come
     /// in (default 3).
     pub redetect_every: Option<u32>,
@@ -379,6 +384,35 @@ impl DetectSettings {
         } else {
             pipeline
         })
+    }
+
+    /// As [`Self::build_pipeline`], for a live source (`live`, the app's live worker): with hand
+    /// tracking the palm search runs on its own thread (a second palm detector and landmark
+    /// model, [`palm_worker`]) unless `[palm] search_thread = false`, so that no frame waits for
+    /// the palm detector.
+    ///
+    /// # Errors
+    /// As [`Self::build_pipeline`].
+    pub fn build_live_pipeline(
+        &self,
+        image_wh: Option<[u32; 2]>,
+        captured: Option<&PixelsRef<'_>>,
+    ) -> Result<Pipeline, DetectError> {
+        let pipeline = self.build_pipeline(image_wh, captured)?;
+        if !pipeline.tracks_hands() || !self.palm.search_thread.unwrap_or(true) {
+            return Ok(pipeline);
+        }
+        let detector = self.build_with_background(image_wh, captured)?;
+        let landmarker = hand_landmarks::HandLandmarker::load(
+            self.palm
+                .landmark_model
+                .as_deref()
+                .map(hand_landmarks::model_path)
+                .as_deref(),
+            self.engine,
+            hand_landmarks::HandOptions::default(),
+        )?;
+        Ok(pipeline.with_palm_search_thread(detector, landmarker))
     }
 
     /// The hand tracking `[palm]` asks for (on unless `tracking = false`).
@@ -560,6 +594,7 @@ pub struct Pipeline {
     tracker: Tracker,
     landmarker: Option<hand_landmarks::HandLandmarker>,
     hand_tracks: Option<hand_landmarks::HandTracks>,
+    palm_worker: Option<palm_worker::PalmWorker>,
 }
 
 impl std::fmt::Debug for Pipeline {
@@ -584,7 +619,27 @@ impl Pipeline {
             tracker: Tracker::new(tracker),
             landmarker: None,
             hand_tracks: None,
+            palm_worker: None,
         }
+    }
+
+    /// With hand tracking, run the palm search on its own thread with `detector` and
+    /// `landmarker` (a second palm detector and landmark model: [`palm_worker`]), so that no
+    /// frame waits for the palm detector. Without hand tracking, nothing changes.
+    pub fn with_palm_search_thread(
+        mut self,
+        detector: Box<dyn Detector>,
+        landmarker: hand_landmarks::HandLandmarker,
+    ) -> Self {
+        if self.hand_tracks.is_some() {
+            self.palm_worker = Some(palm_worker::PalmWorker::spawn(detector, landmarker));
+        }
+        self
+    }
+
+    /// Whether the palm search runs on its own thread.
+    pub fn searches_palms_in_background(&self) -> bool {
+        self.palm_worker.is_some()
     }
 
     /// Run the hand landmark model on each palm the detector finds (the palm and workspace
@@ -613,6 +668,9 @@ impl Pipeline {
     pub fn reset_hand_tracks(&mut self) {
         if let Some(t) = self.hand_tracks.as_mut() {
             t.reset();
+        }
+        if let Some(w) = self.palm_worker.as_mut() {
+            w.forget();
         }
     }
 
@@ -646,7 +704,19 @@ impl Pipeline {
         if let (Some(landmarker), Some(tracks)) =
             (self.landmarker.as_mut(), self.hand_tracks.as_mut())
         {
-            let tracked = track_hands(self.detector.as_mut(), landmarker, tracks, frame, image)?;
+            let tracked = match self.palm_worker.as_mut() {
+                Some(worker) => {
+                    let (hands, not_hands, palms_ran) =
+                        palm_worker::track_hands(worker, landmarker, tracks, frame, image)?;
+                    TrackedFrame {
+                        boxes: hand_boxes(&hands, image),
+                        hands,
+                        not_hands,
+                        palms_ran,
+                    }
+                }
+                None => track_hands(self.detector.as_mut(), landmarker, tracks, frame, image)?,
+            };
             let mut out = self.filter_and_track(frame, tracked.boxes, start.elapsed());
             out.detector_ran = tracked.palms_ran;
             out.dropped.extend(tracked.not_hands);
@@ -771,8 +841,19 @@ fn track_hands(
     }
     hands.truncate(tracks.options().max_hands.max(1));
     tracks.update(&hands, palms_ran);
+    Ok(TrackedFrame {
+        boxes: hand_boxes(&hands, image),
+        hands,
+        not_hands,
+        palms_ran,
+    })
+}
+
+/// Each hand's box: the axis-aligned bounds of the region its landmarks give for the next frame
+/// (MediaPipe's hand rectangle), within the image; its score the hand presence.
+fn hand_boxes(hands: &[hand_landmarks::Hand], image: &PixelsRef<'_>) -> Vec<BoxDetection> {
     let (w, h) = (f64::from(image.width_px), f64::from(image.height_px));
-    let boxes = hands
+    hands
         .iter()
         .map(|hand| {
             let b = hand_landmarks::HandRoi::from_landmarks(&hand.landmarks_px)
@@ -788,13 +869,7 @@ fn track_hands(
                 ],
             }
         })
-        .collect();
-    Ok(TrackedFrame {
-        hands,
-        boxes,
-        not_hands,
-        palms_ran,
-    })
+        .collect()
 }
 
 /// Whether a palm centred at `centre_px` lies on `hand`: within its landmarks' bounding box.

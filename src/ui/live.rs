@@ -242,7 +242,7 @@ fn worker(
             let bg = background
                 .as_deref()
                 .map(|b| PixelsRef::rgba(b.width_px, b.height_px, &b.rgba));
-            match s.build_pipeline(Some(wh), bg.as_ref()) {
+            match s.build_live_pipeline(Some(wh), bg.as_ref()) {
                 Ok(p) => pipeline = Some(p),
                 Err(e) => {
                     *locked(&shared.error) = Some(format!("the detector: {}", ErrorChain(&e)));
