@@ -642,6 +642,15 @@ impl Pipeline {
         self.palm_worker.is_some()
     }
 
+    /// With the palm search on its own thread: wait for the running search
+    /// ([`palm_worker::PalmWorker::wait`]); how many searches have ended.
+    pub fn wait_for_palm_search(&mut self) -> u64 {
+        self.palm_worker.as_mut().map_or(0, |w| {
+            w.wait();
+            w.searches()
+        })
+    }
+
     /// Run the hand landmark model on each palm the detector finds (the palm and workspace
     /// backends), giving each `hand` box its landmarks.
     pub fn with_landmarks(mut self, landmarker: hand_landmarks::HandLandmarker) -> Self {

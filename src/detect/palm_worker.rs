@@ -49,6 +49,8 @@ pub struct PalmWorker {
     searches: u64,
     /// A search started before [`PalmWorker::forget`]: its result is dropped.
     stale: bool,
+    /// A result [`PalmWorker::wait`] took from the channel.
+    ready: Option<Result<Found, DetectError>>,
 }
 
 impl std::fmt::Debug for PalmWorker {
@@ -83,6 +85,7 @@ impl PalmWorker {
             thread,
             searches: 0,
             stale: false,
+            ready: None,
         }
     }
 
@@ -99,6 +102,19 @@ impl PalmWorker {
     /// How many searches have ended.
     pub fn searches(&self) -> u64 {
         self.searches
+    }
+
+    /// Wait until the running search has ended (its result is taken on the next frame as
+    /// usual): a pipeline on a machine fast enough that every search ends within a frame, for
+    /// tests whose outcome must not depend on the machine's speed.
+    pub fn wait(&mut self) {
+        if !self.busy || self.ready.is_some() {
+            return;
+        }
+        match self.results.recv() {
+            Ok(found) => self.ready = Some(found),
+            Err(_) => self.busy = false,
+        }
     }
 
     /// Start a search on `image` (frame `frame`), the `tracked` hands being those seen on it.
@@ -119,7 +135,11 @@ impl PalmWorker {
 
     /// The last search's result, if it has ended.
     fn poll(&mut self) -> Option<Result<Found, DetectError>> {
-        match self.results.try_recv() {
+        match self
+            .ready
+            .take()
+            .map_or_else(|| self.results.try_recv(), Ok)
+        {
             Ok(found) => {
                 self.busy = false;
                 self.searches += 1;
@@ -213,7 +233,27 @@ pub(super) fn track_hands(
                 .into_iter()
                 .map(|b| (b, Rejection::NoHandLandmarks))
                 .collect();
-            next.extend(found.hands);
+            // Each new hand read again on this frame (it has moved since the search's frame):
+            // reported now, and tracked from here.
+            let presence_min = landmarker.options().presence_min;
+            for h in found.hands {
+                if next
+                    .iter()
+                    .any(|t| hand_landmarks::tracking::same_hand(t, &h))
+                {
+                    continue;
+                }
+                let Some(roi) = hand_landmarks::HandRoi::from_landmarks(&h.landmarks_px) else {
+                    continue;
+                };
+                let now = landmarker.hand(image, &roi)?;
+                if now.score >= presence_min {
+                    hands.push(now.clone());
+                    next.push(now);
+                }
+            }
+            hands = hand_landmarks::tracking::distinct(hands);
+            hands.truncate(tracks.options().max_hands.max(1));
             next = hand_landmarks::tracking::distinct(next);
             true
         }

@@ -559,3 +559,66 @@ fn median_distance(a: &[[f64; 2]; 21], b: &[[f64; 2]]) -> f64 {
     d.sort_by(f64::total_cmp);
     d[d.len() / 2]
 }
+
+/// The palm search on its own thread (`live`'s pipeline, `DetectSettings::build_live_pipeline`) on
+/// the real handover, each search let finish before the next frame (a machine fast enough that a
+/// search ends within a frame: the outcome must not depend on this one's speed): a hand in 95 %
+/// of the frames the in-line pipeline has one in view 1 (69 of 70) and 80 % in view 2 (23 of 27:
+/// its hand is 35 px wide, and a search's palm read a frame later is lost more often), the first
+/// hand found at most 2 frames after the in-line pipeline finds it, no more hands than it.
+#[test]
+#[ignore = "needs ffmpeg and the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
+fn on_the_real_handover_the_palm_search_thread_finds_the_hands_the_inline_search_does() {
+    use deskrange::detect::{BackendKind, DetectSettings, PalmSettings};
+    let engine = require_ort();
+    for (view, share) in [("view1.mp4", 0.95), ("view2.mp4", 0.8)] {
+        let settings = DetectSettings {
+            backend: BackendKind::Palm,
+            engine,
+            palm: PalmSettings::default(),
+            ..DetectSettings::default()
+        };
+        let mut threaded = settings.build_live_pipeline(None, None).unwrap();
+        assert!(threaded.searches_palms_in_background());
+        let mut inline = settings.build_pipeline(None, None).unwrap();
+        assert!(!inline.searches_palms_in_background());
+        let path = root().join("tests/data/handover").join(view);
+        let mut source = deskrange::source::video::open_frames(path.to_str().unwrap()).unwrap();
+        let n = source.frame_count().unwrap();
+        let (mut both, mut inline_frames, mut threaded_frames) = (0, 0, 0);
+        let (mut first_inline, mut first_threaded) = (None, None);
+        for i in 0..n {
+            let frame = source.read(i).unwrap();
+            let pixels = PixelsRef::rgba(frame.width_px, frame.height_px, &frame.rgba);
+            let t = threaded.process(i as u64, &pixels).unwrap();
+            threaded.wait_for_palm_search();
+            let f = inline.process(i as u64, &pixels).unwrap();
+            let t_hands = t.hands.iter().flatten().count();
+            let f_hands = f.hands.iter().flatten().count();
+            assert!(
+                t_hands <= f_hands.max(1),
+                "{view} frame {i}: {t_hands} vs {f_hands}"
+            );
+            inline_frames += usize::from(f_hands > 0);
+            threaded_frames += usize::from(t_hands > 0);
+            both += usize::from(f_hands > 0 && t_hands > 0);
+            if f_hands > 0 {
+                first_inline.get_or_insert(i);
+            }
+            if t_hands > 0 {
+                first_threaded.get_or_insert(i);
+            }
+        }
+        let searches = threaded.wait_for_palm_search();
+        eprintln!(
+            "{view}: a hand in {inline_frames} frames in line, {threaded_frames} with the search \
+             thread ({both} both; {searches} searches), first at {first_inline:?} / \
+             {first_threaded:?}"
+        );
+        assert!(both as f64 >= share * inline_frames as f64, "{view}");
+        let (Some(a), Some(b)) = (first_inline, first_threaded) else {
+            panic!("{view}: no hand");
+        };
+        assert!(b <= a + 2, "{view}: first hand at {b}, in line at {a}");
+    }
+}
