@@ -714,16 +714,7 @@ impl Pipeline {
             (self.landmarker.as_mut(), self.hand_tracks.as_mut())
         {
             let tracked = match self.palm_worker.as_mut() {
-                Some(worker) => {
-                    let (hands, not_hands, palms_ran) =
-                        palm_worker::track_hands(worker, landmarker, tracks, frame, image)?;
-                    TrackedFrame {
-                        boxes: hand_boxes(&hands, image),
-                        hands,
-                        not_hands,
-                        palms_ran,
-                    }
-                }
+                Some(worker) => palm_worker::track_hands(worker, landmarker, tracks, frame, image)?,
                 None => track_hands(self.detector.as_mut(), landmarker, tracks, frame, image)?,
             };
             let mut out = self.filter_and_track(frame, tracked.boxes, start.elapsed());

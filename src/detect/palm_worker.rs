@@ -211,7 +211,7 @@ fn search(
 
 /// One frame of hand tracking with the search on its own thread: the landmark model on the
 /// tracked regions; the search's hands (if it ended) added to the tracks for the next frame; a
-/// new search started when [`HandTracks::palms_needed`] and none is running. The hands seen on
+/// new search started when [`HandTracks::palms_needed`] and none is running: the hands seen on
 /// this frame, the palm boxes the search found no hand in, and whether a search ended.
 pub(super) fn track_hands(
     worker: &mut PalmWorker,
@@ -219,7 +219,7 @@ pub(super) fn track_hands(
     tracks: &mut HandTracks,
     frame: u64,
     image: &PixelsRef<'_>,
-) -> Result<(Vec<Hand>, Vec<(BoxDetection, Rejection)>, bool), DetectError> {
+) -> Result<super::TrackedFrame, DetectError> {
     image.check()?;
     let mut hands = landmarker.tracked(image, tracks)?;
     hands.truncate(tracks.options().max_hands.max(1));
@@ -264,5 +264,10 @@ pub(super) fn track_hands(
     }
     next.truncate(tracks.options().max_hands.max(1));
     tracks.update(&next, ended);
-    Ok((hands, not_hands, ended))
+    Ok(super::TrackedFrame {
+        boxes: super::hand_boxes(&hands, image),
+        hands,
+        not_hands,
+        palms_ran: ended,
+    })
 }
