@@ -371,15 +371,7 @@ impl DetectSettings {
         let pipeline = Pipeline::new(detector, self.filter.clone(), self.tracker);
         Ok(if self.runs_landmarks() {
             pipeline
-                .with_landmarks(hand_landmarks::HandLandmarker::load(
-                    self.palm
-                        .landmark_model
-                        .as_deref()
-                        .map(hand_landmarks::model_path)
-                        .as_deref(),
-                    self.engine,
-                    hand_landmarks::HandOptions::default(),
-                )?)
+                .with_landmarks(self.load_landmarker()?)
                 .with_hand_tracking(self.hand_tracking())
         } else {
             pipeline
@@ -403,16 +395,21 @@ impl DetectSettings {
             return Ok(pipeline);
         }
         let detector = self.build_with_background(image_wh, captured)?;
-        let landmarker = hand_landmarks::HandLandmarker::load(
-            self.palm
-                .landmark_model
-                .as_deref()
-                .map(hand_landmarks::model_path)
-                .as_deref(),
+        Ok(pipeline.with_palm_search_thread(detector, self.load_landmarker()?))
+    }
+
+    /// The hand landmark model `[palm] landmark_model` names (`full`, `lite` or a file).
+    fn load_landmarker(&self) -> Result<hand_landmarks::HandLandmarker, DetectError> {
+        let path = self
+            .palm
+            .landmark_model
+            .as_deref()
+            .map(hand_landmarks::model_path);
+        Ok(hand_landmarks::HandLandmarker::load(
+            path.as_deref(),
             self.engine,
             hand_landmarks::HandOptions::default(),
-        )?;
-        Ok(pipeline.with_palm_search_thread(detector, landmarker))
+        )?)
     }
 
     /// The hand tracking `[palm]` asks for (on unless `tracking = false`).

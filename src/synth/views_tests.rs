@@ -138,26 +138,22 @@ fn views_are_written_one_folder_each_and_bad_names_are_refused() {
             assert!(dir.path().join(n).join(file).is_file(), "{n}/{file}");
         }
     }
-    let twice = THREE_CAMERAS.replacen("name = \"b\"", "name = \"a\"", 1);
-    let err = write_views(
-        &Scene::from_toml_str(&twice).unwrap(),
-        &Noise::default(),
-        false,
-        false,
-        dir.path(),
-        |_, _, _| {},
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("\"a\""), "{err}");
-    let unknown = THREE_CAMERAS.replacen("in_views = [\"a\"]", "in_views = [\"z\"]", 1);
-    let err = write_views(
-        &Scene::from_toml_str(&unknown).unwrap(),
-        &Noise::default(),
-        false,
-        false,
-        dir.path(),
-        |_, _, _| {},
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("\"z\""), "{err}");
+    let refused = |from: &str, to: &str| {
+        let text = THREE_CAMERAS.replacen(from, to, 1);
+        let scene = Scene::from_toml_str(&text).unwrap();
+        write_views(
+            &scene,
+            &Noise::default(),
+            false,
+            false,
+            dir.path(),
+            |_, _, _| {},
+        )
+        .unwrap_err()
+        .to_string()
+    };
+    let e = refused("name = \"b\"", "name = \"a\"");
+    assert!(e.contains("\"a\""), "{e}");
+    let e = refused("in_views = [\"a\"]", "in_views = [\"z\"]");
+    assert!(e.contains("\"z\""), "{e}");
 }
