@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
 use crate::fuse::mcap_in::{self, FuseInputError, Header, McapMessage, Xyz, cdr_string};
@@ -263,15 +263,10 @@ fn quaternion(t: &RigidTransform) -> UnitQuaternion<f64> {
 
 fn interpolate(a: &RigidTransform, b: &RigidTransform, w: f64) -> RigidTransform {
     let q = quaternion(a).slerp(&quaternion(b), w);
-    let m = q.to_rotation_matrix();
-    let m = m.matrix();
     let ta = Vector3::from(a.translation_m);
     let tb = Vector3::from(b.translation_m);
     let t = ta + (tb - ta) * w;
-    RigidTransform {
-        rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)])),
-        translation_m: [t.x, t.y, t.z],
-    }
+    RigidTransform::from_translation_quaternion([t.x, t.y, t.z], [q.i, q.j, q.k, q.w])
 }
 
 /// `geometry_msgs/msg/TransformStamped`.
@@ -521,13 +516,10 @@ fn transform_of(t: &Transform) -> Option<RigidTransform> {
     if !values.iter().all(|v| v.is_finite()) || (norm - 1.0).abs() > 1e-3 {
         return None;
     }
-    let r =
-        UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)).to_rotation_matrix();
-    let m = r.matrix();
-    Some(RigidTransform {
-        rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)])),
-        translation_m: [p.x, p.y, p.z],
-    })
+    Some(RigidTransform::from_translation_quaternion(
+        [p.x, p.y, p.z],
+        [q.x, q.y, q.z, q.w],
+    ))
 }
 
 #[cfg(test)]

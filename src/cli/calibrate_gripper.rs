@@ -7,7 +7,6 @@
 use std::path::Path;
 
 use anyhow::{Context as _, Result, bail};
-use nalgebra::{Quaternion, UnitQuaternion};
 
 use super::calibrate_robot::{RobotArgs, csv_records, finite_field};
 use crate::calib::apriltag::{GrayView, TagFamily, TagOptions, detect_tags_seeking};
@@ -62,16 +61,13 @@ pub fn parse_poses_csv(text: &str, name: &str) -> Result<Vec<GripperPose>> {
                 first.line
             );
         }
-        let r =
-            UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz)).to_rotation_matrix();
-        let m = r.matrix();
         poses.push(GripperPose {
             image: (*image).to_owned(),
             line: number,
-            base_from_gripper: RigidTransform {
-                rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)])),
-                translation_m: [x, y, z],
-            },
+            base_from_gripper: RigidTransform::from_translation_quaternion(
+                [x, y, z],
+                [qx, qy, qz, qw],
+            ),
         });
     }
     Ok(poses)

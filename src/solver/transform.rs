@@ -17,6 +17,18 @@ impl RigidTransform {
         translation_m: [0.0; 3],
     };
 
+    /// From a translation and a rotation quaternion `[x, y, z, w]` (ROS's order, as `/tf` and
+    /// `tf2_echo` give it), normalised.
+    pub fn from_translation_quaternion(translation_m: [f64; 3], [x, y, z, w]: [f64; 4]) -> Self {
+        let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+            .to_rotation_matrix();
+        let m = r.matrix();
+        Self {
+            rotation: [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)])),
+            translation_m,
+        }
+    }
+
     /// Apply to a point.
     pub fn transform_point(&self, p: [f64; 3]) -> [f64; 3] {
         let r = &self.rotation;
