@@ -801,39 +801,13 @@ fn track_hands(
     let palms_ran = tracks.palms_needed(hands.len());
     let mut not_hands = Vec::new();
     if palms_ran {
-        let boxes = detector.detect(frame, image)?;
-        let palms = detector.last_palms().to_vec();
-        // A palm on a hand already tracked is that hand: the landmark model does not run on it
-        // a second time (on the real handover that halves the cost of a frame with the palm
-        // detector on it).
-        let on_tracked: Vec<bool> = palms
+        let tracked: Vec<[f64; 4]> = hands
             .iter()
-            .map(|p| {
-                let c = [0.5 * (p.bbox[0] + p.bbox[2]), 0.5 * (p.bbox[1] + p.bbox[3])];
-                hands.iter().any(|h| palm_on_hand(c, h))
-            })
+            .map(hand_landmarks::Hand::landmark_bounds_px)
             .collect();
-        let new_palms: Vec<palm::Palm> = palms
-            .iter()
-            .zip(&on_tracked)
-            .filter(|(_, t)| !**t)
-            .map(|(p, _)| p.clone())
-            .collect();
-        let fresh = if new_palms.is_empty() {
-            Vec::new()
-        } else {
-            landmarker.hands(image, &new_palms)?
-        };
-        for (i, b) in boxes.into_iter().enumerate() {
-            let confirmed = on_tracked.get(i).copied().unwrap_or(false)
-                || fresh
-                    .iter()
-                    .any(|h| 2 * h.landmarks_in(b.bbox_xyxy_px) >= hand_landmarks::landmark::COUNT);
-            if !confirmed {
-                not_hands.push((b, Rejection::NoHandLandmarks));
-            }
-        }
-        hands.extend(fresh);
+        let found = palm_worker::search(detector, landmarker, frame, image, &tracked)?;
+        not_hands = found.not_hands;
+        hands.extend(found.hands);
         hands = hand_landmarks::tracking::distinct(hands);
     }
     hands.truncate(tracks.options().max_hands.max(1));
@@ -867,10 +841,4 @@ fn hand_boxes(hands: &[hand_landmarks::Hand], image: &PixelsRef<'_>) -> Vec<BoxD
             }
         })
         .collect()
-}
-
-/// Whether a palm centred at `centre_px` lies on `hand`: within its landmarks' bounding box.
-fn palm_on_hand(centre_px: [f64; 2], hand: &hand_landmarks::Hand) -> bool {
-    let [x0, y0, x1, y1] = hand.landmark_bounds_px();
-    (x0..=x1).contains(&centre_px[0]) && (y0..=y1).contains(&centre_px[1])
 }

@@ -34,10 +34,11 @@ struct Request {
     tracked_bounds_px: Vec<[f64; 4]>,
 }
 
-/// What the search found on one frame.
-struct Found {
-    hands: Vec<Hand>,
-    not_hands: Vec<BoxDetection>,
+/// What the search found on one frame: the new hands (their landmarks on that frame), and the
+/// palm boxes that are neither a tracked hand nor a new one.
+pub(super) struct Found {
+    pub(super) hands: Vec<Hand>,
+    pub(super) not_hands: Vec<(BoxDetection, Rejection)>,
 }
 
 /// The search thread and its channels.
@@ -71,7 +72,19 @@ impl PalmWorker {
             .name("palm search".to_owned())
             .spawn(move || {
                 while let Ok(r) = incoming.recv() {
-                    let found = search(detector.as_mut(), &mut landmarker, &r);
+                    let image = PixelsRef {
+                        width_px: r.width_px,
+                        height_px: r.height_px,
+                        channels: r.channels,
+                        bytes: &r.bytes,
+                    };
+                    let found = search(
+                        detector.as_mut(),
+                        &mut landmarker,
+                        r.frame,
+                        &image,
+                        &r.tracked_bounds_px,
+                    );
                     if outgoing.send(found).is_err() {
                         break;
                     }
@@ -162,23 +175,22 @@ impl Drop for PalmWorker {
     }
 }
 
-/// The palms on one frame that no tracked hand covers, read by the landmark model; the palm
-/// boxes it finds no hand in.
-fn search(
+/// The palm search of hand tracking, in line ([`super::Pipeline`] without a worker) or on the
+/// search thread: the palms on frame `frame` that no tracked hand covers (a palm centred within
+/// a tracked hand's landmark bounds, `tracked_bounds_px`, is that hand: the landmark model does
+/// not run on it a second time, which on the real handover halves the cost of a frame with the
+/// palm detector on it), read by the landmark model; the palm boxes it finds no hand in.
+pub(super) fn search(
     detector: &mut dyn Detector,
     landmarker: &mut HandLandmarker,
-    r: &Request,
+    frame: u64,
+    image: &PixelsRef<'_>,
+    tracked_bounds_px: &[[f64; 4]],
 ) -> Result<Found, DetectError> {
-    let image = PixelsRef {
-        width_px: r.width_px,
-        height_px: r.height_px,
-        channels: r.channels,
-        bytes: &r.bytes,
-    };
-    let boxes = detector.detect(r.frame, &image)?;
+    let boxes = detector.detect(frame, image)?;
     let on_tracked = |p: &palm::Palm| {
         let c = [0.5 * (p.bbox[0] + p.bbox[2]), 0.5 * (p.bbox[1] + p.bbox[3])];
-        r.tracked_bounds_px
+        tracked_bounds_px
             .iter()
             .any(|b| (b[0]..=b[2]).contains(&c[0]) && (b[1]..=b[3]).contains(&c[1]))
     };
@@ -193,7 +205,7 @@ fn search(
     let hands = if new_palms.is_empty() {
         Vec::new()
     } else {
-        landmarker.hands(&image, &new_palms)?
+        landmarker.hands(image, &new_palms)?
     };
     let not_hands = boxes
         .into_iter()
@@ -204,7 +216,7 @@ fn search(
                     .iter()
                     .any(|h| 2 * h.landmarks_in(b.bbox_xyxy_px) >= hand_landmarks::landmark::COUNT)
         })
-        .map(|(_, b)| b)
+        .map(|(_, b)| (b, Rejection::NoHandLandmarks))
         .collect();
     Ok(Found { hands, not_hands })
 }
@@ -228,11 +240,7 @@ pub(super) fn track_hands(
     let ended = match worker.poll() {
         Some(found) => {
             let found = found?;
-            not_hands = found
-                .not_hands
-                .into_iter()
-                .map(|b| (b, Rejection::NoHandLandmarks))
-                .collect();
+            not_hands = found.not_hands;
             // Each new hand read again on this frame (it has moved since the search's frame):
             // reported now, and tracked from here.
             let presence_min = landmarker.options().presence_min;
