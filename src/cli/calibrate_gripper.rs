@@ -89,14 +89,30 @@ fn table_tag_ids(profile: &crate::solver::Profile) -> Vec<u32> {
     })
 }
 
+/// The gripper's tag as sought in each view: the lens, its family, its id if given, and the
+/// table's tags (never the gripper's).
+#[derive(Clone, Copy)]
+struct GripperTag<'a> {
+    lens: &'a crate::solver::Intrinsics,
+    family: TagFamily,
+    id: Option<u32>,
+    table_ids: &'a [u32],
+}
+
 /// The gripper's tag found in one grey frame: its corners, none, or a refusal naming `shown`
 /// when several tags could be the gripper's.
 fn gripper_tag_in(
     gray: &[u8],
     [w, h]: [usize; 2],
     shown: &str,
-    (lens, family, id, table_ids): (&crate::solver::Intrinsics, TagFamily, Option<u32>, &[u32]),
+    tag: GripperTag<'_>,
 ) -> Result<Option<[[f64; 2]; 4]>> {
+    let GripperTag {
+        lens,
+        family,
+        id,
+        table_ids,
+    } = tag;
     let view = GrayView::new(w, h, gray).with_context(|| format!("{shown}: the decoded frame"))?;
     let found = detect_tags_seeking(view, family, &TagOptions::default(), Some(lens), id);
     let candidates: Vec<_> = found
@@ -117,14 +133,14 @@ fn gripper_tag_in(
     }
 }
 
-/// The views of `--images` and `--poses`: each image with its line's pose; the names of the
-/// views used, in order; the number of images.
+/// The views of `--images` and `--poses`: each image with its line's pose, and the names of the
+/// views used, in order.
 fn views_from_files(
     pattern: &str,
     poses_path: &Path,
-    tag: (&crate::solver::Intrinsics, TagFamily, Option<u32>, &[u32]),
-) -> Result<(Vec<GripperTagView>, Vec<String>, usize)> {
-    let lens = tag.0;
+    tag: GripperTag<'_>,
+) -> Result<(Vec<GripperTagView>, Vec<String>)> {
+    let lens = tag.lens;
     let poses_name = poses_path.display().to_string();
     let text =
         std::fs::read_to_string(poses_path).with_context(|| format!("reading {poses_name}"))?;
@@ -179,7 +195,7 @@ fn views_from_files(
         images.len(),
         skipped.len()
     );
-    Ok((views, used, images.len()))
+    Ok((views, used))
 }
 
 /// How still the robot must stand for an image of `--bag` to be a view: over ±0.2 s, within 0.5
@@ -196,8 +212,8 @@ fn views_from_bag(
     args: &RobotArgs,
     bag: &Path,
     base: &str,
-    tag: (&crate::solver::Intrinsics, TagFamily, Option<u32>, &[u32]),
-) -> Result<(Vec<GripperTagView>, Vec<String>, usize)> {
+    tag: GripperTag<'_>,
+) -> Result<(Vec<GripperTagView>, Vec<String>)> {
     let gripper = args.gripper_frame.as_deref().unwrap_or("tool0");
     let (topic, images, tree) = crate::calib::bag::read_bag(bag, args.image_topic.as_deref())?;
     let (mut moving, mut again, mut no_tag) = (0, 0, 0);
@@ -247,7 +263,7 @@ fn views_from_bag(
         views.len(),
         images.len()
     );
-    Ok((views, used, images.len()))
+    Ok((views, used))
 }
 
 pub(super) fn run(args: &RobotArgs) -> Result<()> {
@@ -272,10 +288,15 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
         );
     };
     let table_ids = table_tag_ids(&profile);
-    let tag = (&lens, family, args.id, table_ids.as_slice());
+    let tag = GripperTag {
+        lens: &lens,
+        family,
+        id: args.id,
+        table_ids: &table_ids,
+    };
     let (views, used, source) = match (&args.images, &args.poses, &args.bag) {
         (Some(pattern), Some(poses), None) => {
-            let (v, u, _) = views_from_files(pattern, poses, tag)?;
+            let (v, u) = views_from_files(pattern, poses, tag)?;
             (v, u, poses.display().to_string())
         }
         (None, None, Some(bag)) => {
@@ -283,7 +304,7 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
                 args.robot_frame.as_deref(),
                 profile.robot.as_ref(),
             );
-            let (v, u, _) = views_from_bag(args, bag, &base, tag)?;
+            let (v, u) = views_from_bag(args, bag, &base, tag)?;
             (v, u, bag.display().to_string())
         }
         _ => bail!("--gripper-tag needs --images with --poses, or --bag"),
