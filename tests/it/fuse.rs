@@ -299,13 +299,7 @@ fn offline_fusion_logs_the_cells_and_the_fused_tracks_to_rerun() {
                 "track {id} frame {frame}"
             );
         }
-        let c: Vec<f64> = r["covariance_world_m2"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let m = nalgebra::Matrix3::from_row_slice(&c);
+        let m = crate::helpers::covariance_of(r);
         let largest = m.symmetric_eigenvalues().max();
         let (_, h) = halves[&format!("world/fused/{id}/uncertainty")]
             .iter()

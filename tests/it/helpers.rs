@@ -92,3 +92,14 @@ pub fn zenoh_router() -> (zenoh::Session, String) {
         .unwrap();
     (zenoh::open(c).wait().unwrap(), endpoint)
 }
+
+/// A fused row's `covariance_world_m2` (nine numbers, row-major) as a matrix.
+pub fn covariance_of(row: &serde_json::Value) -> nalgebra::Matrix3<f64> {
+    let c: Vec<f64> = row["covariance_world_m2"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    nalgebra::Matrix3::from_row_slice(&c)
+}

@@ -35,15 +35,20 @@ fn point(v: &Value) -> [f64; 3] {
     [0, 1, 2].map(|i| a[i].as_f64().unwrap())
 }
 
+/// A row's `(frame, label)`.
+fn key_of(r: &Value) -> (u64, String) {
+    (
+        r["frame"].as_u64().unwrap(),
+        r["label"].as_str().unwrap().to_owned(),
+    )
+}
+
 /// The truth of every object in every frame of the rendered views: `(frame, label) → point`.
 fn truth(dir: &Path, views: &[&str]) -> BTreeMap<(u64, String), [f64; 3]> {
     let mut out = BTreeMap::new();
     for v in views {
         for t in read_jsonl::<Value>(&dir.join(v).join("truth.jsonl")) {
-            let key = (
-                t["frame"].as_u64().unwrap(),
-                t["label"].as_str().unwrap().to_owned(),
-            );
+            let key = key_of(&t);
             out.insert(key, point(&t["point_in_world_m"]));
         }
     }
@@ -56,10 +61,7 @@ fn rms(rows: &[Value], truth: &BTreeMap<(u64, String), [f64; 3]>) -> f64 {
         .iter()
         .filter(|r| r["point_in_world_m"].is_array())
         .map(|r| {
-            let key = (
-                r["frame"].as_u64().unwrap(),
-                r["label"].as_str().unwrap().to_owned(),
-            );
+            let key = key_of(r);
             let (p, t) = (point(&r["point_in_world_m"]), truth[&key]);
             (0..3).map(|a| (p[a] - t[a]).powi(2)).sum::<f64>()
         })
@@ -158,19 +160,10 @@ fn check_fusion(views: &[&str]) {
     assert!(fused_rms <= 0.75 * best, "{fused_rms} vs {best}");
     let mut nees = Vec::new();
     for r in &fused {
-        let key = (
-            r["frame"].as_u64().unwrap(),
-            r["label"].as_str().unwrap().to_owned(),
-        );
+        let key = key_of(r);
         let t = truth[&key];
         let p = point(&r["point_in_world_m"]);
-        let c: Vec<f64> = r["covariance_world_m2"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let cov = nalgebra::Matrix3::from_row_slice(&c);
+        let cov = crate::helpers::covariance_of(r);
         let e = nalgebra::Vector3::new(p[0] - t[0], p[1] - t[1], p[2] - t[2]);
         let inv = cov.try_inverse().unwrap();
         nees.push((e.transpose() * inv * e)[(0, 0)] / 3.0);
