@@ -1,12 +1,13 @@
 //! Results out to robot controllers: one JSON line per frame ([`FrameLine`]: the frame, its
 //! capture time, the frame id and its results rows in `deskrange solve`'s schema — empty when
-//! nothing was seen), over TCP (every connected client gets every line, through its own writer
-//! thread and bounded queue) or UDP (one datagram per line to a target address).
+//! nothing was seen), over TCP (every connected client gets every line: one writer thread for
+//! all of them, each socket written without blocking, each client's backlog bounded) or UDP (one
+//! datagram per line to a target address).
 
 use std::io::{BufRead as _, Write as _};
 use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
@@ -79,29 +80,163 @@ impl FrameLine {
 /// Lines waiting for one TCP client before it counts as too slow and is dropped.
 pub const CLIENT_QUEUE_LINES: usize = 64;
 
-/// One connected TCP client: its writer thread's queue.
+/// Lines between the pipeline and the clients' writer thread; a line that finds it full (the
+/// writer has not run for this many frames) is not sent, and counted.
+const WRITER_QUEUE_LINES: usize = 256;
+
+/// How soon the writer tries again a client whose socket was full.
+const RETRY: Duration = Duration::from_millis(10);
+
+/// One connected TCP client: its connection (non-blocking) and the lines it has yet to take.
 #[derive(Debug)]
-pub struct Client {
-    /// Who it is.
-    pub peer: Option<SocketAddr>,
-    queue: SyncSender<Arc<str>>,
-    writer: std::thread::JoinHandle<()>,
+struct Client {
+    conn: Conn,
+    /// Lines not yet (wholly) written, oldest first.
+    pending: std::collections::VecDeque<Arc<str>>,
+    /// Bytes of the oldest pending line already written.
+    written: usize,
 }
 
-/// How long [`ResultOutput::close`] waits for the clients' writers to send what is queued.
+impl Hub {
+    /// Add what the writer dropped and lost since the last call to `stats`.
+    fn collect(&self, stats: &OutputStats) {
+        let dropped = self.dropped.swap(0, Ordering::Relaxed);
+        stats.dropped_clients.fetch_add(dropped, Ordering::Relaxed);
+        let lost = self.lost.swap(0, Ordering::Relaxed);
+        stats.lost_lines.fetch_add(lost, Ordering::Relaxed);
+    }
+}
+
+impl Client {
+    /// Write what the socket takes now, without waiting.
+    ///
+    /// # Errors
+    /// The connection is gone.
+    fn write_pending(&mut self) -> std::io::Result<()> {
+        use std::io::ErrorKind;
+        match &mut self.conn {
+            Conn::Plain(socket) => loop {
+                let Some(front) = self.pending.front() else {
+                    return Ok(());
+                };
+                let rest = front.as_bytes().get(self.written..).unwrap_or_default();
+                match socket.write(rest) {
+                    Ok(0) => return Err(ErrorKind::WriteZero.into()),
+                    Ok(n) if n >= rest.len() => {
+                        self.pending.pop_front();
+                        self.written = 0;
+                    }
+                    Ok(n) => self.written += n,
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+                    Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                    Err(e) => return Err(e),
+                }
+            },
+            // rustls holds at most one line's records: the next goes in once those are out.
+            Conn::Tls(tls) => loop {
+                while tls.conn.wants_write() {
+                    match tls.conn.write_tls(&mut tls.sock) {
+                        Ok(0) => return Err(ErrorKind::WriteZero.into()),
+                        Ok(_) => {}
+                        Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+                        Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                        Err(e) => return Err(e),
+                    }
+                }
+                let Some(front) = self.pending.pop_front() else {
+                    return Ok(());
+                };
+                tls.conn.writer().write_all(front.as_bytes())?;
+            },
+        }
+    }
+}
+
+/// What the TCP server's accepting thread, its writer thread and the pipeline share.
+#[derive(Debug, Default)]
+pub struct Hub {
+    /// Admitted clients the writer has not taken up yet.
+    joining: Mutex<Vec<Client>>,
+    /// Clients connected (joining or served).
+    connected: std::sync::atomic::AtomicUsize,
+    /// Clients dropped by the writer (too slow, or gone), not yet counted in an [`OutputStats`].
+    dropped: AtomicU64,
+    /// Lines that found the writer's queue full, not yet counted in an [`OutputStats`].
+    lost: AtomicU64,
+    /// Clients refused: no token, or a wrong one, within [`TOKEN_WAIT`].
+    refused: AtomicU64,
+}
+
+/// How long [`ResultOutput::close`] waits for the clients to take the lines still queued.
 pub const CLOSE_WAIT: Duration = Duration::from_secs(2);
+
+/// The TCP server's one writer: every line from the pipeline to every client, each socket
+/// written without blocking, a client more than [`CLIENT_QUEUE_LINES`] behind (or gone)
+/// dropped. When the pipeline's end of `lines` closes, the clients get up to [`CLOSE_WAIT`] to
+/// take what is queued for them; then every connection is closed.
+fn run_writer(lines: &Receiver<Arc<str>>, hub: &Hub) {
+    let mut clients: Vec<Client> = Vec::new();
+    let serve = |clients: &mut Vec<Client>, line: Option<&Arc<str>>| {
+        clients.append(&mut hub.joining.lock().unwrap_or_else(PoisonError::into_inner));
+        let before = clients.len();
+        clients.retain_mut(|c| {
+            if let Some(line) = line {
+                c.pending.push_back(Arc::clone(line));
+            }
+            let keep = c.pending.len() <= CLIENT_QUEUE_LINES && c.write_pending().is_ok();
+            if !keep {
+                let _ = c.conn.socket().shutdown(std::net::Shutdown::Both);
+            }
+            keep
+        });
+        let gone = before - clients.len();
+        hub.dropped.fetch_add(gone as u64, Ordering::Relaxed);
+        hub.connected.fetch_sub(gone, Ordering::Relaxed);
+    };
+    loop {
+        let wait = if clients.iter().any(|c| !c.pending.is_empty()) {
+            RETRY
+        } else {
+            Duration::from_millis(100)
+        };
+        match lines.recv_timeout(wait) {
+            Ok(line) => serve(&mut clients, Some(&line)),
+            Err(RecvTimeoutError::Timeout) => serve(&mut clients, None),
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    let deadline = std::time::Instant::now() + CLOSE_WAIT;
+    loop {
+        serve(&mut clients, None);
+        if clients.iter().all(|c| c.pending.is_empty()) || std::time::Instant::now() >= deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for c in clients {
+        let _ = c.conn.socket().set_nonblocking(false);
+        let _ = c
+            .conn
+            .socket()
+            .set_write_timeout(Some(Duration::from_millis(100)));
+        c.conn.close();
+    }
+    hub.connected.store(0, Ordering::Relaxed);
+}
 
 /// Where results go.
 #[derive(Debug)]
 pub enum ResultOutput {
-    /// A TCP server.
+    /// A TCP server: one thread accepts clients, one writes to all of them.
     Tcp {
         /// The bound address.
         address: SocketAddr,
-        /// Connected clients.
-        clients: Arc<Mutex<Vec<Client>>>,
-        /// Clients refused: no token, or a wrong one, within [`TOKEN_WAIT`].
-        refused: Arc<AtomicU64>,
+        /// The clients, and what happened to them.
+        hub: Arc<Hub>,
+        /// The lines to the writer thread (`None` once closed).
+        lines: Mutex<Option<SyncSender<Arc<str>>>>,
+        /// The writer thread.
+        writer: Mutex<Option<std::thread::JoinHandle<()>>>,
     },
     /// UDP datagrams.
     Udp {
@@ -112,34 +247,16 @@ pub enum ResultOutput {
     },
 }
 
-/// Lines sent and clients dropped (slow or gone).
+/// Lines sent, clients dropped (slow or gone) and lines lost.
 #[derive(Debug, Default)]
 pub struct OutputStats {
     /// Lines sent (to at least one client, or as datagrams).
     pub lines: AtomicU64,
     /// Clients dropped.
     pub dropped_clients: AtomicU64,
-}
-
-/// A client's writer: lines from its queue to its connection until either end goes.
-fn spawn_writer(
-    mut conn: Conn,
-    lines: Receiver<Arc<str>>,
-) -> std::io::Result<std::thread::JoinHandle<()>> {
-    std::thread::Builder::new()
-        .name("deskrange-results-client".to_owned())
-        .spawn(move || {
-            for line in lines {
-                if conn
-                    .write_all(line.as_bytes())
-                    .and_then(|()| conn.flush())
-                    .is_err()
-                {
-                    break;
-                }
-            }
-            conn.close();
-        })
+    /// Lines not sent because the writer thread was that far behind (it never waits on a
+    /// client, so only a starved machine does this).
+    pub lost_lines: AtomicU64,
 }
 
 /// What a results client must do before it gets any line.
@@ -188,14 +305,14 @@ pub fn check_token(client: impl std::io::Read, token: &str) -> Result<(), &'stat
 }
 
 /// A new client: with TLS, its handshake within [`TOKEN_WAIT`]; with a token, its first line
-/// within [`TOKEN_WAIT`] must be it (else it is closed, logged and counted); then its writer
-/// starts and it joins `clients`.
-fn admit(stream: TcpStream, access: &Access, clients: &Mutex<Vec<Client>>, refused: &AtomicU64) {
+/// within [`TOKEN_WAIT`] must be it (else it is closed, logged and counted); then it joins the
+/// writer's clients, its socket made non-blocking.
+fn admit(stream: TcpStream, access: &Access, hub: &Hub) {
     let peer = stream.peer_addr().ok();
     let who = peer.map_or_else(|| "a client".to_owned(), |p| p.to_string());
     let refuse = |why: &str| {
         eprintln!("results server: {who} sent {why}: dropped");
-        refused.fetch_add(1, Ordering::Relaxed);
+        hub.refused.fetch_add(1, Ordering::Relaxed);
     };
     let _ = stream.set_read_timeout(Some(TOKEN_WAIT));
     let mut conn = match Conn::accept(stream, access.tls.as_ref()) {
@@ -216,22 +333,20 @@ fn admit(stream: TcpStream, access: &Access, clients: &Mutex<Vec<Client>>, refus
     }
     let stream = conn.socket();
     let _ = stream.set_read_timeout(None);
-    // Each client has its own writer thread and a bounded queue: one that falls
-    // CLIENT_QUEUE_LINES behind is dropped, and none can stall the pipeline; a write blocked for
-    // 5 s ends its writer.
-    let _ = stream.set_write_timeout(Some(Duration::from_secs(5)));
     let _ = stream.set_nodelay(true);
-    let (queue, lines) = sync_channel(CLIENT_QUEUE_LINES);
-    if let Ok(writer) = spawn_writer(conn, lines) {
-        clients
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .push(Client {
-                peer,
-                queue,
-                writer,
-            });
+    if stream.set_nonblocking(true).is_err() {
+        refuse("nothing (its socket cannot be made non-blocking)");
+        return;
     }
+    hub.connected.fetch_add(1, Ordering::Relaxed);
+    hub.joining
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .push(Client {
+            conn,
+            pending: std::collections::VecDeque::new(),
+            written: 0,
+        });
 }
 
 impl ResultOutput {
@@ -264,39 +379,44 @@ impl ResultOutput {
         let address = listener
             .local_addr()
             .map_err(|source| OutputError::LocalAddr { addr, source })?;
-        let clients: Arc<Mutex<Vec<Client>>> = Arc::default();
-        let refused: Arc<AtomicU64> = Arc::default();
-        let (accepted, refusals) = (clients.clone(), refused.clone());
+        let hub: Arc<Hub> = Arc::default();
+        let accepting = Arc::clone(&hub);
         let access = Arc::new(access);
         std::thread::Builder::new()
             .name("deskrange-results-tcp".to_owned())
             .spawn(move || {
                 for stream in listener.incoming().flatten() {
                     if access.token.is_none() && access.tls.is_none() {
-                        admit(stream, &access, &accepted, &refusals);
+                        admit(stream, &access, &accepting);
                         continue;
                     }
                     // The handshake and the token are read on the client's own thread: a
                     // silent client never holds up the others.
-                    let (access, accepted, refusals) =
-                        (access.clone(), accepted.clone(), refusals.clone());
+                    let (access, accepting) = (Arc::clone(&access), Arc::clone(&accepting));
                     let _ = std::thread::Builder::new()
                         .name("deskrange-results-auth".to_owned())
-                        .spawn(move || admit(stream, &access, &accepted, &refusals));
+                        .spawn(move || admit(stream, &access, &accepting));
                 }
             })
             .map_err(OutputError::Thread)?;
+        let (queue, lines) = sync_channel(WRITER_QUEUE_LINES);
+        let writing = Arc::clone(&hub);
+        let writer = std::thread::Builder::new()
+            .name("deskrange-results-writer".to_owned())
+            .spawn(move || run_writer(&lines, &writing))
+            .map_err(OutputError::Thread)?;
         Ok(Self::Tcp {
             address,
-            clients,
-            refused,
+            hub,
+            lines: Mutex::new(Some(queue)),
+            writer: Mutex::new(Some(writer)),
         })
     }
 
     /// Clients refused for want of the token (0 for UDP and servers without one).
     pub fn refused_count(&self) -> u64 {
         match self {
-            Self::Tcp { refused, .. } => refused.load(Ordering::Relaxed),
+            Self::Tcp { hub, .. } => hub.refused.load(Ordering::Relaxed),
             Self::Udp { .. } => 0,
         }
     }
@@ -315,35 +435,28 @@ impl ResultOutput {
         Ok(Self::Udp { socket, target })
     }
 
-    /// The end of the run: every client's queue is closed, and its writer given up to
-    /// [`CLOSE_WAIT`] (all of them together) to send the lines still queued, so that a reading
-    /// client gets the last frame too; one still writing then is left (and ends with the
-    /// process).
-    pub fn close(&self) {
-        let Self::Tcp { clients, .. } = self else {
+    /// The end of the run: the writer's queue is closed, and the clients given up to
+    /// [`CLOSE_WAIT`] (all of them together) to take the lines still queued for them, so that a
+    /// reading client gets the last frame too; then every connection is closed. What the writer
+    /// dropped or lost since the last line is added to `stats`.
+    pub fn close(&self, stats: &OutputStats) {
+        let Self::Tcp {
+            hub, lines, writer, ..
+        } = self
+        else {
             return;
         };
-        let taken: Vec<Client> =
-            std::mem::take(&mut *clients.lock().unwrap_or_else(PoisonError::into_inner));
-        // Every queue closed first: each writer sends what it holds, then ends.
-        let writers: Vec<_> = taken.into_iter().map(|c| c.writer).collect();
-        let deadline = std::time::Instant::now() + CLOSE_WAIT;
-        for writer in writers {
-            while !writer.is_finished() && std::time::Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            if writer.is_finished() {
-                let _ = writer.join();
-            }
+        drop(lines.lock().unwrap_or_else(PoisonError::into_inner).take());
+        if let Some(writer) = writer.lock().unwrap_or_else(PoisonError::into_inner).take() {
+            let _ = writer.join();
         }
+        hub.collect(stats);
     }
 
     /// How many TCP clients are connected (0 for UDP).
     pub fn client_count(&self) -> usize {
         match self {
-            Self::Tcp { clients, .. } => {
-                clients.lock().unwrap_or_else(PoisonError::into_inner).len()
-            }
+            Self::Tcp { hub, .. } => hub.connected.load(Ordering::Relaxed),
             Self::Udp { .. } => 0,
         }
     }
@@ -362,19 +475,22 @@ impl ResultOutput {
     /// Send one text line (ending in a newline) to every client, or as one datagram.
     pub fn send_line(&self, line: &str, stats: &OutputStats) {
         match self {
-            Self::Tcp { clients, .. } => {
-                let line: Arc<str> = Arc::from(line);
-                let mut clients = clients.lock().unwrap_or_else(PoisonError::into_inner);
-                let before = clients.len();
-                // Full (too slow) or disconnected (gone): dropped either way.
-                clients.retain(|c| c.queue.try_send(line.clone()).is_ok());
-                let gone = before - clients.len();
-                stats
-                    .dropped_clients
-                    .fetch_add(gone as u64, Ordering::Relaxed);
-                if !clients.is_empty() {
-                    stats.lines.fetch_add(1, Ordering::Relaxed);
+            Self::Tcp { hub, lines, .. } => {
+                let sent = lines
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .as_ref()
+                    .map(|queue| queue.try_send(Arc::from(line)));
+                match sent {
+                    Some(Ok(())) if self.client_count() > 0 => {
+                        stats.lines.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Some(Err(TrySendError::Full(_))) => {
+                        hub.lost.fetch_add(1, Ordering::Relaxed);
+                    }
+                    _ => {}
                 }
+                hub.collect(stats);
             }
             Self::Udp { socket, target } => {
                 if socket.send_to(line.as_bytes(), target).is_ok() {

@@ -50,12 +50,18 @@ impl Sink for RobotSink {
     fn finish(&mut self) -> Result<Option<String>, Box<dyn std::error::Error + Send + Sync>> {
         use std::sync::atomic::Ordering;
         for o in &self.outputs {
-            o.close();
+            o.close(&self.stats);
         }
+        let lost = self.stats.lost_lines.load(Ordering::Relaxed);
         Ok(Some(format!(
-            "{} frame lines sent, {} slow or closed clients dropped",
+            "{} frame lines sent, {} slow or closed clients dropped{}",
             self.stats.lines.load(Ordering::Relaxed),
-            self.stats.dropped_clients.load(Ordering::Relaxed)
+            self.stats.dropped_clients.load(Ordering::Relaxed),
+            if lost > 0 {
+                format!(", {lost} lines lost (the writer thread behind)")
+            } else {
+                String::new()
+            }
         )))
     }
 }
