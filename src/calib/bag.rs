@@ -271,23 +271,23 @@ fn interpolate(a: &RigidTransform, b: &RigidTransform, w: f64) -> RigidTransform
 
 /// `geometry_msgs/msg/TransformStamped`.
 #[derive(Debug, Deserialize)]
-struct TransformStamped {
-    header: Header,
+pub(crate) struct TransformStamped {
+    pub(crate) header: Header,
     #[serde(deserialize_with = "cdr_string")]
-    child_frame_id: String,
-    transform: Transform,
+    pub(crate) child_frame_id: String,
+    pub(crate) transform: Transform,
 }
 
 #[derive(Debug, Deserialize)]
-struct Transform {
+pub(crate) struct Transform {
     translation: Xyz,
     rotation: mcap_in::Quaternion,
 }
 
 /// `tf2_msgs/msg/TFMessage`.
 #[derive(Debug, Deserialize)]
-struct TfMessage {
-    transforms: Vec<TransformStamped>,
+pub(crate) struct TfMessage {
+    pub(crate) transforms: Vec<TransformStamped>,
 }
 
 /// `sensor_msgs/msg/Image`.
@@ -306,17 +306,16 @@ struct RawImage {
 
 /// `sensor_msgs/msg/CompressedImage`.
 #[derive(Debug, Deserialize)]
-struct CompressedImage {
-    header: Header,
-    #[allow(dead_code)]
+pub(crate) struct CompressedImage {
+    pub(crate) header: Header,
     #[serde(deserialize_with = "cdr_string")]
-    format: String,
-    data: Vec<u8>,
+    pub(crate) format: String,
+    pub(crate) data: Vec<u8>,
 }
 
 const IMAGE: &str = "sensor_msgs/msg/Image";
-const COMPRESSED: &str = "sensor_msgs/msg/CompressedImage";
-const TF: &str = "tf2_msgs/msg/TFMessage";
+pub(crate) const COMPRESSED: &str = "sensor_msgs/msg/CompressedImage";
+pub(crate) const TF: &str = "tf2_msgs/msg/TFMessage";
 
 /// The grey image of a raw `sensor_msgs/msg/Image`.
 fn raw_gray(m: &RawImage) -> Result<Vec<u8>, String> {
@@ -509,7 +508,7 @@ fn decode_image(schema: &str, data: &[u8]) -> Result<(f64, u32, u32, Vec<u8>), S
 }
 
 /// A message's transform, if finite with a unit quaternion (within 1e-3).
-fn transform_of(t: &Transform) -> Option<RigidTransform> {
+pub(crate) fn transform_of(t: &Transform) -> Option<RigidTransform> {
     let (p, q) = (&t.translation, &t.rotation);
     let values = [p.x, p.y, p.z, q.x, q.y, q.z, q.w];
     let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();

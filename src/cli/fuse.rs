@@ -67,7 +67,8 @@ pub struct FuseArgs {
     #[arg(long, value_parser = ["motion", "none"], default_value = "motion")]
     pub clock_offsets: String,
     /// Log every cell's objects and the fused tracks (points, ±2σ ellipsoids) to Rerun: `spawn`,
-    /// `connect[=URL]` or `save=PATH.rrd`.
+    /// `connect[=URL]` or `save=PATH.rrd`; from recordings, each cell's camera (frustum, and its
+    /// frames when recorded with `--mcap-images`) and one image view per cell.
     #[arg(long, value_name = "spawn|connect[=URL]|save=PATH")]
     pub rerun: Option<crate::rerun_log::RerunTarget>,
 }
@@ -248,12 +249,14 @@ pub(super) fn run(args: &FuseArgs) -> Result<()> {
         ids: Default::default(),
         hand_ids: Default::default(),
         seen_by_many: 0,
+        // From recordings, opened once their cells and cameras are read.
         rerun: args
             .rerun
             .as_ref()
+            .filter(|_| args.from_mcap.is_empty())
             .map(|t| {
                 eprintln!("logging to Rerun: {t}");
-                crate::rerun_log::fused::FusedLogger::start(t, args.from_mcap.is_empty())
+                crate::rerun_log::fused::FusedLogger::start(t, true, &args.cells)
             })
             .transpose()?,
     };
@@ -286,12 +289,25 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
         );
     }
     frames.sort_by(|a, b| a.stamp_s.total_cmp(&b.stamp_s));
-    if args.clock_offsets == "motion" {
-        let offsets = shift_clocks_by_motion(&mut frames, &per_cell);
-        // A cell's hands are on its clock too.
-        for h in &mut hands {
-            h.frame.stamp_s += offsets.get(&h.frame.cell).copied().unwrap_or(0.0);
-        }
+    let offsets = if args.clock_offsets == "motion" {
+        shift_clocks_by_motion(&mut frames, &per_cell)
+    } else {
+        BTreeMap::new()
+    };
+    // A cell's hands (and its images) are on its clock too.
+    for h in &mut hands {
+        h.frame.stamp_s += offsets.get(&h.frame.cell).copied().unwrap_or(0.0);
+    }
+    if let Some(target) = &args.rerun {
+        eprintln!("logging to Rerun: {target}");
+        let cells: Vec<String> = per_cell.keys().cloned().collect();
+        outputs.rerun = Some(rerun_with_cameras(
+            target,
+            &cells,
+            &args.from_mcap,
+            frames.first().map(|f| f.stamp_s),
+            &offsets,
+        )?);
     }
     hands.sort_by(|a, b| a.frame.stamp_s.total_cmp(&b.frame.stamp_s));
     // Frames with one stamp (captured together) go in together; each cell's hands after the
@@ -323,6 +339,39 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
     let summary = outputs.finish()?;
     eprintln!("cell frames read ({}); {summary}", cells.join(", "));
     Ok(())
+}
+
+/// `fuse --from-mcap … --rerun`'s logger: the layout for `cells`, then every recording's cameras
+/// (frusta) and recorded frames, each frame at its stamp moved by its cell's clock offset.
+fn rerun_with_cameras(
+    target: &crate::rerun_log::RerunTarget,
+    cells: &[String],
+    recordings: &[std::path::PathBuf],
+    first_stamp_s: Option<f64>,
+    offsets: &BTreeMap<String, f64>,
+) -> Result<crate::rerun_log::fused::FusedLogger> {
+    let mut r = crate::rerun_log::fused::FusedLogger::start(target, false, cells)?;
+    if let Some(first) = first_stamp_s {
+        r.set_time_origin(first);
+    }
+    let (mut cameras, mut images) = (0usize, 0usize);
+    for path in recordings {
+        let (found, frames) = crate::fuse::cameras::read_cameras(path, true)?;
+        for c in &found {
+            r.log_camera(c)?;
+            cameras += usize::from(c.world_from_camera.is_some() && c.pinhole.is_some());
+        }
+        for image in &frames {
+            let shift = offsets.get(&image.cell).copied().unwrap_or(0.0);
+            r.log_image(image, image.stamp_s + shift)?;
+        }
+        images += frames.len();
+    }
+    eprintln!(
+        "Rerun: {cameras} of {} cameras placed (camera_info and /tf_static), {images} recorded frames",
+        cells.len()
+    );
+    Ok(r)
 }
 
 /// Each cell's stamps moved onto the reference cell's clock (the one with the most frames) by

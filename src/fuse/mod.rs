@@ -10,6 +10,8 @@
 //! cell, gives a fused frame. The inputs (`mcap_in`: recordings; `zenoh_in`: live) and the outputs
 //! are the CLI's (`cli/fuse.rs`), through this one code path.
 
+#[cfg(feature = "cli")]
+pub mod cameras;
 pub mod clock;
 mod gaussian;
 pub mod hands;

@@ -47,6 +47,37 @@ pub fn default_blueprint() -> Blueprint {
         .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
 }
 
+/// `deskrange fuse --rerun`'s layout for `cells`: the one 3D world (every cell's camera frustum,
+/// its objects and the fused ones) on the left; on the right each cell's camera image with every
+/// object projected into it (the cell's own, the other cells' and the fused ones, each in its
+/// colour).
+pub fn fused_blueprint(cells: &[String]) -> Blueprint {
+    let world = Spatial3DView::new("World (every camera, fused)")
+        .with_origin("/world")
+        .with_contents(["/world/**"]);
+    let images: Vec<rerun::blueprint::ContainerLike> = cells
+        .iter()
+        .map(|cell| {
+            Spatial2DView::new(format!("Camera {cell}"))
+                .with_origin(format!("/world/cells/{cell}/camera"))
+                .with_contents(["/world/**"])
+                .into()
+        })
+        .collect();
+    let root: rerun::blueprint::ContainerLike = if images.is_empty() {
+        world.into()
+    } else {
+        Horizontal::new([world.into(), Vertical::new(images).into()])
+            .with_column_shares([3.0, 2.0])
+            .into()
+    };
+    Blueprint::new(root)
+        .with_auto_layout(false)
+        .with_auto_views(false)
+        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+}
+
 /// The default layout as the messages of one blueprint store: [`default_blueprint`] and the
 /// depth plot's legend, hidden (in its top-left corner when turned on).
 ///

@@ -5,10 +5,14 @@
 //! | entity | what |
 //! |---|---|
 //! | `world/cells/<cell>` | the cell's objects of its latest frame, one colour per cell, labelled `cup #7` (the cell's own id) |
+//! | `world/cells/<cell>/camera` | its camera: `Transform3D` = world_from_camera (`/tf_static`), `Pinhole` from its `camera_info`, RDF (static; from recordings) |
+//! | `world/cells/<cell>/camera/image` | its frames, when the recording has them (`--mcap-images`) |
 //! | `world/fused/<id>` | each fused track's point, labelled `cup #3 (a+b)` (the cells that saw it) |
 //! | `world/fused/<id>/uncertainty` | its ±2σ ellipsoid (the fused covariance's axes) |
 //!
-//! A fused track that is gone is cleared on the next fused frame. Logging is the recording
+//! The layout ([`crate::rerun_log::fused_blueprint`]) has the 3D world and one image view per
+//! cell, every object projected into it. A fused track that is gone is cleared on the next fused
+//! frame. Logging is the recording
 //! stream's own (batched on its thread): a call never waits for the viewer or the disk.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -17,6 +21,7 @@ use nalgebra::{Matrix3, SymmetricEigen, UnitQuaternion};
 
 use super::sdk as rerun;
 use super::{RerunError, RerunTarget, f32x3, open_stream};
+use crate::fuse::cameras::{CellCamera, CellImage};
 use crate::fuse::{CellFrame, FusedFrame, Gaussian};
 
 /// One colour per cell, in the order the cells first report.
@@ -41,19 +46,103 @@ pub struct FusedLogger {
 }
 
 impl FusedLogger {
-    /// Open `target` (a saved `.rrd` gets Rerun's footer unless `live`).
+    /// Open `target` (a saved `.rrd` gets Rerun's footer unless `live`) with the layout for
+    /// `cells` (each one's colour is its place in `cells`).
     ///
     /// # Errors
     /// As [`super::RerunLogger::start`].
-    pub fn start(target: &RerunTarget, live: bool) -> Result<Self, RerunError> {
+    pub fn start(target: &RerunTarget, live: bool, cells: &[String]) -> Result<Self, RerunError> {
         let rec = open_stream(target, !live)?;
+        super::fused_blueprint(cells)
+            .send(
+                &rec,
+                rerun::blueprint::BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )
+            .map_err(|error| RerunError::Recording { error })?;
         rec.log_static("world", &rerun::ViewCoordinates::FLU())?;
         Ok(Self {
             rec,
             first_stamp_s: None,
-            cells: BTreeMap::new(),
+            cells: cells
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (c.clone(), i))
+                .collect(),
             live: BTreeSet::new(),
         })
+    }
+
+    /// The stamp the `time` timeline counts from (else the first one logged).
+    pub fn set_time_origin(&mut self, stamp_s: f64) {
+        self.first_stamp_s = Some(stamp_s);
+    }
+
+    fn colour_of(&mut self, cell: &str) -> rerun::Color {
+        let n = self.cells.len();
+        let index = *self.cells.entry(cell.to_owned()).or_insert(n);
+        let (r, g, b) = CELL_COLOURS
+            .get(index % CELL_COLOURS.len())
+            .copied()
+            .unwrap_or(FUSED_COLOUR);
+        rerun::Color::from_rgb(r, g, b)
+    }
+
+    /// A cell's camera: its frustum in the world, in the cell's colour (static).
+    ///
+    /// # Errors
+    /// The stream refused the data.
+    pub fn log_camera(&mut self, camera: &CellCamera) -> Result<(), RerunError> {
+        let colour = self.colour_of(&camera.cell);
+        let path = format!("world/cells/{}/camera", camera.cell);
+        if let Some(t) = &camera.world_from_camera {
+            let r = t.rotation;
+            // Rerun's Mat3x3 takes columns.
+            let columns = [
+                [r[0][0] as f32, r[1][0] as f32, r[2][0] as f32],
+                [r[0][1] as f32, r[1][1] as f32, r[2][1] as f32],
+                [r[0][2] as f32, r[1][2] as f32, r[2][2] as f32],
+            ];
+            self.rec.log_static(
+                path.as_str(),
+                &rerun::Transform3D::from_translation_mat3x3(f32x3(t.translation_m), columns),
+            )?;
+        }
+        if let Some(k) = &camera.pinhole {
+            self.rec.log_static(
+                path.as_str(),
+                &rerun::Pinhole::new([
+                    [k.fx_px as f32, 0.0, 0.0],
+                    [0.0, k.fy_px as f32, 0.0],
+                    [k.cx_px as f32, k.cy_px as f32, 1.0],
+                ])
+                .with_resolution([k.width_px as f32, k.height_px as f32])
+                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
+                .with_image_plane_distance(0.2)
+                .with_color(colour),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// One recorded frame of a cell's camera at `stamp_s` (its stamp on the shared clock).
+    ///
+    /// # Errors
+    /// The stream refused the data.
+    pub fn log_image(&mut self, image: &CellImage, stamp_s: f64) -> Result<(), RerunError> {
+        self.set_time(stamp_s);
+        let media = if image.format.to_ascii_lowercase().contains("png") {
+            rerun::MediaType::PNG
+        } else {
+            rerun::MediaType::JPEG
+        };
+        self.rec.log(
+            format!("world/cells/{}/camera/image", image.cell).as_str(),
+            &rerun::EncodedImage::from_file_contents(image.data.clone()).with_media_type(media),
+        )?;
+        Ok(())
     }
 
     fn set_time(&mut self, stamp_s: f64) {
@@ -71,12 +160,7 @@ impl FusedLogger {
     /// The stream refused the data.
     pub fn log_cell(&mut self, frame: &CellFrame) -> Result<(), RerunError> {
         self.set_time(frame.stamp_s);
-        let n = self.cells.len();
-        let index = *self.cells.entry(frame.cell.clone()).or_insert(n);
-        let (r, g, b) = CELL_COLOURS
-            .get(index % CELL_COLOURS.len())
-            .copied()
-            .unwrap_or(FUSED_COLOUR);
+        let colour = self.colour_of(&frame.cell);
         let path = format!("world/cells/{}", frame.cell);
         let points: Vec<[f32; 3]> = frame
             .observations
@@ -91,7 +175,7 @@ impl FusedLogger {
         self.rec.log(
             path.as_str(),
             &rerun::Points3D::new(points)
-                .with_colors([rerun::Color::from_rgb(r, g, b)])
+                .with_colors([colour])
                 .with_radii([rerun::Radius::new_scene_units(0.008)])
                 .with_labels(labels),
         )?;

@@ -60,7 +60,7 @@ pub mod fused;
 mod hands;
 mod target;
 
-pub use blueprint::{default_blueprint, default_layout, read_blueprint_file};
+pub use blueprint::{default_blueprint, default_layout, fused_blueprint, read_blueprint_file};
 pub use error::RerunError;
 pub use frame::{Class, annotation_context, box_label, short_label};
 pub use target::{DEFAULT_URL, RerunTarget};

@@ -295,9 +295,28 @@ fn zenoh_payload(bytes: &[u8]) -> Result<(), String> {
 }
 
 fn fuse_mcap(bytes: &[u8]) -> Result<(), String> {
+    let path = std::path::Path::new("cell.mcap");
+    // The cameras `fuse --rerun` draws, read from the same bytes: every K it keeps positive and
+    // finite, every pose finite.
+    if let Ok((cameras, _)) = deskrange::fuse::cameras::cameras_of_recording(bytes, path, true) {
+        for c in &cameras {
+            if let Some(k) = &c.pinhole {
+                let v = [k.fx_px, k.fy_px, k.cx_px, k.cy_px];
+                if !(v.iter().all(|x| x.is_finite()) && k.fx_px > 0.0 && k.fy_px > 0.0) {
+                    return Err(format!("{VIOLATION}the cameras reader kept a K {k:?}"));
+                }
+            }
+            if let Some(t) = &c.world_from_camera {
+                let finite = t.translation_m.iter().all(|x| x.is_finite())
+                    && t.rotation.iter().flatten().all(|x| x.is_finite());
+                if !finite {
+                    return Err(format!("{VIOLATION}the cameras reader kept a pose {t:?}"));
+                }
+            }
+        }
+    }
     let frames =
-        deskrange::fuse::mcap_in::frames_of_recording(bytes, std::path::Path::new("cell.mcap"))
-            .map_err(|e| e.to_string())?;
+        deskrange::fuse::mcap_in::frames_of_recording(bytes, path).map_err(|e| e.to_string())?;
     valid_frames(&frames, "the MCAP reader of `fuse`")
 }
 

@@ -554,3 +554,100 @@ fn offline_clock_offsets_are_found_from_the_motion() {
         .collect();
     assert!(ids.len() >= 3, "the cup is two tracks: {ids:?}");
 }
+
+/// `fuse --from-mcap … --rerun`: each cell's camera is a frustum in the one 3D view — its
+/// `/tf_static` pose (the demo profile's camera: 0.6 m above the table's origin) and its
+/// `camera_info` K — and, recorded with `--mcap-images`, its frames are its image, each at its
+/// frame's time; the layout has one image view per cell.
+#[test]
+fn offline_fusion_shows_every_cells_camera_and_its_frames_in_rerun() {
+    use crate::rerun::{chunks, rows};
+    use deskrange::rerun_log::sdk as rerun;
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (cell, images) in [("a", true), ("b", false)] {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_deskrange"));
+        cmd.args(["detect", "--images", &crate::helpers::demo("")])
+            .args(["--backend", "workspace", "--no-hands", "--background"])
+            .arg(root.join("assets/demo/background/empty.png"))
+            .args(["--profile", &crate::helpers::demo("profile.toml")])
+            .args(["--frame-rate", "10", "--output"])
+            .arg(dir.path().join(format!("{cell}.jsonl")))
+            .arg("--mcap")
+            .arg(dir.path().join(format!("{cell}.mcap")))
+            .args(["--cell", cell]);
+        if images {
+            cmd.arg("--mcap-images");
+        }
+        crate::helpers::run_ok(&mut cmd);
+    }
+    let rrd = dir.path().join("fused.rrd");
+    let out = crate::helpers::run_ok(
+        Command::new(env!("CARGO_BIN_EXE_deskrange"))
+            .args(["fuse", "--from-mcap"])
+            .arg(dir.path().join("a.mcap"))
+            .arg(dir.path().join("b.mcap"))
+            .args(["--output", "/dev/null", "--rerun"])
+            .arg(format!("save={}", rrd.display())),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("2 of 2 cameras placed") && stderr.contains("12 recorded frames"),
+        "{stderr}"
+    );
+    let chunks = chunks(&rrd);
+    let translations = rows::<rerun::components::Translation3D>(
+        &chunks,
+        rerun::Transform3D::descriptor_translation().component,
+    );
+    let k = rows::<rerun::components::PinholeProjection>(
+        &chunks,
+        rerun::Pinhole::descriptor_image_from_camera().component,
+    );
+    for cell in ["a", "b"] {
+        let path = format!("world/cells/{cell}/camera");
+        let t = &translations[&path];
+        assert_eq!(t[0].0, None, "static");
+        for (got, want) in t[0].1[0].0.0.iter().zip([0.0f32, 0.0, 0.6]) {
+            assert!((got - want).abs() < 1e-6, "{cell}: {:?}", t[0].1[0].0.0);
+        }
+        let want = [900.0f32, 0.0, 0.0, 0.0, 900.0, 0.0, 639.5, 399.5, 1.0];
+        let got = k[&path][0].1[0].0.0;
+        assert!(
+            got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-4),
+            "{cell}: {got:?}"
+        );
+    }
+    // The frames are on the `time` timeline (a cell's frame has no fused frame number).
+    let images_of = |cell: &str| -> Vec<Vec<u8>> {
+        let entity = format!("/world/cells/{cell}/camera/image");
+        chunks
+            .iter()
+            .filter(|c| c.entity_path().to_string() == entity)
+            .flat_map(|c| {
+                c.iter_component::<rerun::components::Blob>(
+                    rerun::EncodedImage::descriptor_blob().component,
+                )
+                .map(|b| b.iter().map(|blob| blob.0.to_vec()).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+            })
+            .flatten()
+            .collect()
+    };
+    let a = images_of("a");
+    assert_eq!(a.len(), 12, "one image per frame");
+    assert!(a.iter().all(|jpeg| jpeg.starts_with(&[0xff, 0xd8])), "JPEG");
+    assert!(images_of("b").is_empty());
+    // The layout: the 3D world and one image view per cell, on that cell's camera.
+    let views = crate::rerun::blueprint_view_names(&rrd);
+    for (name, origin) in [
+        ("World (every camera, fused)", "/world"),
+        ("Camera a", "/world/cells/a/camera"),
+        ("Camera b", "/world/cells/b/camera"),
+    ] {
+        assert!(
+            views.iter().any(|(n, o)| n == name && o == origin),
+            "{name} at {origin}: {views:?}"
+        );
+    }
+}

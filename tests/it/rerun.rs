@@ -700,6 +700,32 @@ fn blueprint_views(path: &Path) -> Vec<String> {
         .collect()
 }
 
+/// The names and space origins of the views in the blueprint stores of an `.rrd` file.
+pub(crate) fn blueprint_view_names(path: &Path) -> Vec<(String, String)> {
+    use rerun::components::Name;
+    let chunks = blueprint_chunks(path);
+    let mut names = HashMap::new();
+    let mut origins = HashMap::new();
+    for chunk in &chunks {
+        let entity = chunk.entity_path().to_string();
+        for batch in chunk.iter_component::<Name>("ViewBlueprint:display_name".into()) {
+            names.extend(batch.iter().map(|n| (entity.clone(), n.to_string())));
+        }
+        for batch in chunk.iter_component::<rerun::blueprint::components::ViewOrigin>(
+            "ViewBlueprint:space_origin".into(),
+        ) {
+            origins.extend(batch.iter().map(|o| (entity.clone(), o.0.to_string())));
+        }
+    }
+    names
+        .into_iter()
+        .map(|(entity, name)| {
+            let origin = origins.get(&entity).cloned().unwrap_or_default();
+            (name, origin)
+        })
+        .collect()
+}
+
 /// The chunks of the blueprint stores of an `.rrd` file.
 fn blueprint_chunks(path: &Path) -> Vec<Chunk> {
     let file = std::fs::File::open(path).unwrap();
