@@ -488,7 +488,7 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
     let mut hand_fuser = HandFuser::new(config);
     let mut latencies_ms: Vec<f64> = Vec::new();
     let mut bad = 0usize;
-    let mut clocks: BTreeMap<String, ClockOffset> = BTreeMap::new();
+    let mut clocks: BTreeMap<String, crate::fuse::clock::ClockOffset> = BTreeMap::new();
     while !stop.load(Ordering::Relaxed)
         && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds)
         && (args.frames == 0 || outputs.fused_frames < args.frames)
@@ -576,26 +576,4 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         }
     );
     Ok(())
-}
-
-/// One cell's clock against ours: the least `receipt − publish` (ns) over its last samples —
-/// the offset plus the network's least delay — by which its stamps are moved onto our clock.
-#[derive(Debug, Default)]
-struct ClockOffset {
-    recent: std::collections::VecDeque<i64>,
-}
-
-impl ClockOffset {
-    /// Add one sample's `receipt − publish`; the offset, seconds.
-    fn update(&mut self, delta_ns: i64) -> f64 {
-        self.recent.push_back(delta_ns);
-        if self.recent.len() > 300 {
-            self.recent.pop_front();
-        }
-        self.offset_s()
-    }
-
-    fn offset_s(&self) -> f64 {
-        self.recent.iter().min().map_or(0.0, |&d| d as f64 * 1e-9)
-    }
 }

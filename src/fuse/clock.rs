@@ -155,6 +155,29 @@ pub fn estimate_offset(reference: &[CellFrame], cell: &[CellFrame], max_s: f64) 
     }
 }
 
+/// One cell's clock against ours: the least `receipt − publish` (ns) over its last samples —
+/// the offset plus the network's least delay — by which its stamps are moved onto our clock.
+#[derive(Debug, Default)]
+pub struct ClockOffset {
+    recent: std::collections::VecDeque<i64>,
+}
+
+impl ClockOffset {
+    /// Add one sample's `receipt − publish`; the offset, seconds.
+    pub fn update(&mut self, delta_ns: i64) -> f64 {
+        self.recent.push_back(delta_ns);
+        if self.recent.len() > 300 {
+            self.recent.pop_front();
+        }
+        self.offset_s()
+    }
+
+    /// The offset, seconds (0 before any sample).
+    pub fn offset_s(&self) -> f64 {
+        self.recent.iter().min().map_or(0.0, |&d| d as f64 * 1e-9)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]

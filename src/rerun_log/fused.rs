@@ -25,7 +25,7 @@ use crate::fuse::cameras::{CellCamera, CellImage};
 use crate::fuse::{CellFrame, FusedFrame, Gaussian};
 
 /// One colour per cell, in the order the cells first report.
-const CELL_COLOURS: [(u8, u8, u8); 6] = [
+pub const CELL_COLOURS: [(u8, u8, u8); 6] = [
     (66, 135, 245),
     (245, 130, 48),
     (60, 180, 75),

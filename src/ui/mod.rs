@@ -18,6 +18,7 @@ pub mod demo;
 pub mod detect;
 mod files;
 pub mod form;
+pub mod fused_view;
 pub mod hands;
 pub mod live;
 mod panels;

@@ -53,6 +53,8 @@ pub struct RobotForm {
     /// Zenoh's own JSON5 configuration file (TLS, mutual TLS, user/password), as `live
     /// --zenoh-config` takes it; empty: none.
     pub zenoh_config: String,
+    /// The other cells the fused view shows (`a, b`).
+    pub fused_cells: String,
     /// Serve the Foxglove app over WebSocket.
     pub foxglove: bool,
     /// On this address.
@@ -72,6 +74,7 @@ impl Default for RobotForm {
             zenoh_connect: String::new(),
             zenoh_bridge: false,
             zenoh_config: String::new(),
+            fused_cells: String::new(),
             foxglove: false,
             foxglove_address: crate::sinks::foxglove_sink::DEFAULT_ADDRESS.to_owned(),
         }
@@ -499,6 +502,7 @@ pub fn robots_section_ui(ui: &mut Ui, app: &mut App) {
                 ui.colored_label(super::theme::RED, e);
             }
         }
+        super::fused_view::fused_view_ui(ui, app);
     });
 }
 

@@ -283,6 +283,8 @@ pub struct Work {
     pub(super) smoothed_for: Option<(bool, Profile, usize)>,
     /// The robot outputs, when started.
     pub robots: Option<super::robots::RobotRun>,
+    /// The fused view of the other cells, when started.
+    pub fused_view: Option<super::fused_view::FusedView>,
     /// *Robot: register it*: the touch table and its fit.
     pub robot_register: super::robot_register::RobotRegister,
     /// Sheet calibration in progress.
@@ -350,6 +352,7 @@ impl Work {
             tag_finder: super::tag_live::TagFinder::default(),
             smoothed_for: None,
             robots: None,
+            fused_view: None,
             rerun_scene_for: None,
             rerun_logged: None,
             sheet: accuracy::SheetState::default(),

@@ -309,3 +309,110 @@ fn with_a_robot_the_table_grid_is_the_robots() {
     assert!(along_x >= 4 && along_y >= 4, "{along_x} {along_y}");
     assert!(!deskrange::ui::table_grid::grid_polylines(&cal).is_empty());
 }
+
+/// *Robot outputs › Fused view*: the app joins a real Zenoh router, takes cells a's and b's
+/// `/<cell>/detections` (published here as two `deskrange live` cells publish them) and fuses
+/// them; what it draws on this camera's image lands where the demo camera sees each point — b's
+/// object at the demo marker's centre (0.9 m ahead on the table) on the marker's clicked pixels
+/// (639.5, 378.92) — a's, b's and the fused one each marked.
+#[test]
+fn the_fused_view_draws_the_other_cells_objects_where_this_camera_sees_them() {
+    use deskrange::fuse::output::detections_array;
+    use deskrange::fuse::{FusedFrame, FusedObject, Gaussian};
+    use deskrange::sinks::ros2::RosMessage as _;
+    use deskrange::sinks::type_hash::DETECTION_3D_ARRAY;
+    use deskrange::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher, now_unix_ns};
+    use deskrange::ui::fused_view::projected;
+    let (_router, endpoint) = crate::helpers::zenoh_router();
+    let state = State {
+        robots: RobotForm {
+            zenoh_connect: endpoint.clone(),
+            fused_cells: "a, b".to_owned(),
+            ..RobotForm::default()
+        },
+        ..State::default()
+    };
+    let mut h = harness(AppArgs::default(), state);
+    calibrate_demo(&mut h);
+    h.state_mut().start_fused_view();
+    assert!(h.state().work.fused_view.is_some());
+    let mut cells = Vec::new();
+    for cell in ["a", "b"] {
+        let mut p = ZenohPublisher::open(ZenohConfig::new(
+            &format!("deskrange_{cell}"),
+            vec![endpoint.clone()],
+        ))
+        .unwrap();
+        let topic = p
+            .declare(
+                &format!("/{cell}/detections"),
+                DETECTION_3D_ARRAY.dds_type_name,
+                DETECTION_3D_ARRAY.type_hash,
+            )
+            .unwrap();
+        cells.push((cell, p, topic));
+    }
+    // The marker's centre, seen by both cells a few millimetres apart.
+    let frame = |cell: &str, k: u64| FusedFrame {
+        frame: k,
+        stamp_s: 1_765_000_000.0 + k as f64 / 30.0,
+        cells: vec![cell.to_owned()],
+        objects: vec![FusedObject {
+            track_id: if cell == "a" { 7 } else { 3 },
+            label: "cup".to_owned(),
+            position: Gaussian {
+                mean_m: if cell == "a" {
+                    [0.905, 0.0, 0.0]
+                } else {
+                    [0.9, 0.0, 0.0]
+                },
+                covariance_m2: [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]],
+            },
+            cells: vec![cell.to_owned()],
+        }],
+    };
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut k = 0;
+    let marks = loop {
+        for (cell, p, topic) in &cells {
+            let bytes = detections_array(&frame(cell, k), None).to_cdr().unwrap();
+            p.publish(topic, &bytes, now_unix_ns()).unwrap();
+        }
+        k += 1;
+        std::thread::sleep(Duration::from_millis(33));
+        h.step();
+        let marks = h.state().work.fused_view.as_ref().unwrap().marks();
+        let whose = |cell: Option<&str>| marks.iter().any(|m| m.cell.as_deref() == cell);
+        let both = marks
+            .iter()
+            .any(|m| m.cell.is_none() && m.label.ends_with("(a+b)"));
+        if whose(Some("a")) && whose(Some("b")) && both {
+            break marks;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "never a's, b's and one fused from both: {marks:?}"
+        );
+    };
+    let (line, error) = h.state().work.fused_view.as_ref().unwrap().status();
+    assert!(error.is_none(), "{error:?}");
+    assert!(line.contains("1 fused objects"), "{line}");
+    let cal = h.state().work.eval.calibration.as_ref().unwrap().clone();
+    let drawn = projected(&cal, &marks);
+    assert_eq!(drawn.len(), 3, "{drawn:?}");
+    let b = drawn
+        .iter()
+        .find(|(_, m)| m.cell.as_deref() == Some("b"))
+        .unwrap();
+    assert!(
+        (b.0[0] - 639.5).abs() < 0.05 && (b.0[1] - 378.92).abs() < 0.05,
+        "{:?}",
+        b.0
+    );
+    assert_eq!(b.1.label, "b: cup #3");
+    let fused = drawn.iter().find(|(_, m)| m.cell.is_none()).unwrap();
+    assert!(fused.1.label.ends_with("(a+b)"), "{}", fused.1.label);
+    // Stopping closes the session: the button's state goes back.
+    h.state_mut().work.fused_view = None;
+    h.step();
+}

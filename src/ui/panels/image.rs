@@ -182,6 +182,7 @@ pub fn image_panel_ui(ui: &mut Ui, app: &mut App, commands: &mut Vec<Command>) {
             }
         }
         crate::ui::table_grid::table_grid_overlay_ui(&painter, app);
+        crate::ui::fused_view::fused_view_overlay_ui(&painter, app);
         crate::ui::camera_calib::corners_overlay_ui(&painter, app);
         if app.state.overlay.smooth
             && let Some(i) = app.current_record_index()
