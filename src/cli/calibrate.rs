@@ -77,7 +77,11 @@ pub struct IntrinsicsArgs {
     pub output: PathBuf,
 }
 
-pub(super) fn parse_positive_length(text: &str) -> Result<f64, String> {
+/// A positive length as the command line takes it (`8cm`, `80mm`, `0.08`: metres), or why not.
+///
+/// # Errors
+/// Not a number with a unit deskrange reads, or not positive.
+pub fn parse_positive_length(text: &str) -> Result<f64, String> {
     match parse_length_m(text)? {
         v if v > 0.0 => Ok(v),
         v => Err(format!("must be > 0, got {v} m")),

@@ -139,6 +139,7 @@ fn views_from_files(
     pattern: &str,
     poses_path: &Path,
     tag: GripperTag<'_>,
+    notes: &mut Vec<String>,
 ) -> Result<(Vec<GripperTagView>, Vec<String>)> {
     let lens = tag.lens;
     let poses_name = poses_path.display().to_string();
@@ -187,14 +188,14 @@ fn views_from_files(
         }
     }
     for s in &skipped {
-        eprintln!("no gripper tag found in {s}: view skipped");
+        notes.push(format!("no gripper tag found in {s}: view skipped"));
     }
-    eprintln!(
+    notes.push(format!(
         "{} of {} views used ({} skipped: no gripper tag in view)",
         views.len(),
         images.len(),
         skipped.len()
-    );
+    ));
     Ok((views, used))
 }
 
@@ -209,13 +210,14 @@ const SAME_STOP_DEG: f64 = 0.2;
 /// The views of `--bag`: each image where the robot stood still, the gripper's pose in the base
 /// at its stamp; the views' names (`TOPIC #N at T s`).
 fn views_from_bag(
-    args: &RobotArgs,
-    bag: &Path,
+    source: &BagSource,
     base: &str,
     tag: GripperTag<'_>,
+    notes: &mut Vec<String>,
 ) -> Result<(Vec<GripperTagView>, Vec<String>)> {
-    let gripper = args.gripper_frame.as_deref().unwrap_or("tool0");
-    let (topic, images, tree) = crate::calib::bag::read_bag(bag, args.image_topic.as_deref())?;
+    let bag = source.bag.as_path();
+    let gripper = source.gripper_frame.as_deref().unwrap_or("tool0");
+    let (topic, images, tree) = crate::calib::bag::read_bag(bag, source.image_topic.as_deref())?;
     let (mut moving, mut again, mut no_tag) = (0, 0, 0);
     let mut views: Vec<GripperTagView> = Vec::new();
     let mut used = Vec::new();
@@ -252,81 +254,139 @@ fn views_from_bag(
                 used.push(shown);
             }
             None => {
-                eprintln!("no gripper tag found in {shown}: view skipped");
+                notes.push(format!("no gripper tag found in {shown}: view skipped"));
                 no_tag += 1;
             }
         }
     }
-    eprintln!(
+    notes.push(format!(
         "{} of {} images used ({moving} skipped: the robot moving; {again}: the same stop again; \
          {no_tag}: no gripper tag in view)",
         views.len(),
         images.len()
-    );
+    ));
     Ok((views, used))
 }
 
-pub(super) fn run(args: &RobotArgs) -> Result<()> {
-    let Some(size_m) = args.size else {
-        bail!("--gripper-tag needs --size, and --images with --poses or --bag");
-    };
-    let family = TagFamily::from_name(&args.family).with_context(|| {
+/// A recording with the images and `/tf` (`--bag`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BagSource {
+    /// The MCAP file.
+    pub bag: std::path::PathBuf,
+    /// Its image topic (`None`: its one image topic).
+    pub image_topic: Option<String>,
+    /// The gripper's frame in `/tf` (`None`: `tool0`).
+    pub gripper_frame: Option<String>,
+    /// The robot base's frame (`None`: the profile's `[robot]`, else `base_link`).
+    pub robot_frame: Option<String>,
+}
+
+/// Where the views come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ViewSource {
+    /// Images (a glob) and a poses file.
+    Files {
+        /// The images' pattern.
+        images: String,
+        /// The poses file.
+        poses: std::path::PathBuf,
+    },
+    /// A ROS 2 recording.
+    Bag(BagSource),
+}
+
+/// The gripper's tag and its views.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GripperInputs {
+    /// The tag's black square's width, metres.
+    pub size_m: f64,
+    /// Its family (`tag36h11`).
+    pub family: String,
+    /// Its id, when given.
+    pub id: Option<u32>,
+    /// The views.
+    pub source: ViewSource,
+}
+
+/// A solved gripper-tag registration.
+#[derive(Debug, Clone)]
+pub struct GripperSolve {
+    /// The fit.
+    pub fit: crate::solver::hand_eye::GripperTagFit,
+    /// The views used, by name, in the fit's order.
+    pub views: Vec<String>,
+    /// What was skipped and counted, to show.
+    pub notes: Vec<String>,
+    /// `[robot] robot_from_world` (the camera's pose in the base, composed with the table's).
+    pub robot_from_world: RigidTransform,
+    /// What the poses came from (the poses file or the recording), for the profile's record.
+    pub source: String,
+}
+
+/// Solve the gripper-tag registration of `profile` (which needs `[camera]`): the CLI's and the
+/// app's one path.
+///
+/// # Errors
+/// The profile refused or without intrinsics, an unknown family, a view source that cannot be
+/// read (the file, line or image named), several candidate tags in a view, too few views.
+pub fn solve(profile: &crate::solver::Profile, inputs: &GripperInputs) -> Result<GripperSolve> {
+    let family = TagFamily::from_name(&inputs.family).with_context(|| {
         format!(
             "--family {}: not an AprilTag 3 family deskrange reads",
-            args.family
+            inputs.family
         )
     })?;
-    let profile = session::read_profile(&args.profile)?;
-    let calibration = profile
-        .validate()
-        .with_context(|| format!("profile {} is refused", args.profile.display()))?;
+    let calibration = profile.validate().context("the profile is refused")?;
     let Some(lens) = calibration.intrinsics().cloned() else {
         bail!(
-            "{} has no [camera]: the tag's pose needs the intrinsics (run `deskrange calibrate \
-             intrinsics` first)",
-            args.profile.display()
+            "the profile has no [camera]: the tag's pose needs the intrinsics (run `deskrange \
+             calibrate intrinsics` first)"
         );
     };
-    let table_ids = table_tag_ids(&profile);
+    let table_ids = table_tag_ids(profile);
     let tag = GripperTag {
         lens: &lens,
         family,
-        id: args.id,
+        id: inputs.id,
         table_ids: &table_ids,
     };
-    let (views, used, source) = match (&args.images, &args.poses, &args.bag) {
-        (Some(pattern), Some(poses), None) => {
-            let (v, u) = views_from_files(pattern, poses, tag)?;
+    let mut notes = Vec::new();
+    let (views, used, source) = match &inputs.source {
+        ViewSource::Files { images, poses } => {
+            let (v, u) = views_from_files(images, poses, tag, &mut notes)?;
             (v, u, poses.display().to_string())
         }
-        (None, None, Some(bag)) => {
+        ViewSource::Bag(bag) => {
             let base = super::calibrate_robot::robot_frame_name(
-                args.robot_frame.as_deref(),
+                bag.robot_frame.as_deref(),
                 profile.robot.as_ref(),
             );
-            let (v, u) = views_from_bag(args, bag, &base, tag)?;
-            (v, u, bag.display().to_string())
+            let (v, u) = views_from_bag(bag, &base, tag, &mut notes)?;
+            (v, u, bag.bag.display().to_string())
         }
-        _ => bail!("--gripper-tag needs --images with --poses, or --bag"),
     };
-    let fit = fit_gripper_tag(&lens, size_m, &views).with_context(|| {
+    let fit = fit_gripper_tag(&lens, inputs.size_m, &views).with_context(|| {
         format!(
             "fitting the camera's pose in the robot base to {} views",
             views.len()
         )
     })?;
-    eprintln!("residual of each view (corners' RMS):");
-    for (i, (e, name)) in fit.residuals_px.iter().zip(&used).enumerate() {
-        let mark = if i == fit.worst_view {
-            "  ← largest"
-        } else {
-            ""
-        };
-        eprintln!("  {name}: {e:.3} px{mark}");
-    }
+    let camera_from_world = calibration.table_world_from_camera().inverse();
+    let robot_from_world = fit.base_from_camera.compose(&camera_from_world);
+    Ok(GripperSolve {
+        fit,
+        views: used,
+        notes,
+        robot_from_world,
+        source,
+    })
+}
+
+/// One line on where the fit puts the camera and the tag, and how well it fits.
+pub fn describe(fit: &crate::solver::hand_eye::GripperTagFit) -> String {
     let t = &fit.base_from_camera.translation_m;
     let g = &fit.gripper_from_tag.translation_m;
-    eprintln!(
+    format!(
         "camera in the robot base at ({:.4}, {:.4}, {:.4}) m, σ {:.2} mm and {:.3}°; the tag on \
          the gripper at ({:.4}, {:.4}, {:.4}) m; RMS {:.3} px ({:.2} mm at the tag)",
         t[0],
@@ -339,10 +399,56 @@ pub(super) fn run(args: &RobotArgs) -> Result<()> {
         g[2],
         fit.rms_px,
         fit.residual_m * 1e3
-    );
-    let camera_from_world = calibration.table_world_from_camera().inverse();
-    let robot_from_world = fit.base_from_camera.compose(&camera_from_world);
-    super::calibrate_robot::write_robot(args, profile, &robot_from_world, fit.residual_m, &source)
+    )
+}
+
+pub(super) fn run(args: &RobotArgs) -> Result<()> {
+    let Some(size_m) = args.size else {
+        bail!("--gripper-tag needs --size, and --images with --poses or --bag");
+    };
+    let source = match (&args.images, &args.poses, &args.bag) {
+        (Some(images), Some(poses), None) => ViewSource::Files {
+            images: images.clone(),
+            poses: poses.clone(),
+        },
+        (None, None, Some(bag)) => ViewSource::Bag(BagSource {
+            bag: bag.clone(),
+            image_topic: args.image_topic.clone(),
+            gripper_frame: args.gripper_frame.clone(),
+            robot_frame: args.robot_frame.clone(),
+        }),
+        _ => bail!("--gripper-tag needs --images with --poses, or --bag"),
+    };
+    let inputs = GripperInputs {
+        size_m,
+        family: args.family.clone(),
+        id: args.id,
+        source,
+    };
+    let profile = session::read_profile(&args.profile)?;
+    let solved =
+        solve(&profile, &inputs).with_context(|| format!("profile {}", args.profile.display()))?;
+    for n in &solved.notes {
+        eprintln!("{n}");
+    }
+    let fit = &solved.fit;
+    eprintln!("residual of each view (corners' RMS):");
+    for (i, (e, name)) in fit.residuals_px.iter().zip(&solved.views).enumerate() {
+        let mark = if i == fit.worst_view {
+            "  ← largest"
+        } else {
+            ""
+        };
+        eprintln!("  {name}: {e:.3} px{mark}");
+    }
+    eprintln!("{}", describe(fit));
+    super::calibrate_robot::write_robot(
+        args,
+        profile,
+        &solved.robot_from_world,
+        fit.residual_m,
+        &solved.source,
+    )
 }
 
 #[cfg(test)]

@@ -12,8 +12,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::session;
 
 mod args;
-mod calibrate;
-mod calibrate_gripper;
+pub mod calibrate;
+pub mod calibrate_gripper;
 mod calibrate_live;
 pub(crate) mod calibrate_robot;
 mod calibrate_tag;

@@ -194,7 +194,8 @@ fn the_robot_is_registered_in_the_app_from_touched_points() {
             w[0], w[1], w[2], r[0], r[1], r[2]
         ));
     }
-    h.get_by_label("Robot: register it (touch points)").click();
+    h.get_by_label("Robot: register it (touch points, gripper tag)")
+        .click();
     h.run_steps(3);
     h.get_by_label_contains("no [robot]");
     h.state_mut().work.robot_register.csv = "world_x_m,world_y_m\n".to_owned();

@@ -714,3 +714,78 @@ fn calibrate_robot_with_a_gripper_tag_reads_a_ros2_recording() {
         "{e}"
     );
 }
+
+/// The app's *Robot: register it › Gripper tag*: the same images and poses file as the command
+/// line's test, solved on the app's worker thread through the CLI's own `solve`; each view's
+/// residual listed, *Apply* writes the `[robot]` the truth has (within the CLI test's bounds).
+#[cfg(feature = "gui")]
+#[test]
+fn the_app_registers_the_robot_from_a_gripper_tag() {
+    use deskrange::ui::{AppArgs, State};
+    let dir = tempfile::tempdir().unwrap();
+    let cell = Cell::new(12, 7);
+    let mut poses = String::from("image,x_m,y_m,z_m,qx,qy,qz,qw\n");
+    for i in 0..12 {
+        let name = format!("pose{i:02}.png");
+        write_png(
+            &dir.path().join(&name),
+            &cell.cam,
+            render(&cell.cam, &cell.world_from_tag(i), SIZE_M, 42),
+        );
+        poses += &quaternion_row(&name, &cell.base_from_gripper[i]);
+    }
+    std::fs::write(dir.path().join("poses.csv"), &poses).unwrap();
+    let profile = dir.path().join("cell.toml");
+    std::fs::write(&profile, cell.cam.profile_toml(0.8, 0.0, 0.2, "")).unwrap();
+    let mut h = crate::app::harness(
+        AppArgs {
+            profile: Some(profile),
+            ..AppArgs::default()
+        },
+        State::default(),
+    );
+    h.step();
+    // A form without its size is refused by field, before any thread starts.
+    h.state_mut().start_gripper_solve();
+    let refused = h.state().work.robot_register.gripper_fit.clone();
+    assert!(
+        matches!(&refused, Some(Err(e)) if e.starts_with("tag size")),
+        "{:?}",
+        refused.map(|r| r.map(|s| s.views))
+    );
+    {
+        let f = &mut h.state_mut().work.robot_register.gripper;
+        f.images = dir.path().join("pose*.png").display().to_string();
+        f.poses = dir.path().join("poses.csv").display().to_string();
+        f.size = "8cm".to_owned();
+    }
+    h.state_mut().start_gripper_solve();
+    assert!(h.state().work.robot_register.gripper_job.is_some());
+    let start = std::time::Instant::now();
+    while h.state().work.robot_register.gripper_fit.is_none() {
+        assert!(start.elapsed().as_secs() < 300, "the solve never ended");
+        h.step();
+        h.state_mut().collect_gripper_solve();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let solved = match h.state().work.robot_register.gripper_fit.as_ref().unwrap() {
+        Ok(s) => s.clone(),
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!(solved.views.len(), 12);
+    assert!(
+        solved
+            .notes
+            .iter()
+            .any(|n| n.contains("12 of 12 views used"))
+    );
+    h.state_mut()
+        .apply_robot(&solved.robot_from_world, solved.fit.residual_m);
+    let robot = h.state().work.form.passthrough.robot.clone().unwrap();
+    assert_eq!(robot.frame, "base_link");
+    let (r, t) = error(
+        &from_row_major(&robot.robot_from_world),
+        &cell.world_from_base.inverse(),
+    );
+    assert!(r < 0.05 && t < 1e-3, "{r}° {t} m");
+}
