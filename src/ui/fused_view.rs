@@ -368,13 +368,7 @@ impl App {
     pub fn start_fused_view(&mut self) {
         let form = &self.state.robots;
         let started = parse_cells(&form.fused_cells).and_then(|cells| {
-            let connect = form
-                .zenoh_connect
-                .split([',', ' '])
-                .map(str::trim)
-                .filter(|s| !s.is_empty())
-                .map(str::to_owned)
-                .collect();
+            let connect = form.zenoh_endpoints();
             let config = Some(form.zenoh_config.trim())
                 .filter(|p| !p.is_empty())
                 .map(PathBuf::from);

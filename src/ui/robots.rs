@@ -92,6 +92,16 @@ struct Plan {
 }
 
 impl RobotForm {
+    /// The Zenoh routers typed (`tcp/HOST:7447`, comma- or space-separated; none: peer mode).
+    pub fn zenoh_endpoints(&self) -> Vec<String> {
+        self.zenoh_connect
+            .split([',', ' '])
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(str::to_owned)
+            .collect()
+    }
+
     /// The outputs, or what is wrong with the form (the field named).
     fn plan(&self) -> Result<Plan, String> {
         let cell = self.cell.trim();
@@ -126,16 +136,9 @@ impl RobotForm {
             }
             p => Some(PathBuf::from(p)),
         };
-        let zenoh = self.zenoh.then(|| {
-            let connect = self
-                .zenoh_connect
-                .split([',', ' '])
-                .map(str::trim)
-                .filter(|s| !s.is_empty())
-                .map(str::to_owned)
-                .collect();
-            (connect, self.zenoh_bridge, config)
-        });
+        let zenoh = self
+            .zenoh
+            .then(|| (self.zenoh_endpoints(), self.zenoh_bridge, config));
         let foxglove = if self.foxglove {
             Some(
                 self.foxglove_address

@@ -321,8 +321,7 @@ fn the_fused_view_draws_the_other_cells_objects_where_this_camera_sees_them() {
     use deskrange::fuse::output::detections_array;
     use deskrange::fuse::{FusedFrame, FusedObject, Gaussian};
     use deskrange::sinks::ros2::RosMessage as _;
-    use deskrange::sinks::type_hash::DETECTION_3D_ARRAY;
-    use deskrange::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher, now_unix_ns};
+    use deskrange::sinks::zenoh_pub::now_unix_ns;
     use deskrange::ui::fused_view::projected;
     let (_router, endpoint) = crate::helpers::zenoh_router();
     let state = State {
@@ -337,22 +336,13 @@ fn the_fused_view_draws_the_other_cells_objects_where_this_camera_sees_them() {
     calibrate_demo(&mut h);
     h.state_mut().start_fused_view();
     assert!(h.state().work.fused_view.is_some());
-    let mut cells = Vec::new();
-    for cell in ["a", "b"] {
-        let mut p = ZenohPublisher::open(ZenohConfig::new(
-            &format!("deskrange_{cell}"),
-            vec![endpoint.clone()],
-        ))
-        .unwrap();
-        let topic = p
-            .declare(
-                &format!("/{cell}/detections"),
-                DETECTION_3D_ARRAY.dds_type_name,
-                DETECTION_3D_ARRAY.type_hash,
-            )
-            .unwrap();
-        cells.push((cell, p, topic));
-    }
+    let cells: Vec<_> = ["a", "b"]
+        .into_iter()
+        .map(|cell| {
+            let (p, mut topics) = crate::helpers::cell_publisher(&endpoint, cell, &["detections"]);
+            (cell, p, topics.remove(0))
+        })
+        .collect();
     // The marker's centre, seen by both cells a few millimetres apart.
     let frame = |cell: &str, k: u64| FusedFrame {
         frame: k,

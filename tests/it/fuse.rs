@@ -12,8 +12,7 @@ use std::time::{Duration, Instant};
 use deskrange::fuse::output::detections_array;
 use deskrange::fuse::{FusedFrame, FusedObject, Gaussian};
 use deskrange::sinks::ros2::RosMessage as _;
-use deskrange::sinks::type_hash::DETECTION_3D_ARRAY;
-use deskrange::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher, now_unix_ns};
+use deskrange::sinks::zenoh_pub::now_unix_ns;
 use serde_json::Value;
 use zenoh::Wait as _;
 
@@ -103,29 +102,15 @@ fn two_live_cells_through_a_router_are_fused_into_one_track() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut cells = Vec::new();
-    for cell in ["a", "b"] {
-        let mut p = ZenohPublisher::open(ZenohConfig::new(
-            &format!("deskrange_{cell}"),
-            vec![endpoint.clone()],
-        ))
-        .unwrap();
-        let h = p
-            .declare(
-                &format!("/{cell}/detections"),
-                DETECTION_3D_ARRAY.dds_type_name,
-                DETECTION_3D_ARRAY.type_hash,
-            )
-            .unwrap();
-        let hands = p
-            .declare(
-                &format!("/{cell}/hands"),
-                DETECTION_3D_ARRAY.dds_type_name,
-                DETECTION_3D_ARRAY.type_hash,
-            )
-            .unwrap();
-        cells.push((cell, p, h, hands));
-    }
+    let cells: Vec<_> = ["a", "b"]
+        .into_iter()
+        .map(|cell| {
+            let (p, mut topics) =
+                crate::helpers::cell_publisher(&endpoint, cell, &["detections", "hands"]);
+            let hands = topics.remove(1);
+            (cell, p, topics.remove(0), hands)
+        })
+        .collect();
     // Publish at 30 fps until the fuser has its 40 fused frames (or 30 s pass: a failure).
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut k = 0;

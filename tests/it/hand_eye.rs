@@ -390,20 +390,27 @@ fn quaternion_row(name: &str, t: &Isometry3<f64>) -> String {
     )
 }
 
-#[test]
-fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
-    let dir = tempfile::tempdir().unwrap();
-    let cell = Cell::new(12, 7);
+/// The first `n` poses of `cell` rendered into `dir/poseNN.png` (tag 42) and their poses file's
+/// text.
+fn write_views(dir: &std::path::Path, cell: &Cell, n: usize) -> String {
     let mut poses = String::from("image,x_m,y_m,z_m,qx,qy,qz,qw\n");
-    for i in 0..12 {
+    for i in 0..n {
         let name = format!("pose{i:02}.png");
         write_png(
-            &dir.path().join(&name),
+            &dir.join(&name),
             &cell.cam,
             render(&cell.cam, &cell.world_from_tag(i), SIZE_M, 42),
         );
         poses += &quaternion_row(&name, &cell.base_from_gripper[i]);
     }
+    poses
+}
+
+#[test]
+fn calibrate_robot_with_a_gripper_tag_writes_the_robot_frame_from_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let cell = Cell::new(12, 7);
+    let mut poses = write_views(dir.path(), &cell, 12);
     // A view where the tag is out of sight: skipped and counted.
     let empty = cell.world_from_tag(0) * Isometry3::translation(5.0, 0.0, 0.0);
     write_png(
@@ -724,16 +731,7 @@ fn the_app_registers_the_robot_from_a_gripper_tag() {
     use deskrange::ui::{AppArgs, State};
     let dir = tempfile::tempdir().unwrap();
     let cell = Cell::new(12, 7);
-    let mut poses = String::from("image,x_m,y_m,z_m,qx,qy,qz,qw\n");
-    for i in 0..12 {
-        let name = format!("pose{i:02}.png");
-        write_png(
-            &dir.path().join(&name),
-            &cell.cam,
-            render(&cell.cam, &cell.world_from_tag(i), SIZE_M, 42),
-        );
-        poses += &quaternion_row(&name, &cell.base_from_gripper[i]);
-    }
+    let poses = write_views(dir.path(), &cell, 12);
     std::fs::write(dir.path().join("poses.csv"), &poses).unwrap();
     let profile = dir.path().join("cell.toml");
     std::fs::write(&profile, cell.cam.profile_toml(0.8, 0.0, 0.2, "")).unwrap();

@@ -103,3 +103,34 @@ pub fn covariance_of(row: &serde_json::Value) -> nalgebra::Matrix3<f64> {
         .collect();
     nalgebra::Matrix3::from_row_slice(&c)
 }
+
+/// A cell's publisher on the router at `endpoint` (node `deskrange_<cell>`) and its
+/// `/<cell>/<topic>` Detection3DArray topics, as `deskrange live --cell <cell>` declares them.
+pub fn cell_publisher(
+    endpoint: &str,
+    cell: &str,
+    topics: &[&str],
+) -> (
+    deskrange::sinks::zenoh_pub::ZenohPublisher,
+    Vec<deskrange::sinks::zenoh_pub::TopicHandle>,
+) {
+    use deskrange::sinks::type_hash::DETECTION_3D_ARRAY;
+    use deskrange::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher};
+    let mut p = ZenohPublisher::open(ZenohConfig::new(
+        &format!("deskrange_{cell}"),
+        vec![endpoint.to_owned()],
+    ))
+    .unwrap();
+    let handles = topics
+        .iter()
+        .map(|topic| {
+            p.declare(
+                &format!("/{cell}/{topic}"),
+                DETECTION_3D_ARRAY.dds_type_name,
+                DETECTION_3D_ARRAY.type_hash,
+            )
+            .unwrap()
+        })
+        .collect();
+    (p, handles)
+}
