@@ -473,6 +473,18 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         }
     }
     drop(tx);
+    // With Rerun, the cells' cameras (their frusta) as their latched topics give them.
+    let cameras = outputs
+        .rerun
+        .is_some()
+        .then(|| {
+            crate::fuse::live_cameras::CameraWatch::start(
+                &publisher,
+                args.ros_domain_id,
+                &args.cells,
+            )
+        })
+        .transpose()?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&stop))
@@ -493,6 +505,11 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds)
         && (args.frames == 0 || outputs.fused_frames < args.frames)
     {
+        if let (Some(watch), Some(r)) = (&cameras, outputs.rerun.as_mut()) {
+            for camera in watch.take_new() {
+                r.log_camera(&camera)?;
+            }
+        }
         let Ok((cell, is_hands, payload, sent_ns, received_ns)) =
             rx.recv_timeout(Duration::from_millis(100))
         else {

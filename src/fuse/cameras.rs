@@ -89,6 +89,25 @@ fn pinhole_of(info: &CameraInfo) -> Option<Pinhole> {
     })
 }
 
+/// The pinhole of a CDR `sensor_msgs/msg/CameraInfo`; `None` when it does not decode or its K
+/// is not a camera's.
+pub fn pinhole_of_camera_info(cdr_bytes: &[u8]) -> Option<Pinhole> {
+    cdr::deserialize::<CameraInfo>(cdr_bytes)
+        .ok()
+        .as_ref()
+        .and_then(pinhole_of)
+}
+
+/// The pose of `deskrange_camera_optical` in a CDR `tf2_msgs/msg/TFMessage` (a cell's
+/// `/tf_static`); `None` when it has none or does not decode.
+pub fn camera_pose_of_tf(cdr_bytes: &[u8]) -> Option<RigidTransform> {
+    let tf = cdr::deserialize::<TfMessage>(cdr_bytes).ok()?;
+    tf.transforms
+        .iter()
+        .find(|t| t.child_frame_id.trim_start_matches('/') == crate::sinks::ros2::CAMERA_FRAME_ID)
+        .and_then(|t| bag::transform_of(&t.transform))
+}
+
 /// The cameras and (when `images`) the frames of the MCAP file at `path`: one camera per cell
 /// with a `camera_info` topic; the `/tf_static` pose of `deskrange_camera_optical` goes to the
 /// file's cell when it has one cell (a recording of several cells cannot say whose it is).
@@ -132,10 +151,7 @@ pub fn cameras_of_recording(
                 if cameras.iter().any(|c| c.cell == cell) {
                     return Ok(());
                 }
-                let pinhole = cdr::deserialize::<CameraInfo>(m.data)
-                    .ok()
-                    .as_ref()
-                    .and_then(pinhole_of);
+                let pinhole = pinhole_of_camera_info(m.data);
                 cameras.push(CellCamera {
                     cell,
                     world_from_camera: None,
@@ -143,17 +159,7 @@ pub fn cameras_of_recording(
                 });
             }
             bag::TF if m.topic.ends_with("tf_static") => {
-                if let Ok(tf) = cdr::deserialize::<TfMessage>(m.data) {
-                    pose = tf
-                        .transforms
-                        .iter()
-                        .find(|t| {
-                            t.child_frame_id.trim_start_matches('/')
-                                == crate::sinks::ros2::CAMERA_FRAME_ID
-                        })
-                        .and_then(|t| bag::transform_of(&t.transform))
-                        .or(pose);
-                }
+                pose = camera_pose_of_tf(m.data).or(pose);
             }
             bag::COMPRESSED if images => {
                 let Some(cell) = cell_of(m.topic, "/image_raw/compressed") else {

@@ -16,6 +16,8 @@ pub mod clock;
 mod gaussian;
 pub mod hands;
 #[cfg(feature = "cli")]
+pub mod live_cameras;
+#[cfg(feature = "cli")]
 pub mod mcap_in;
 #[cfg(feature = "cli")]
 pub mod output;

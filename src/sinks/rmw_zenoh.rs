@@ -305,6 +305,28 @@ pub fn publisher_token(
     )
 }
 
+/// The node name and topic of a publisher's token ([`publisher_token`]'s `MP` form), unmangled;
+/// `None` for any other token.
+pub fn publisher_of_token(token: &str) -> Option<(String, String)> {
+    let parts: Vec<&str> = token.split('/').collect();
+    match parts.as_slice() {
+        [
+            ADMIN_SPACE,
+            _domain,
+            _zid,
+            _nid,
+            _eid,
+            "MP",
+            _enclave,
+            _ns,
+            node,
+            topic,
+            ..,
+        ] => Some((node.replace('%', "/"), topic.replace('%', "/"))),
+        _ => None,
+    }
+}
+
 /// rmw_zenoh's GID of an entity: the XXH3-128 of its token, low 64 bits then high 64 bits,
 /// each little-endian.
 pub fn gid_of_token(token: &str) -> [u8; GID_LEN] {
@@ -475,6 +497,19 @@ mod tests {
             },
         };
         publisher_token(&TALKER, TALKER_ZID, 0, 11, &topic)
+    }
+
+    /// A publisher's token gives back its node and topic; a node's token, none.
+    #[test]
+    fn a_publishers_token_names_its_node_and_topic() {
+        assert_eq!(
+            publisher_of_token(&talker_chatter()),
+            Some(("talker".to_owned(), "/chatter".to_owned()))
+        );
+        assert_eq!(
+            publisher_of_token(&node_token(&TALKER, TALKER_ZID, 0)),
+            None
+        );
     }
 
     /// Tokens captured from ROS 2 Jazzy's demo talker (rmw_zenoh_cpp 0.2.13, domain 87) and a

@@ -364,6 +364,70 @@ impl ZenohPublisher {
             })
     }
 
+    /// As [`Self::subscribe`], for a latched topic (`/tf_static`, `camera_info`): zenoh-ext's
+    /// `AdvancedSubscriber` with history and late publishers detected, as rmw_zenoh's
+    /// transient-local subscribers are, so samples published before it was declared arrive too.
+    ///
+    /// # Errors
+    /// A closed publisher, or Zenoh refusing the key expression.
+    pub fn subscribe_latched(
+        &self,
+        key_expr: &str,
+        on_sample: impl Fn(Vec<u8>, Option<Vec<u8>>) + Send + Sync + 'static,
+    ) -> Result<zenoh_ext::AdvancedSubscriber<()>, ZenohError> {
+        use zenoh_ext::AdvancedSubscriberBuilderExt as _;
+        let Some(session) = self.session.as_ref() else {
+            return Err(ZenohError::UnknownTopic {
+                topic: key_expr.to_owned(),
+            });
+        };
+        session
+            .declare_subscriber(key_expr.to_owned())
+            .history(zenoh_ext::HistoryConfig::default().detect_late_publishers())
+            .callback(move |sample| {
+                on_sample(
+                    sample.payload().to_bytes().into_owned(),
+                    sample.attachment().map(|a| a.to_bytes().into_owned()),
+                );
+            })
+            .wait()
+            .map_err(|source| ZenohError::Subscribe {
+                key: key_expr.to_owned(),
+                source,
+            })
+    }
+
+    /// Every liveliness token under `key_expr` (e.g. `@ros2_lv/0/**`: the ROS graph), those
+    /// alive now and those declared later, to `on_token` (the token's key), on Zenoh's thread.
+    ///
+    /// # Errors
+    /// A closed publisher, or Zenoh refusing the key expression.
+    pub fn subscribe_tokens(
+        &self,
+        key_expr: &str,
+        on_token: impl Fn(String) + Send + Sync + 'static,
+    ) -> Result<zenoh::pubsub::Subscriber<()>, ZenohError> {
+        let Some(session) = self.session.as_ref() else {
+            return Err(ZenohError::UnknownTopic {
+                topic: key_expr.to_owned(),
+            });
+        };
+        session
+            .liveliness()
+            .declare_subscriber(key_expr.to_owned())
+            .history(true)
+            .callback(move |sample| {
+                if sample.kind() == zenoh::sample::SampleKind::Put {
+                    on_token(sample.key_expr().as_str().to_owned());
+                }
+            })
+            .wait()
+            .map_err(|source| ZenohError::Subscribe {
+                key: key_expr.to_owned(),
+                source,
+            })
+    }
+
     /// This session's Zenoh id as rmw_zenoh writes it in tokens.
     pub fn zid(&self) -> &str {
         &self.zid

@@ -243,7 +243,9 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
                 "90",
                 "--output",
             ])
-            .arg(&fused_path),
+            .arg(&fused_path)
+            .arg("--rerun")
+            .arg(format!("save={}", dir.path().join("fused.rrd").display())),
         "fusing",
     );
     let mut cells = Vec::new();
@@ -278,6 +280,29 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
     let stderr = fuse.stderr.join().unwrap();
     assert!(status.success(), "{stderr}");
     eprintln!("{stderr}");
+    // Each cell's frustum, live: its /tf_static pose told to its cell by the publisher's GID,
+    // at the camera position its profile's [world_from_camera] gives.
+    let chunks = crate::rerun::chunks(&dir.path().join("fused.rrd"));
+    let translations = crate::rerun::rows::<deskrange::rerun_log::sdk::components::Translation3D>(
+        &chunks,
+        deskrange::rerun_log::sdk::Transform3D::descriptor_translation().component,
+    );
+    for v in ["a", "b"] {
+        let text = std::fs::read_to_string(dir.path().join(v).join("profile.toml")).unwrap();
+        let profile = deskrange::solver::Profile::from_toml_str(&text).unwrap();
+        let m = profile.world_from_camera.unwrap().matrix;
+        let logged = &translations[&format!("world/cells/{v}/camera")];
+        let got = logged.last().unwrap().1[0].0.0;
+        for (axis, want) in [m[3], m[7], m[11]].iter().enumerate() {
+            assert!(
+                (f64::from(got[axis]) - want).abs() < 1e-4,
+                "{v}: camera at {got:?}, its profile says [{}, {}, {}]",
+                m[3],
+                m[7],
+                m[11]
+            );
+        }
+    }
     let rows: Vec<Value> = read_jsonl(&fused_path);
     // The three objects where they stand (the truth of frame 0), one fused id each.
     let truth = truth(dir.path(), &["a", "b"]);
