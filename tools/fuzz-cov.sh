@@ -27,7 +27,8 @@ while [ $# -gt 0 ]; do
 done
 [ ${#targets[@]} -gt 0 ] || targets=(profile detections_jsonl mot yolo_txt ros_camera_info opencv_yaml \
   solver mjpeg_stream http_chunked foxglove_client tcp_token zenoh_payload fuse_mcap)
-cargo +nightly fuzz build -s none --codegen-units 16 >&2
+# Coverage only where the targets run (tools/fuzz-rustc-wrapper.sh): 5× the executions a second.
+RUSTC_WRAPPER="$PWD/tools/fuzz-rustc-wrapper.sh" cargo +nightly fuzz build -s none --codegen-units 16 >&2
 bindir="$CARGO_TARGET_DIR/x86_64-unknown-linux-gnu/release"
 log="$(mktemp -d)"
 start=$(date +%s)
