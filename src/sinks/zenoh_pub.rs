@@ -293,6 +293,19 @@ impl std::fmt::Debug for ZenohPublisher {
 /// rmw_zenoh's node id within its context (the first entity: 0).
 const NODE_ID: u64 = 0;
 
+/// A sample callback handing its payload and attachment (rmw_zenoh's sequence, source timestamp
+/// and gid) to `on_sample`.
+fn payload_and_attachment(
+    on_sample: impl Fn(Vec<u8>, Option<Vec<u8>>) + Send + Sync + 'static,
+) -> impl Fn(zenoh::sample::Sample) + Send + Sync + 'static {
+    move |sample| {
+        on_sample(
+            sample.payload().to_bytes().into_owned(),
+            sample.attachment().map(|a| a.to_bytes().into_owned()),
+        );
+    }
+}
+
 impl ZenohPublisher {
     /// Open a session and declare the node (its `NN` liveliness token).
     ///
@@ -333,6 +346,15 @@ impl ZenohPublisher {
         })
     }
 
+    /// The open session, for a subscription to `key_expr` (named in the error).
+    fn session_for(&self, key_expr: &str) -> Result<&zenoh::Session, ZenohError> {
+        self.session
+            .as_ref()
+            .ok_or_else(|| ZenohError::UnknownTopic {
+                topic: key_expr.to_owned(),
+            })
+    }
+
     /// Subscribe to `key_expr` (e.g. `0/a/detections/**`: every type and hash of a topic): each
     /// sample's payload and attachment (rmw_zenoh's sequence, source timestamp and gid) go to
     /// `on_sample`, on Zenoh's thread. The subscription lasts as long as the returned handle.
@@ -344,19 +366,9 @@ impl ZenohPublisher {
         key_expr: &str,
         on_sample: impl Fn(Vec<u8>, Option<Vec<u8>>) + Send + Sync + 'static,
     ) -> Result<zenoh::pubsub::Subscriber<()>, ZenohError> {
-        let Some(session) = self.session.as_ref() else {
-            return Err(ZenohError::UnknownTopic {
-                topic: key_expr.to_owned(),
-            });
-        };
-        session
+        self.session_for(key_expr)?
             .declare_subscriber(key_expr.to_owned())
-            .callback(move |sample| {
-                on_sample(
-                    sample.payload().to_bytes().into_owned(),
-                    sample.attachment().map(|a| a.to_bytes().into_owned()),
-                );
-            })
+            .callback(payload_and_attachment(on_sample))
             .wait()
             .map_err(|source| ZenohError::Subscribe {
                 key: key_expr.to_owned(),
@@ -376,20 +388,10 @@ impl ZenohPublisher {
         on_sample: impl Fn(Vec<u8>, Option<Vec<u8>>) + Send + Sync + 'static,
     ) -> Result<zenoh_ext::AdvancedSubscriber<()>, ZenohError> {
         use zenoh_ext::AdvancedSubscriberBuilderExt as _;
-        let Some(session) = self.session.as_ref() else {
-            return Err(ZenohError::UnknownTopic {
-                topic: key_expr.to_owned(),
-            });
-        };
-        session
+        self.session_for(key_expr)?
             .declare_subscriber(key_expr.to_owned())
             .history(zenoh_ext::HistoryConfig::default().detect_late_publishers())
-            .callback(move |sample| {
-                on_sample(
-                    sample.payload().to_bytes().into_owned(),
-                    sample.attachment().map(|a| a.to_bytes().into_owned()),
-                );
-            })
+            .callback(payload_and_attachment(on_sample))
             .wait()
             .map_err(|source| ZenohError::Subscribe {
                 key: key_expr.to_owned(),
@@ -407,12 +409,7 @@ impl ZenohPublisher {
         key_expr: &str,
         on_token: impl Fn(String) + Send + Sync + 'static,
     ) -> Result<zenoh::pubsub::Subscriber<()>, ZenohError> {
-        let Some(session) = self.session.as_ref() else {
-            return Err(ZenohError::UnknownTopic {
-                topic: key_expr.to_owned(),
-            });
-        };
-        session
+        self.session_for(key_expr)?
             .liveliness()
             .declare_subscriber(key_expr.to_owned())
             .history(true)
