@@ -98,17 +98,8 @@ impl FusedLogger {
         let colour = self.colour_of(&camera.cell);
         let path = format!("world/cells/{}/camera", camera.cell);
         if let Some(t) = &camera.world_from_camera {
-            let r = t.rotation;
-            // Rerun's Mat3x3 takes columns.
-            let columns = [
-                [r[0][0] as f32, r[1][0] as f32, r[2][0] as f32],
-                [r[0][1] as f32, r[1][1] as f32, r[2][1] as f32],
-                [r[0][2] as f32, r[1][2] as f32, r[2][2] as f32],
-            ];
-            self.rec.log_static(
-                path.as_str(),
-                &rerun::Transform3D::from_translation_mat3x3(f32x3(t.translation_m), columns),
-            )?;
+            self.rec
+                .log_static(path.as_str(), &super::transform_of(t))?;
         }
         if let Some(k) = &camera.pinhole {
             self.rec.log_static(

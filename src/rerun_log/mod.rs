@@ -441,8 +441,8 @@ pub(crate) fn f32x3(p: [f64; 3]) -> [f32; 3] {
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 
-fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunError> {
-    let t = &scene.world_from_camera;
+/// A camera's pose as Rerun's transform of its entity.
+pub(crate) fn transform_of(t: &crate::solver::transform::RigidTransform) -> rerun::Transform3D {
     // Rerun's Mat3x3 takes columns.
     let r = t.rotation;
     let columns = [
@@ -450,10 +450,11 @@ fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunErr
         [r[0][1] as f32, r[1][1] as f32, r[2][1] as f32],
         [r[0][2] as f32, r[1][2] as f32, r[2][2] as f32],
     ];
-    rec.log_static(
-        "world/camera",
-        &rerun::Transform3D::from_translation_mat3x3(f32x3(t.translation_m), columns),
-    )?;
+    rerun::Transform3D::from_translation_mat3x3(f32x3(t.translation_m), columns)
+}
+
+fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunError> {
+    rec.log_static("world/camera", &transform_of(&scene.world_from_camera))?;
     if let Some(k) = &scene.intrinsics {
         let image_from_camera = [
             [k.fx_px as f32, 0.0, 0.0],
