@@ -7,7 +7,7 @@ json with separators (', ', ': ') and hashed with SHA-256.
 The message definitions are written out below (ROS 2 Jazzy's .msg files, vision_msgs 4.1); the
 script first checks its implementation against hashes that ROS 2 Jazzy publishes on the wire
 (std_msgs/String in rmw_zenoh's design.md; the others as ROS 2 Jazzy's share/*/msg/*.json
-carry them), then prints the hashes of deskrange's three types.
+carry them), then prints the hashes of deskrange's types.
 
 Usage: python3 tools/type_hash.py            (exit status 1 when a known hash does not match)
 """
@@ -55,6 +55,7 @@ MSGS = {
                                   "string distortion_model\nfloat64[] d\nfloat64[9] k\n"
                                   "float64[9] r\nfloat64[12] p\nuint32 binning_x\n"
                                   "uint32 binning_y\nRegionOfInterest roi",
+    "sensor_msgs/msg/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data",
     "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms",
     "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score",
     "vision_msgs/msg/ObjectHypothesisWithPose":
@@ -83,6 +84,8 @@ KNOWN = {
         "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
     "sensor_msgs/msg/CameraInfo":
         "RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275",
+    "sensor_msgs/msg/CompressedImage":
+        "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a",
     "tf2_msgs/msg/TFMessage":
         "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
 }
@@ -146,7 +149,8 @@ def main():
         print(f"{'ok ' if got == want else 'BAD'} {name} {got}")
         bad += got != want
     for name in ("vision_msgs/msg/Detection3DArray", "sensor_msgs/msg/CameraInfo",
-                 "tf2_msgs/msg/TFMessage", "geometry_msgs/msg/PointStamped"):
+                 "tf2_msgs/msg/TFMessage", "geometry_msgs/msg/PointStamped",
+                 "sensor_msgs/msg/CompressedImage"):
         print(f"deskrange {name} {rihs01(name)}")
     if "--json" in sys.argv:
         print(json.dumps(full("vision_msgs/msg/Detection3DArray"), separators=(", ", ": ")))

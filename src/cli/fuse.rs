@@ -501,6 +501,7 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
     let mut latencies_ms: Vec<f64> = Vec::new();
     let mut bad = 0usize;
     let mut clocks: BTreeMap<String, crate::fuse::clock::ClockOffset> = BTreeMap::new();
+    let (mut images_logged, mut images_skipped) = (0u64, 0u64);
     while !stop.load(Ordering::Relaxed)
         && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds)
         && (args.frames == 0 || outputs.fused_frames < args.frames)
@@ -509,6 +510,16 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
             for camera in watch.take_new() {
                 r.log_camera(&camera)?;
             }
+            let (images, skipped) = watch.take_images();
+            for image in &images {
+                // On this machine's clock, as the cell's objects are.
+                let shift = clocks
+                    .get(&image.cell)
+                    .map_or(0.0, crate::fuse::clock::ClockOffset::offset_s);
+                r.log_image(image, image.stamp_s + shift)?;
+            }
+            images_logged += images.len() as u64;
+            images_skipped = skipped;
         }
         let Ok((cell, is_hands, payload, sent_ns, received_ns)) =
             rx.recv_timeout(Duration::from_millis(100))
@@ -566,7 +577,14 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         }
     }
     drop(subscribers);
+    drop(cameras);
     publisher.close()?;
+    if outputs.rerun.is_some() {
+        eprintln!(
+            "Rerun: {images_logged} of the cells' frames (/<cell>/image_raw/compressed, from cells \
+             run with --zenoh-images), {images_skipped} skipped for a newer one"
+        );
+    }
     let summary = outputs.finish()?;
     latencies_ms.sort_by(f64::total_cmp);
     let p = |q: f64| {

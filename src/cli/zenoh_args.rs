@@ -45,6 +45,11 @@ pub struct ZenohArgs {
     /// `--zenoh-connect` replaces its connect endpoints. Implies `--zenoh`.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<std::path::PathBuf>,
+    /// Also publish each frame as `/<cell>/image_raw/compressed` (`sensor_msgs/msg/CompressedImage`,
+    /// JPEG, as `image_transport`'s compressed transport), encoded only while someone subscribes
+    /// (rqt_image_view, Foxglove through a bridge, `fuse --rerun`). Needs `--zenoh`.
+    #[arg(long)]
+    pub zenoh_images: bool,
     /// The robot's `ROS_DOMAIN_ID`.
     #[arg(long, default_value_t = 0)]
     pub ros_domain_id: u32,
@@ -85,6 +90,12 @@ impl ZenohArgs {
     /// refuses.
     pub fn start(&self, cell: &str, geometry: CellGeometry) -> Result<Option<ZenohSink>> {
         if !self.zenoh && self.zenoh_connect.is_empty() && self.zenoh_config.is_none() {
+            if self.zenoh_images {
+                anyhow::bail!(
+                    "--zenoh-images: the images go out over Zenoh; give --zenoh, --zenoh-connect \
+                     or --zenoh-config"
+                );
+            }
             return Ok(None);
         }
         let mut config = ZenohConfig::new(&default_node_name(cell), self.zenoh_connect.clone());
@@ -99,10 +110,18 @@ impl ZenohArgs {
             KeysArg::Ros2dds => KeyScheme::Ros2Dds,
         };
         let joining = describe_join(&config);
-        let sink = ZenohSink::open(config, cell, Some(geometry)).context(joining)?;
+        let mut sink = ZenohSink::open(config, cell, Some(geometry)).context(joining)?;
+        if self.zenoh_images {
+            sink = sink.with_images()?;
+        }
+        let images = if self.zenoh_images {
+            format!(", /{cell}/image_raw/compressed")
+        } else {
+            String::new()
+        };
         eprintln!(
             "publishing /{cell}/detections, /{cell}/camera_info, /tf_static, /{cell}/motion_end, \
-             /{cell}/hands and /{cell}/handover over Zenoh ({}, {} keys)",
+             /{cell}/hands and /{cell}/handover{images} over Zenoh ({}, {} keys)",
             if self.zenoh_connect.is_empty() {
                 "peer mode".to_owned()
             } else {

@@ -52,6 +52,18 @@ pub struct CellImage {
     pub data: Vec<u8>,
 }
 
+/// Cell `cell`'s frame from a `sensor_msgs/msg/CompressedImage` (CDR); `None` if it does not
+/// decode.
+pub fn image_of_compressed(cell: &str, cdr_bytes: &[u8]) -> Option<CellImage> {
+    let image = cdr::deserialize::<CompressedImage>(cdr_bytes).ok()?;
+    Some(CellImage {
+        cell: cell.to_owned(),
+        stamp_s: image.header.stamp.seconds(),
+        format: image.format,
+        data: image.data,
+    })
+}
+
 /// `sensor_msgs/msg/CameraInfo`, as far as the frustum needs it (the rest of the message is left
 /// unread).
 #[derive(Debug, Deserialize)]
@@ -165,14 +177,7 @@ pub fn cameras_of_recording(
                 let Some(cell) = cell_of(m.topic, "/image_raw/compressed") else {
                     return Ok(());
                 };
-                if let Ok(image) = cdr::deserialize::<CompressedImage>(m.data) {
-                    frames.push(CellImage {
-                        cell,
-                        stamp_s: image.header.stamp.seconds(),
-                        format: image.format,
-                        data: image.data,
-                    });
-                }
+                frames.extend(image_of_compressed(&cell, m.data));
             }
             _ => {}
         }

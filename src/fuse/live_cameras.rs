@@ -3,12 +3,16 @@
 //! ones). Every cell publishes its camera as `deskrange_world → deskrange_camera_optical` on the
 //! one `/tf_static`, so a pose is told to its cell by its publisher: rmw_zenoh's attachment carries
 //! the publisher's GID, the XXH3-128 of its liveliness token, whose node is the cell's
-//! (`deskrange_<cell>`): the ROS graph's tokens map each GID to its cell.
+//! (`deskrange_<cell>`): the ROS graph's tokens map each GID to its cell. And each cell's frames,
+//! `/<cell>/image_raw/compressed` (a cell run with `--zenoh-images`), the newest one per cell kept
+//! until it is taken (a viewer behind skips frames, it never queues them).
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex, PoisonError};
 
-use crate::fuse::cameras::{CellCamera, Pinhole, camera_pose_of_tf, pinhole_of_camera_info};
+use crate::fuse::cameras::{
+    CellCamera, CellImage, Pinhole, camera_pose_of_tf, image_of_compressed, pinhole_of_camera_info,
+};
 use crate::sinks::rmw_zenoh::{GID_LEN, gid_of_token, publisher_of_token};
 use crate::sinks::zenoh_pub::{ZenohError, ZenohPublisher};
 use crate::solver::transform::RigidTransform;
@@ -23,6 +27,10 @@ struct Seen {
     pinholes: BTreeMap<String, Pinhole>,
     /// What was last handed out per cell.
     given: BTreeMap<String, CellCamera>,
+    /// Each cell's newest frame not taken yet.
+    images: BTreeMap<String, CellImage>,
+    /// Frames replaced by a newer one before they were taken.
+    images_skipped: u64,
 }
 
 impl Seen {
@@ -43,6 +51,7 @@ pub struct CameraWatch {
     seen: Arc<Mutex<Seen>>,
     _tokens: zenoh::pubsub::Subscriber<()>,
     _latched: Vec<zenoh_ext::AdvancedSubscriber<()>>,
+    _images: Vec<zenoh::pubsub::Subscriber<()>>,
 }
 
 impl std::fmt::Debug for CameraWatch {
@@ -59,7 +68,7 @@ fn gid_of_attachment(attachment: Option<&[u8]>) -> Option<[u8; GID_LEN]> {
 
 impl CameraWatch {
     /// Watch `cells` (their nodes `deskrange_<cell>`) on `publisher`'s session, ROS domain
-    /// `domain`.
+    /// `domain`, and their frames too.
     ///
     /// # Errors
     /// Zenoh refusing a subscription.
@@ -122,11 +131,35 @@ impl CameraWatch {
                 },
             )?);
         }
+        let mut images = Vec::new();
+        for cell in cells {
+            let (frames, name) = (Arc::clone(&seen), cell.clone());
+            images.push(publisher.subscribe(
+                &format!("{domain}/{cell}/image_raw/compressed/**"),
+                move |payload, _| {
+                    if let Some(image) = image_of_compressed(&name, &payload) {
+                        let mut s = frames.lock().unwrap_or_else(PoisonError::into_inner);
+                        if s.images.insert(name.clone(), image).is_some() {
+                            s.images_skipped += 1;
+                        }
+                    }
+                },
+            )?);
+        }
         Ok(Self {
             seen,
             _tokens: tokens,
             _latched: latched,
+            _images: images,
         })
+    }
+
+    /// Each cell's newest frame since the last call, and how many frames were skipped so far
+    /// (replaced by a newer one before they were taken).
+    pub fn take_images(&self) -> (Vec<CellImage>, u64) {
+        let mut s = self.seen.lock().unwrap_or_else(PoisonError::into_inner);
+        let images = std::mem::take(&mut s.images).into_values().collect();
+        (images, s.images_skipped)
     }
 
     /// The cameras that are new or changed since the last call (a cell's pose or K).

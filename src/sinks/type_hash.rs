@@ -40,6 +40,13 @@ pub const POINT_STAMPED: RosType = RosType {
     type_hash: "RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897",
 };
 
+/// `sensor_msgs/msg/CompressedImage` (`/<cell>/image_raw/compressed`, with `--zenoh-images`).
+pub const COMPRESSED_IMAGE: RosType = RosType {
+    type_name: "sensor_msgs/msg/CompressedImage",
+    dds_type_name: "sensor_msgs::msg::dds_::CompressedImage_",
+    type_hash: "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a",
+};
+
 /// `tf2_msgs/msg/TFMessage`.
 pub const TF_MESSAGE: RosType = RosType {
     type_name: "tf2_msgs/msg/TFMessage",
@@ -126,6 +133,10 @@ mod tests {
             "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\n\
              float64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\n\
              uint32 binning_y\nRegionOfInterest roi",
+        ),
+        (
+            "sensor_msgs/msg/CompressedImage",
+            "std_msgs/Header header\nstring format\nuint8[] data",
         ),
         (
             "tf2_msgs/msg/TFMessage",
@@ -271,6 +282,12 @@ mod tests {
                 "nav_msgs/msg/Odometry",
                 "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
             ),
+            // Jazzy's installed `CompressedImage.json`, as ROS client libraries in four
+            // languages quote it.
+            (
+                "sensor_msgs/msg/CompressedImage",
+                "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a",
+            ),
         ] {
             assert_eq!(rihs01(name), want, "{name}");
         }
@@ -278,7 +295,13 @@ mod tests {
 
     #[test]
     fn deskranges_types_have_these_hashes() {
-        for t in [DETECTION_3D_ARRAY, CAMERA_INFO, TF_MESSAGE, POINT_STAMPED] {
+        for t in [
+            DETECTION_3D_ARRAY,
+            CAMERA_INFO,
+            TF_MESSAGE,
+            POINT_STAMPED,
+            COMPRESSED_IMAGE,
+        ] {
             assert_eq!(rihs01(t.type_name), t.type_hash, "{}", t.type_name);
             let (pkg, name) = t.type_name.split_once("/msg/").unwrap();
             assert_eq!(t.dds_type_name, format!("{pkg}::msg::dds_::{name}_"));

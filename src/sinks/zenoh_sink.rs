@@ -5,7 +5,11 @@
 //! rmw_zenoh does), `sensor_msgs/msg/CameraInfo` on `/<cell>/camera_info` and
 //! `tf2_msgs/msg/TFMessage` on `/tf_static`, sent before the first frame with its stamp; with
 //! `--smooth`, `geometry_msgs/msg/PointStamped` on `/<cell>/motion_end` per moving track — the
-//! same messages as the MCAP recording (`McapSink`).
+//! same messages as the MCAP recording (`McapSink`). With [`ZenohSink::with_images`], each frame
+//! also as a JPEG `sensor_msgs/msg/CompressedImage` on `/<cell>/image_raw/compressed` (what
+//! `image_transport`'s compressed transport publishes), encoded only while someone subscribes,
+//! on a thread of its own ([`super::jpeg_worker`]): a frame's image goes out after a later
+//! frame's results, and a frame that finds the encoder busy is skipped (counted).
 //!
 //! Each sample's attachment carries the wall clock at publish as its source timestamp, so a
 //! subscriber reads deskrange's latency (capture → leaving deskrange) as that minus the
@@ -21,7 +25,9 @@ use crate::sinks::ros2::{
 use crate::source::Frame;
 
 use super::rmw_zenoh::{Qos, validate_topic};
-use super::type_hash::{CAMERA_INFO, DETECTION_3D_ARRAY, POINT_STAMPED, RosType, TF_MESSAGE};
+use super::type_hash::{
+    CAMERA_INFO, COMPRESSED_IMAGE, DETECTION_3D_ARRAY, POINT_STAMPED, RosType, TF_MESSAGE,
+};
 use super::zenoh_pub::{TopicHandle, ZenohConfig, ZenohError, ZenohPublisher, now_unix_ns};
 
 /// Why the Zenoh output failed.
@@ -33,6 +39,15 @@ pub enum ZenohSinkError {
     /// A message could not be encoded.
     #[error("Zenoh output: {0}")]
     Encode(#[from] EncodeError),
+    /// A frame could not be encoded as a JPEG.
+    #[error("Zenoh output: /{cell}/image_raw/compressed: {source}")]
+    Image {
+        /// The cell.
+        cell: String,
+        /// What the encoder said.
+        #[source]
+        source: image::ImageError,
+    },
 }
 
 /// The node name of cell `cell` when none is given: `deskrange_<cell>`, anything outside
@@ -54,6 +69,9 @@ pub struct ZenohSink {
     motion_end: TopicHandle,
     hands: TopicHandle,
     handover: TopicHandle,
+    /// `/<cell>/image_raw/compressed` and its encoder, when asked for.
+    image: Option<(TopicHandle, super::jpeg_worker::JpegWorker)>,
+    images: u64,
     hands_gate: crate::sinks::ros2::HandsGate,
     geometry: Option<CellGeometry>,
     statics_sent: bool,
@@ -104,12 +122,57 @@ impl ZenohSink {
             motion_end,
             hands,
             handover,
+            image: None,
+            images: 0,
             hands_gate: crate::sinks::ros2::HandsGate::default(),
             geometry,
             statics_sent: false,
             frames: 0,
             cell: cell.to_owned(),
         })
+    }
+
+    /// Also publish each frame's pixels on `/<cell>/image_raw/compressed` (JPEG, best effort as
+    /// a camera driver's), encoded (off the pipeline's thread) only for frames that find a
+    /// subscriber there.
+    ///
+    /// # Errors
+    /// Zenoh refusing the publisher; the encoding thread could not start.
+    pub fn with_images(mut self) -> Result<Self, ZenohSinkError> {
+        let topic = format!("/{}/image_raw/compressed", self.cell);
+        let handle = self.publisher.declare_with_qos(
+            &topic,
+            COMPRESSED_IMAGE.dds_type_name,
+            COMPRESSED_IMAGE.type_hash,
+            Qos::STREAM,
+        )?;
+        let worker = super::jpeg_worker::JpegWorker::start("zenoh-jpeg").map_err(|source| {
+            ZenohSinkError::Image {
+                cell: self.cell.clone(),
+                source: image::ImageError::IoError(source),
+            }
+        })?;
+        self.image = Some((handle, worker));
+        Ok(self)
+    }
+
+    /// Publish the images the encoder has made (or say why one did not encode).
+    fn send_images(
+        &mut self,
+        encoded: Vec<super::jpeg_worker::Encoded>,
+    ) -> Result<(), ZenohSinkError> {
+        let Some((handle, _)) = &self.image else {
+            return Ok(());
+        };
+        for e in encoded {
+            let message = e.map_err(|source| ZenohSinkError::Image {
+                cell: self.cell.clone(),
+                source,
+            })?;
+            self.send(handle, &message)?;
+            self.images += 1;
+        }
+        Ok(())
     }
 
     /// The data key expressions (detections, camera_info, tf_static), for messages and tests.
@@ -136,11 +199,16 @@ impl ZenohSink {
         Ok(())
     }
 
-    /// Publish one frame (the statics before the first one).
+    /// Publish one frame (the statics before the first one); with [`Self::with_images`], `image`
+    /// after the frame's results.
     ///
     /// # Errors
     /// A message that cannot be encoded, or Zenoh refusing a sample.
-    pub fn publish_frame(&mut self, out: &FrameOut) -> Result<(), ZenohSinkError> {
+    pub fn publish_frame(
+        &mut self,
+        out: &FrameOut,
+        image: Option<&Arc<Frame>>,
+    ) -> Result<(), ZenohSinkError> {
         let stamp_s = out
             .capture_time_unix_s
             .unwrap_or_else(|| frame_stamp_s(&out.record));
@@ -185,7 +253,26 @@ impl ZenohSink {
             self.send(&self.handover, &handover)?;
         }
         self.frames += 1;
+        // After the results: the robot's messages never wait for a JPEG.
+        if let Some((handle, worker)) = &mut self.image {
+            let ready = worker.ready();
+            if let Some(frame) = image
+                && self.publisher.has_subscribers(handle)?
+            {
+                worker.offer(stamp_s, frame);
+            }
+            self.send_images(ready)?;
+        }
         Ok(())
+    }
+
+    /// The frames whose image went out, and those skipped because the encoder was busy (with
+    /// [`Self::with_images`]).
+    pub fn images_published(&self) -> (u64, u64) {
+        (
+            self.images,
+            self.image.as_ref().map_or(0, |(_, w)| w.skipped()),
+        )
     }
 
     /// Undeclare everything (ROS sees the node and topics go) and close the session; the
@@ -194,6 +281,10 @@ impl ZenohSink {
     /// # Errors
     /// The session could not be closed.
     pub fn close(&mut self) -> Result<u64, ZenohSinkError> {
+        if let Some((_, worker)) = &mut self.image {
+            let rest = worker.finish();
+            self.send_images(rest)?;
+        }
         self.publisher.close()?;
         Ok(self.frames)
     }
@@ -207,15 +298,21 @@ impl Sink for ZenohSink {
     fn frame(
         &mut self,
         out: &FrameOut,
-        _image: Option<&Arc<Frame>>,
+        image: Option<&Arc<Frame>>,
     ) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-        Ok(self.publish_frame(out)?)
+        Ok(self.publish_frame(out, image)?)
     }
 
     fn finish(&mut self) -> Result<Option<String>, Box<dyn std::error::Error + Send + Sync>> {
         let frames = self.close()?;
+        let images = if self.image.is_some() {
+            let (sent, skipped) = self.images_published();
+            format!(", {sent} images ({skipped} skipped, the encoder busy)")
+        } else {
+            String::new()
+        };
         Ok(Some(format!(
-            "Zenoh /{}: {frames} frames published",
+            "Zenoh /{}: {frames} frames published{images}",
             self.cell
         )))
     }

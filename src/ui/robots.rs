@@ -53,6 +53,8 @@ pub struct RobotForm {
     /// Zenoh's own JSON5 configuration file (TLS, mutual TLS, user/password), as `live
     /// --zenoh-config` takes it; empty: none.
     pub zenoh_config: String,
+    /// Also the frames, as `/<cell>/image_raw/compressed` (JPEG, while someone subscribes).
+    pub zenoh_images: bool,
     /// The other cells the fused view shows (`a, b`).
     pub fused_cells: String,
     /// Serve the Foxglove app over WebSocket.
@@ -74,11 +76,21 @@ impl Default for RobotForm {
             zenoh_connect: String::new(),
             zenoh_bridge: false,
             zenoh_config: String::new(),
+            zenoh_images: false,
             fused_cells: String::new(),
             foxglove: false,
             foxglove_address: crate::sinks::foxglove_sink::DEFAULT_ADDRESS.to_owned(),
         }
     }
+}
+
+/// The Zenoh output the form asks for.
+#[derive(Debug, Clone)]
+struct ZenohPlan {
+    connect: Vec<String>,
+    bridge: bool,
+    config: Option<PathBuf>,
+    images: bool,
 }
 
 /// What the form's outputs are, checked: the worker opens them.
@@ -87,7 +99,7 @@ struct Plan {
     cell: String,
     mcap: Option<(PathBuf, bool)>,
     tcp: Option<SocketAddr>,
-    zenoh: Option<(Vec<String>, bool, Option<PathBuf>)>,
+    zenoh: Option<ZenohPlan>,
     foxglove: Option<SocketAddr>,
 }
 
@@ -136,9 +148,12 @@ impl RobotForm {
             }
             p => Some(PathBuf::from(p)),
         };
-        let zenoh = self
-            .zenoh
-            .then(|| (self.zenoh_endpoints(), self.zenoh_bridge, config));
+        let zenoh = self.zenoh.then(|| ZenohPlan {
+            connect: self.zenoh_endpoints(),
+            bridge: self.zenoh_bridge,
+            config,
+            images: self.zenoh_images,
+        });
         let foxglove = if self.foxglove {
             Some(
                 self.foxglove_address
@@ -218,7 +233,10 @@ fn open_sinks(
             crate::sinks::RobotSink::new(vec![output]).with_frame_id(frame_id),
         ));
     }
-    if let Some((connect, bridge, file)) = &plan.zenoh {
+    if let Some(z) = &plan.zenoh {
+        let ZenohPlan {
+            connect, bridge, ..
+        } = z;
         let mut config = crate::sinks::zenoh_pub::ZenohConfig::new(
             &crate::sinks::zenoh_sink::default_node_name(&plan.cell),
             connect.clone(),
@@ -226,8 +244,11 @@ fn open_sinks(
         if *bridge {
             config.keys = crate::sinks::rmw_zenoh::KeyScheme::Ros2Dds;
         }
-        config.config_file.clone_from(file);
-        let sink = crate::sinks::ZenohSink::open(config, &plan.cell, geometry.cloned())?;
+        config.config_file.clone_from(&z.config);
+        let mut sink = crate::sinks::ZenohSink::open(config, &plan.cell, geometry.cloned())?;
+        if z.images {
+            sink = sink.with_images()?;
+        }
         let keys = if *bridge {
             ", zenoh-bridge-ros2dds keys"
         } else {
@@ -467,6 +488,11 @@ pub fn robots_section_ui(ui: &mut Ui, app: &mut App) {
                 &mut f.zenoh_bridge,
                 "zenoh-bridge-ros2dds keys (ROS 2 on DDS)",
             );
+            ui.checkbox(&mut f.zenoh_images, "with images")
+                .on_hover_text(
+                    "Each frame as /<cell>/image_raw/compressed (JPEG), encoded only while \
+                     someone subscribes (rqt_image_view, another cell's fused view in Rerun)",
+                );
             ui.add(
                 egui::TextEdit::singleline(&mut f.zenoh_config)
                     .hint_text("Zenoh config file (TLS, mTLS, user/password), or empty")
@@ -556,17 +582,15 @@ mod tests {
             ..RobotForm::default()
         }
         .plan();
+        let z = zenoh.unwrap().zenoh.unwrap();
         assert_eq!(
-            zenoh.ok().and_then(|p| p.zenoh),
-            Some((
-                vec![
-                    "tcp/10.0.0.2:7447".to_owned(),
-                    "tcp/10.0.0.3:7447".to_owned()
-                ],
-                false,
-                None
-            ))
+            z.connect,
+            [
+                "tcp/10.0.0.2:7447".to_owned(),
+                "tcp/10.0.0.3:7447".to_owned()
+            ]
         );
+        assert!(!z.bridge && z.config.is_none() && !z.images);
         bad(
             RobotForm {
                 zenoh: true,
@@ -582,6 +606,6 @@ mod tests {
         }
         .plan()
         .unwrap();
-        assert!(with_file.zenoh.unwrap().2.is_some());
+        assert!(with_file.zenoh.unwrap().config.is_some());
     }
 }

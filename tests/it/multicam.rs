@@ -264,6 +264,12 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
                 .arg("--settings")
                 .arg(&settings)
                 .args(["--zenoh-connect", &endpoint, "--cell", v])
+                // b's frames go out too (`fuse --rerun` shows them); a's do not.
+                .args(if v == "b" {
+                    &["--zenoh-images"][..]
+                } else {
+                    &[]
+                })
                 .args(["--seconds", "90", "--output"])
                 .arg(view.join("live.jsonl"))
                 .stderr(std::process::Stdio::null())
@@ -303,6 +309,27 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
             );
         }
     }
+    // b's frames, as its camera took them (JPEG, 640×400); none of a's.
+    let images_of = |cell: &str| -> Vec<Vec<u8>> {
+        let entity = format!("/world/cells/{cell}/camera/image");
+        chunks
+            .iter()
+            .filter(|c| c.entity_path().to_string() == entity)
+            .flat_map(|c| {
+                c.iter_component::<deskrange::rerun_log::sdk::components::Blob>(
+                    deskrange::rerun_log::sdk::EncodedImage::descriptor_blob().component,
+                )
+                .flat_map(|b| b.iter().map(|blob| blob.0.to_vec()).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let b_images = images_of("b");
+    assert!(!b_images.is_empty(), "b's frames in Rerun: {stderr}");
+    let first = image::load_from_memory(&b_images[0]).unwrap();
+    assert_eq!((first.width(), first.height()), (640, 400));
+    assert!(images_of("a").is_empty(), "a publishes no frames");
+    assert!(stderr.contains(" of the cells' frames"), "{stderr}");
     let rows: Vec<Value> = read_jsonl(&fused_path);
     // The three objects where they stand (the truth of frame 0), one fused id each.
     let truth = truth(dir.path(), &["a", "b"]);

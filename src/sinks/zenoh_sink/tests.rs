@@ -598,3 +598,90 @@ fn the_python_subscriber_gets_every_topic() {
         "{tokens:?}"
     );
 }
+
+/// `with_images`: no JPEG is made for a frame nobody subscribes to; once a subscriber is there,
+/// each frame's pixels come as a `CompressedImage` (decoded by hand here, the JPEG by the `image`
+/// crate) under its rmw_zenoh key, stamped as the frame's results — every frame sent or counted
+/// as skipped (the encoder was busy), the last ones sent by `finish`.
+#[test]
+fn frames_go_out_as_jpegs_only_while_someone_subscribes() {
+    let (_router, endpoint) = router();
+    let config = ZenohConfig::new(&default_node_name(CELL), vec![endpoint.clone()]);
+    let geometry = CellGeometry::from_calibration(&calibration());
+    let mut sink = ZenohSink::open(config, CELL, Some(geometry))
+        .unwrap()
+        .with_images()
+        .unwrap();
+    let mut pixels = image::RgbImage::new(64, 40);
+    for (x, _, p) in pixels.enumerate_pixels_mut() {
+        *p = image::Rgb([if x < 32 { 250 } else { 10 }, 60, 120]);
+    }
+    let frame = Arc::new(Frame::from_image(
+        0,
+        &image::DynamicImage::ImageRgb8(pixels),
+    ));
+    for k in 0..3 {
+        Sink::frame(&mut sink, &frame_out(k), Some(&frame)).unwrap();
+    }
+    assert_eq!(
+        sink.images_published(),
+        (0, 0),
+        "no subscriber: nothing encoded"
+    );
+    let sub = client(&endpoint);
+    let images = sub
+        .declare_subscriber(format!("0/{CELL}/image_raw/compressed/**"))
+        .with(zenoh::handlers::FifoChannel::default())
+        .wait()
+        .unwrap();
+    let handle = sink.image.as_ref().unwrap().0.clone();
+    wait_for(|| sink.publisher.has_subscribers(&handle).unwrap());
+    for k in 3..8 {
+        Sink::frame(&mut sink, &frame_out(k), Some(&frame)).unwrap();
+        // A frame without pixels (a detector run on boxes) sends none.
+        Sink::frame(&mut sink, &frame_out(k), None).unwrap();
+    }
+    let summary = Sink::finish(&mut sink).unwrap().unwrap();
+    let (sent, skipped) = sink.images_published();
+    assert_eq!(sent + skipped, 5, "every frame with pixels sent or counted");
+    assert!(sent >= 1);
+    assert!(
+        summary.ends_with(&format!(
+            "13 frames published, {sent} images ({skipped} skipped, the encoder busy)"
+        )),
+        "{summary}"
+    );
+    let mut last_stamp_ns = 0;
+    for _ in 0..sent {
+        let sample = images
+            .recv_timeout(Duration::from_secs(10))
+            .unwrap()
+            .expect("an image");
+        assert_eq!(
+            sample.key_expr().as_str(),
+            "0/cell_t/image_raw/compressed/sensor_msgs::msg::dds_::CompressedImage_/\
+             RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a"
+        );
+        let bytes = sample.payload().to_bytes();
+        let mut c = Cdr::new(&bytes);
+        let (stamp_ns, frame_id) = c.header();
+        // One of frames 3..8's stamps, in order.
+        let k = (stamp_ns - 1_765_000_000_000_000_000) / 250_000_000;
+        assert!((3..8).contains(&k) && (stamp_ns - 1_765_000_000_000_000_000) % 250_000_000 == 0);
+        assert!(stamp_ns > last_stamp_ns);
+        last_stamp_ns = stamp_ns;
+        assert_eq!(frame_id, CAMERA_FRAME_ID);
+        assert_eq!(c.string(), "jpeg");
+        let n = c.u32() as usize;
+        let jpeg = &bytes[c.at..c.at + n];
+        c.at += n;
+        c.end();
+        let decoded = image::load_from_memory(jpeg).unwrap().to_rgb8();
+        assert_eq!(decoded.dimensions(), (64, 40));
+        assert!(decoded.get_pixel(8, 20)[0] > 200 && decoded.get_pixel(56, 20)[0] < 60);
+    }
+    assert!(
+        images.try_recv().unwrap().is_none(),
+        "one image per frame sent"
+    );
+}
