@@ -54,7 +54,8 @@ def obj(track_id, label, w, h, rgb, p, extra=""):
 
 print(f"""# Written by tools/make-multicam-scene.py (#30): `deskrange synth --scene THIS --out DIR` renders
 # DIR/a, DIR/b and DIR/c, one camera each. The World is the tag's frame (origin at the tag's
-# centre on the table, z up); each view's profile carries [world_from_camera] in it.
+# centre on the table, z up); each view's profile carries [world_from_camera] in it, and the tag
+# is drawn on the table (`calibrate tag --world tag` on a view's background/empty.png gives it).
 schema = "deskrange/scene@1"
 name = "three-cameras"
 frame_rate_hz = 30.0
@@ -83,6 +84,11 @@ depth_m = 0.03
 table_x_m = [-0.8, 0.8]
 table_y_m = [-0.7, 0.7]
 grid_m = 0.1
+
+[tag]
+family = "tag36h11"
+id = 0
+size_m = 0.10
 
 [[view]]
 name = "a"

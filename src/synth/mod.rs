@@ -142,6 +142,12 @@ pub enum SynthError {
         /// The name.
         name: String,
     },
+    /// A `[tag]` that cannot be drawn.
+    #[error("[tag]: {reason}")]
+    Tag {
+        /// What is wrong with it.
+        reason: String,
+    },
     /// One view of a multi-camera scene.
     #[error("view {name:?}")]
     View {
@@ -196,6 +202,11 @@ pub struct Scene {
     /// ([`views`]); `[workspace]` and `[marker]` are then the defaults of each view's.
     #[serde(default, rename = "view", skip_serializing_if = "Vec::is_empty")]
     pub views: Vec<views::SceneView>,
+    /// A printed AprilTag lying on the table at the World's origin, x along the World's x — the
+    /// tag every camera of a multi-camera scene is calibrated to (`calibrate tag --world tag`
+    /// on a view's `background/empty.png` gives that view's `[world_from_camera]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tag: Option<SceneTag>,
     /// Set on a view's scene ([`Scene::view_scene`]): where this camera's own frame (x along its
     /// heading) lies in the scene's shared World, so that the table is drawn where it is in that
     /// World and the profile and truth are given in it.
@@ -205,6 +216,82 @@ pub struct Scene {
 
 fn default_rate() -> f64 {
     30.0
+}
+
+/// A tag on the table (`[tag]` in a scene): centred on the World's origin, its printed x axis
+/// along the World's x, its printed top towards +y; one white cell of margin round the black
+/// square, as printed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneTag {
+    /// `tag36h11` (the default), `tag25h9` or `tag16h5`.
+    #[serde(default = "default_tag_family")]
+    pub family: String,
+    /// Its id in the family.
+    #[serde(default)]
+    pub id: u32,
+    /// Side of the black square, metres.
+    pub size_m: f64,
+}
+
+fn default_tag_family() -> String {
+    "tag36h11".to_owned()
+}
+
+impl SceneTag {
+    /// The printed pattern (`true` = white, border included), or why there is none.
+    ///
+    /// # Errors
+    /// An unknown family, an id past its last, a size that is not a positive length.
+    pub fn pattern(&self) -> Result<Vec<Vec<bool>>, SynthError> {
+        let bad = |reason: String| SynthError::Tag { reason };
+        if !(self.size_m.is_finite() && self.size_m > 0.0) {
+            return Err(bad(format!(
+                "size_m must be a positive length, got {}",
+                self.size_m
+            )));
+        }
+        let family =
+            crate::calib::apriltag::TagFamily::from_name(&self.family).ok_or_else(|| {
+                bad(format!(
+                    "family {:?}: not one of tag36h11, tag25h9, tag16h5",
+                    self.family
+                ))
+            })?;
+        family.pattern(self.id).ok_or_else(|| {
+            bad(format!(
+                "id {}: {} has ids 0–{}",
+                self.id,
+                family,
+                family.id_count() - 1
+            ))
+        })
+    }
+
+    /// At least half the printed tag's side, its white margin included, metres (the margin is
+    /// one cell: a third of the black square's side at most, tag16h5's 6 cells).
+    pub fn outer_half_m(&self) -> f64 {
+        0.5 * self.size_m * 8.0 / 6.0
+    }
+
+    /// Whether World table point (x, y) is white on the tag (its margin included), black, or
+    /// off it (`None`); `pattern` is the family's pattern of the tag's id.
+    pub fn shade_at(&self, pattern: &[Vec<bool>], x_m: f64, y_m: f64) -> Option<bool> {
+        let w = pattern.len() as f64;
+        // Tag coordinates −1..1 over the black square, v down as printed.
+        let (u, v) = (x_m / (0.5 * self.size_m), -y_m / (0.5 * self.size_m));
+        let (col, row) = (((u + 1.0) / 2.0 * w).floor(), ((v + 1.0) / 2.0 * w).floor());
+        if col < -1.0 || row < -1.0 || col > w || row > w {
+            return None;
+        }
+        if col < 0.0 || row < 0.0 || col >= w || row >= w {
+            return Some(true);
+        }
+        pattern
+            .get(row as usize)
+            .and_then(|r| r.get(col as usize))
+            .copied()
+    }
 }
 
 /// Camera pose: H, θ, X_camera.
@@ -419,6 +506,9 @@ impl Scene {
             return Err(SynthError::Schema {
                 schema: scene.schema,
             });
+        }
+        if let Some(tag) = &scene.tag {
+            tag.pattern()?;
         }
         Ok(scene)
     }

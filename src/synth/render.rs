@@ -25,16 +25,41 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
         })
         .collect();
     cards.sort_by(|a, b| b.0[4].total_cmp(&a.0[4]));
+    // The ideal (undistorted) normalised point of a raw pixel position.
+    let ideal = |raw: [f64; 2]| {
+        let xd = (raw[0] - k.cx_px) / k.fx_px;
+        let yd = (raw[1] - k.cy_px) / k.fy_px;
+        if k.distortion.is_zero() {
+            Some((xd, yd))
+        } else {
+            k.distortion.undistort(xd, yd).map(|(p, _)| p)
+        }
+    };
+    // The shared World's table point a normalised ray meets (the view's own frame moved).
+    let table_point = |x: f64, y: f64| -> Option<[f64; 2]> {
+        let ray = [
+            r[0][0] * x + r[0][1] * y + r[0][2],
+            r[1][0] * x + r[1][1] * y + r[1][2],
+            r[2][0] * x + r[2][1] * y + r[2][2],
+        ];
+        if ray[2] >= 0.0 {
+            return None;
+        }
+        let t = -c[2] / ray[2];
+        let (px, py) = (c[0] + t * ray[0], c[1] + t * ray[1]);
+        let [tx, ty, _] = scene.world_from_view.map_or([px, py, 0.0], |pose| {
+            pose.transform().transform_point([px, py, 0.0])
+        });
+        Some([tx, ty])
+    };
+    let tag = scene
+        .tag
+        .as_ref()
+        .and_then(|t| t.pattern().ok().map(|p| (t, p)));
     let mut image = RgbImage::new(k.width_px, k.height_px);
     for (u, v, pixel) in image.enumerate_pixels_mut() {
         let raw = [f64::from(u), f64::from(v)];
-        let xd = (raw[0] - k.cx_px) / k.fx_px;
-        let yd = (raw[1] - k.cy_px) / k.fy_px;
-        let Some(((x, y), _)) = (if k.distortion.is_zero() {
-            Some(((xd, yd), [[1.0, 0.0], [0.0, 1.0]]))
-        } else {
-            k.distortion.undistort(xd, yd)
-        }) else {
+        let Some((x, y)) = ideal(raw) else {
             pixel.0 = [0, 0, 0];
             continue;
         };
@@ -77,6 +102,13 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
                 if on_marker {
                     rgb = style.marker_rgb;
                 }
+                // Area-sampled only near the tag (its margin, and a pixel's footprint beyond).
+                if let Some((t, pattern)) = &tag
+                    && tx.abs().max(ty.abs()) <= t.outer_half_m() + 0.02
+                    && let Some(shade) = tag_shade(t, pattern, raw, rgb, &ideal, &table_point)
+                {
+                    rgb = shade;
+                }
             }
         }
         // The cards: each is the rectangle [xl, xr] × [yt, yb] at depth z in the camera frame.
@@ -96,6 +128,50 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
         pixel.0 = rgb;
     }
     image
+}
+
+/// Ink and paper of the printed tag.
+const TAG_BLACK: f64 = 30.0;
+const TAG_WHITE: f64 = 235.0;
+/// Samples across a pixel on the tag (area sampling: its edges are where they are to a fraction
+/// of a pixel, as a camera's are).
+const TAG_SAMPLES: usize = 4;
+
+/// Pixel `raw` with the tag drawn over `under` (the table's colour there), area-sampled; `None`
+/// where no part of the pixel is on the tag.
+fn tag_shade(
+    tag: &super::SceneTag,
+    pattern: &[Vec<bool>],
+    raw: [f64; 2],
+    under: [u8; 3],
+    ideal: &impl Fn([f64; 2]) -> Option<(f64, f64)>,
+    table_point: &impl Fn(f64, f64) -> Option<[f64; 2]>,
+) -> Option<[u8; 3]> {
+    let mut sum = [0.0f64; 3];
+    let mut on_tag = false;
+    for sy in 0..TAG_SAMPLES {
+        for sx in 0..TAG_SAMPLES {
+            let sub = [
+                raw[0] - 0.5 + (sx as f64 + 0.5) / TAG_SAMPLES as f64,
+                raw[1] - 0.5 + (sy as f64 + 0.5) / TAG_SAMPLES as f64,
+            ];
+            let shade = ideal(sub)
+                .and_then(|(x, y)| table_point(x, y))
+                .and_then(|[x, y]| tag.shade_at(pattern, x, y));
+            let rgb = match shade {
+                Some(white) => {
+                    on_tag = true;
+                    [if white { TAG_WHITE } else { TAG_BLACK }; 3]
+                }
+                None => under.map(f64::from),
+            };
+            for (s, c) in sum.iter_mut().zip(rgb) {
+                *s += c;
+            }
+        }
+    }
+    let n = (TAG_SAMPLES * TAG_SAMPLES) as f64;
+    on_tag.then(|| sum.map(|s| (s / n).round().clamp(0.0, 255.0) as u8))
 }
 
 /// The empty workspace (the scene without its objects): what an operator captures for the

@@ -157,3 +157,46 @@ fn views_are_written_one_folder_each_and_bad_names_are_refused() {
     let e = refused("in_views = [\"a\"]", "in_views = [\"z\"]");
     assert!(e.contains("\"z\""), "{e}");
 }
+
+/// `[tag]`: drawn at the World's origin as printed (its black border, one white cell round it,
+/// the pattern's top row towards +y), and a tag that cannot be drawn refused with the reason.
+#[test]
+fn the_scene_tag_is_drawn_as_printed_and_a_bad_one_is_refused() {
+    use crate::synth::SceneTag;
+    let tag = SceneTag {
+        family: "tag36h11".to_owned(),
+        id: 0,
+        size_m: 0.08,
+    };
+    let pattern = tag.pattern().unwrap();
+    assert_eq!(pattern.len(), 8);
+    let cell = 0.01;
+    // The black border's first cell (top-left as printed: −x, +y), the margin outside it, the
+    // table beyond.
+    assert_eq!(tag.shade_at(&pattern, -0.035, 0.035), Some(false));
+    assert_eq!(tag.shade_at(&pattern, -0.045, 0.035), Some(true));
+    assert_eq!(tag.shade_at(&pattern, -0.055, 0.0), None);
+    // Every data cell as the pattern has it, row 0 at +y.
+    for (row, line) in pattern.iter().enumerate() {
+        for (col, &white) in line.iter().enumerate() {
+            let x = -0.04 + (col as f64 + 0.5) * cell;
+            let y = 0.04 - (row as f64 + 0.5) * cell;
+            assert_eq!(tag.shade_at(&pattern, x, y), Some(white), "{row} {col}");
+        }
+    }
+    for (text, said) in [
+        ("family = \"tag99\"\nsize_m = 0.1", "family \"tag99\""),
+        ("id = 600\nsize_m = 0.1", "id 600: tag36h11 has ids 0–586"),
+        ("size_m = -0.1", "size_m must be a positive length"),
+    ] {
+        let scene = format!(
+            "{}\n[tag]\n{text}\n",
+            crate::synth::DEMO_SCENE_TOML
+                .split("\n[[object]]")
+                .next()
+                .unwrap()
+        );
+        let err = Scene::from_toml_str(&scene).unwrap_err().to_string();
+        assert!(err.contains("[tag]") && err.contains(said), "{err}");
+    }
+}

@@ -69,9 +69,8 @@ fn rms(rows: &[Value], truth: &BTreeMap<(u64, String), [f64; 3]>) -> f64 {
     (sq.iter().sum::<f64>() / sq.len() as f64).sqrt()
 }
 
-/// The scene rendered without images, 1 px of box noise (the σ every profile assumes), each view
-/// solved into its recording; the fused rows of `views`.
-fn fuse_offline(dir: &Path, views: &[&str]) -> (Vec<Value>, Vec<Vec<Value>>) {
+/// The scene rendered without images, 1 px of box noise (the σ every profile assumes).
+fn synth_offline(dir: &Path) {
     run_ok(
         bin()
             .args([
@@ -87,6 +86,11 @@ fn fuse_offline(dir: &Path, views: &[&str]) -> (Vec<Value>, Vec<Vec<Value>>) {
             .arg("--out")
             .arg(dir),
     );
+}
+
+/// Each view of [`synth_offline`]'s scene solved with its `profile` (in its folder) into its
+/// recording; the fused rows of `views`, and each view's own.
+fn fuse_offline(dir: &Path, views: &[&str], profile: &str) -> (Vec<Value>, Vec<Vec<Value>>) {
     let mut cells = Vec::new();
     let mut fuse = bin();
     fuse.arg("fuse").arg("--from-mcap");
@@ -96,7 +100,7 @@ fn fuse_offline(dir: &Path, views: &[&str]) -> (Vec<Value>, Vec<Vec<Value>>) {
             bin()
                 .arg("solve")
                 .arg("--profile")
-                .arg(view.join("profile.toml"))
+                .arg(view.join(profile))
                 .arg("--detections")
                 .arg(view.join("detections.jsonl"))
                 .arg("--output")
@@ -113,11 +117,20 @@ fn fuse_offline(dir: &Path, views: &[&str]) -> (Vec<Value>, Vec<Vec<Value>>) {
     (read_jsonl(&fused), cells)
 }
 
-/// #30's goals on the fused rows of `views`.
+/// #30's goals on the fused rows of `views`, each view solved with the profile the scene gives
+/// it (its pose in the World exact).
 fn check_fusion(views: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
-    let (fused, cells) = fuse_offline(dir.path(), views);
-    let truth = truth(dir.path(), views);
+    synth_offline(dir.path());
+    let (fused, cells) = fuse_offline(dir.path(), views, "profile.toml");
+    check_fused(dir.path(), views, &fused, &cells);
+}
+
+/// #30's goals on `fused`, the fused rows of `views` (`cells`: each view's own rows) rendered
+/// in `dir`.
+fn check_fused(dir: &Path, views: &[&str], fused: &[Value], cells: &[Vec<Value>]) {
+    let fused = fused.to_vec();
+    let truth = truth(dir, views);
     let frames = Scene::from_toml_str(&std::fs::read_to_string(scene_path()).unwrap())
         .unwrap()
         .frame_count();
@@ -171,6 +184,75 @@ fn check_fusion(views: &[&str]) {
     let mean = nees.iter().sum::<f64>() / nees.len() as f64;
     eprintln!("{views:?}: mean normalised error squared per axis {mean:.2}");
     assert!((0.5..=2.0).contains(&mean), "{views:?}: {mean}");
+}
+
+/// The cameras calibrated as a cell's are: each from the tag the scene draws on the table
+/// (`calibrate tag --world tag` on its rendered `background/empty.png`, its profile's exact
+/// `[world_from_camera]` taken out) — each camera found where the scene put it, and the three
+/// fused with those profiles still meet the goals.
+#[test]
+fn three_cameras_calibrated_to_the_rendered_tag_meet_the_goals() {
+    let views = ["a", "b", "c"];
+    let dir = tempfile::tempdir().unwrap();
+    // The empty table each camera sees (one frame is enough for the backgrounds).
+    let mut scene = Scene::from_toml_str(&std::fs::read_to_string(scene_path()).unwrap()).unwrap();
+    assert!(scene.tag.is_some(), "the scene draws its tag");
+    scene.frames = Some(1);
+    let one_frame = dir.path().join("one-frame.toml");
+    std::fs::write(&one_frame, toml::to_string(&scene).unwrap()).unwrap();
+    let rendered = dir.path().join("rendered");
+    run_ok(
+        bin()
+            .args(["synth", "--scene"])
+            .arg(&one_frame)
+            .arg("--out")
+            .arg(&rendered),
+    );
+    let (fused, cells) = {
+        // The detections (as the other tests have them), then each view's own calibration.
+        synth_offline(dir.path());
+        for v in views {
+            let view = dir.path().join(v);
+            let text = std::fs::read_to_string(view.join("profile.toml")).unwrap();
+            let mut profile = deskrange::solver::Profile::from_toml_str(&text).unwrap();
+            let truth = profile.world_from_camera.take().unwrap().matrix;
+            std::fs::write(view.join("lens.toml"), profile.to_toml_string().unwrap()).unwrap();
+            let out = bin()
+                .args(["calibrate", "tag", "--image"])
+                .arg(rendered.join(v).join("background/empty.png"))
+                .arg("--profile")
+                .arg(view.join("lens.toml"))
+                .args(["--family", "tag36h11", "--size", "10cm", "--world", "tag"])
+                .arg("--output")
+                .arg(view.join("tag.toml"))
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "{v}: {stderr}");
+            let text = std::fs::read_to_string(view.join("tag.toml")).unwrap();
+            let (_, cal) = deskrange::solver::Profile::load_str(&text).unwrap();
+            let got = cal.world_from_camera();
+            let position_error_m = (0..3)
+                .map(|i| (got.translation_m[i] - truth[4 * i + 3]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            // The angle between the two rotations: acos((trace(R_gotᵀ R_truth) − 1) / 2).
+            let mut trace = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    trace += got.rotation[j][i] * truth[4 * j + i];
+                }
+            }
+            let angle_deg = ((trace - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees();
+            eprintln!("{v}: camera {position_error_m:.4} m and {angle_deg:.3}° from the truth");
+            assert!(
+                position_error_m < 0.005 && angle_deg < 0.25,
+                "{v}: {position_error_m} m, {angle_deg}°"
+            );
+        }
+        fuse_offline(dir.path(), &views, "tag.toml")
+    };
+    check_fused(dir.path(), &views, &fused, &cells);
 }
 
 #[test]
