@@ -14,7 +14,7 @@ use anyhow::{Context as _, Result, bail};
 use clap::Args;
 
 use crate::fuse::hands::{FusedHand, HandFuser, HandsFrame};
-use crate::fuse::mcap_in::{decode_detections, decode_hands, read_recording_with_hands};
+use crate::fuse::mcap_in::read_recording_with_hands;
 use crate::fuse::output::{detections_array, hand_rows, hands_array, rows};
 use crate::fuse::{CellFrame, FuseConfig, FusedFrame, Fuser};
 use crate::sinks::ros2::{Detection3DArray, RosMessage as _};
@@ -54,6 +54,10 @@ pub struct FuseArgs {
     /// again.
     #[arg(long, default_value_t = 0.5)]
     pub cell_timeout: f64,
+    /// A fused track no cell has seen for longer than this (seconds of capture time) is
+    /// dropped; an object seen again after it gets a new id.
+    #[arg(long, default_value_t = 1.0)]
+    pub track_memory: f64,
     /// Live: stop after this many seconds (0: until Ctrl-C).
     #[arg(long, default_value_t = 0.0)]
     pub seconds: f64,
@@ -223,16 +227,19 @@ impl Outputs {
 
 /// `deskrange fuse`.
 pub(super) fn run(args: &FuseArgs) -> Result<()> {
-    if !(args.cell_timeout > 0.0 && args.cell_timeout.is_finite()) {
-        bail!(
-            "--cell-timeout must be a positive number of seconds, got {}",
-            args.cell_timeout
-        );
+    for (flag, value) in [
+        ("--cell-timeout", args.cell_timeout),
+        ("--track-memory", args.track_memory),
+    ] {
+        if !(value > 0.0 && value.is_finite()) {
+            bail!("{flag} must be a positive number of seconds, got {value}");
+        }
     }
     crate::sinks::rmw_zenoh::validate_topic(&format!("/{}/detections", args.cell))
         .with_context(|| format!("--cell {:?}", args.cell))?;
     let config = FuseConfig {
         cell_timeout_s: args.cell_timeout,
+        track_memory_s: args.track_memory,
         ..FuseConfig::default()
     };
     let outputs = Outputs {
@@ -426,6 +433,7 @@ pub const MAX_CLOCK_OFFSET_S: f64 = 2.0;
 
 /// Live: a subscriber per cell on the router, the fused frames published as `/<cell>/detections`.
 fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()> {
+    use crate::fuse::live_in::Received;
     use crate::sinks::type_hash::DETECTION_3D_ARRAY;
     use crate::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher};
     let node = format!(
@@ -449,30 +457,16 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
         DETECTION_3D_ARRAY.dds_type_name,
         DETECTION_3D_ARRAY.type_hash,
     )?;
-    // (cell, whether `/<cell>/hands`, payload, the publisher's clock at publish (rmw_zenoh's
-    // attachment), ours at receipt)
-    type Sample = (String, bool, Vec<u8>, Option<i64>, i64);
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Sample>(1024);
-    let mut subscribers = Vec::new();
     for cell in &args.cells {
         crate::sinks::rmw_zenoh::validate_topic(&format!("/{cell}/detections"))
             .with_context(|| format!("--cells: {cell:?}"))?;
-        for (topic, is_hands) in [("detections", false), ("hands", true)] {
-            let key = format!("{}/{cell}/{topic}/**", args.ros_domain_id);
-            let tx = tx.clone();
-            let name = cell.clone();
-            subscribers.push(publisher.subscribe(&key, move |payload, attachment| {
-                let received = i64::try_from(crate::sinks::zenoh_pub::now_unix_ns()).unwrap_or(0);
-                let sent = attachment
-                    .as_deref()
-                    .and_then(crate::sinks::rmw_zenoh::attachment_source_timestamp_ns);
-                // A full queue drops the newest sample: the fuser is behind, and the next one
-                // replaces it.
-                let _ = tx.try_send((name.clone(), is_hands, payload, sent, received));
-            })?);
-        }
     }
-    drop(tx);
+    let mut streams = crate::fuse::live_in::CellStreams::subscribe(
+        &publisher,
+        args.ros_domain_id,
+        &args.cells,
+        true,
+    )?;
     // With Rerun, the cells' cameras (their frusta) as their latched topics give them.
     let cameras = outputs
         .rerun
@@ -493,14 +487,13 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
     eprintln!(
         "fusing {} into {topic} ({} subscribers); Ctrl-C to stop",
         args.cells.join(", "),
-        subscribers.len()
+        streams.subscriptions()
     );
     let started = Instant::now();
     let mut fuser = Fuser::new(config);
     let mut hand_fuser = HandFuser::new(config);
     let mut latencies_ms: Vec<f64> = Vec::new();
     let mut bad = 0usize;
-    let mut clocks: BTreeMap<String, crate::fuse::clock::ClockOffset> = BTreeMap::new();
     let (mut images_logged, mut images_skipped) = (0u64, 0u64);
     while !stop.load(Ordering::Relaxed)
         && (args.seconds <= 0.0 || started.elapsed().as_secs_f64() < args.seconds)
@@ -513,55 +506,31 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
             let (images, skipped) = watch.take_images();
             for image in &images {
                 // On this machine's clock, as the cell's objects are.
-                let shift = clocks
-                    .get(&image.cell)
-                    .map_or(0.0, crate::fuse::clock::ClockOffset::offset_s);
+                let shift = streams.offset_s(&image.cell);
                 r.log_image(image, image.stamp_s + shift)?;
             }
             images_logged += images.len() as u64;
             images_skipped = skipped;
         }
-        let Ok((cell, is_hands, payload, sent_ns, received_ns)) =
-            rx.recv_timeout(Duration::from_millis(100))
-        else {
+        let Some((message, received)) = streams.next(Duration::from_millis(100)) else {
             continue;
         };
-        let received = Instant::now();
-        let offset_s = sent_ns.map(|s| {
-            clocks
-                .entry(cell.clone())
-                .or_default()
-                .update(received_ns - s)
-        });
-        if is_hands {
-            match decode_hands(&cell, &payload) {
-                Ok(mut h) => {
-                    h.frame.stamp_s += offset_s.unwrap_or(0.0);
-                    if let Some((frame, fused)) = hand_fuser.push(h, &fuser) {
-                        let array = outputs.hands(&frame, &fused)?;
-                        publisher.publish(
-                            &hands_handle,
-                            &array.to_cdr()?,
-                            crate::sinks::zenoh_pub::now_unix_ns(),
-                        )?;
-                    }
+        let frame = match message {
+            Received::Detections(f) => f,
+            Received::Hands(h) => {
+                if let Some((frame, fused)) = hand_fuser.push(h, &fuser) {
+                    let array = outputs.hands(&frame, &fused)?;
+                    publisher.publish(
+                        &hands_handle,
+                        &array.to_cdr()?,
+                        crate::sinks::zenoh_pub::now_unix_ns(),
+                    )?;
                 }
-                Err(e) => {
-                    bad += 1;
-                    eprintln!("/{cell}/hands: a message that does not decode ({e}): skipped");
-                }
+                continue;
             }
-            continue;
-        }
-        let frame = match decode_detections(&cell, &payload) {
-            // The cell's capture stamp on this machine's clock.
-            Ok(mut f) => {
-                f.stamp_s += offset_s.unwrap_or(0.0);
-                f
-            }
-            Err(e) => {
+            Received::Bad { topic, error } => {
                 bad += 1;
-                eprintln!("/{cell}/detections: a message that does not decode ({e}): skipped");
+                eprintln!("{topic}: a message that does not decode ({error}): skipped");
                 continue;
             }
         };
@@ -576,7 +545,11 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
             latencies_ms.push(1e3 * received.elapsed().as_secs_f64());
         }
     }
-    drop(subscribers);
+    let offsets: Vec<String> = streams
+        .offsets()
+        .map(|(c, o)| format!("{c} {o:+.3} s"))
+        .collect();
+    drop(streams);
     drop(cameras);
     publisher.close()?;
     if outputs.rerun.is_some() {
@@ -593,10 +566,6 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
             .copied()
             .unwrap_or(0.0)
     };
-    let offsets: Vec<String> = clocks
-        .iter()
-        .map(|(c, o)| format!("{c} {:+.3} s", o.offset_s()))
-        .collect();
     eprintln!(
         "{summary}; {bad} undecodable messages skipped; fusing took p50 {:.2} ms, p95 {:.2} ms \
          (receipt of the pacing cell's frame to the fused frame published); the cells' clocks \

@@ -18,6 +18,8 @@ pub mod hands;
 #[cfg(feature = "cli")]
 pub mod live_cameras;
 #[cfg(feature = "cli")]
+pub mod live_in;
+#[cfg(feature = "cli")]
 pub mod mcap_in;
 #[cfg(feature = "cli")]
 pub mod output;

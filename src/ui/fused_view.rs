@@ -9,7 +9,6 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::sync_channel;
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -212,7 +211,7 @@ fn work(
     shared: &Mutex<Shared>,
     stop: &AtomicBool,
 ) -> Result<(), String> {
-    use crate::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher, now_unix_ns};
+    use crate::sinks::zenoh_pub::{ZenohConfig, ZenohPublisher};
     let where_ = if connect.is_empty() {
         "Zenoh (peer mode)".to_owned()
     } else {
@@ -223,44 +222,28 @@ fn work(
     let domain = zc.domain_id;
     let publisher = ZenohPublisher::open(zc)
         .map_err(|e| format!("{where_}: {}", crate::error_chain::ErrorChain(&e)))?;
-    // (cell, payload, the publisher's clock at publish, ours at receipt)
-    type Sample = (String, Vec<u8>, Option<i64>, i64);
-    let (tx, rx) = sync_channel::<Sample>(256);
-    let mut subscribers = Vec::new();
-    for cell in cells {
-        let (tx, name) = (tx.clone(), cell.clone());
-        let key = format!("{domain}/{cell}/detections/**");
-        subscribers.push(
-            publisher
-                .subscribe(&key, move |payload, attachment| {
-                    let received = i64::try_from(now_unix_ns()).unwrap_or(0);
-                    let sent = attachment
-                        .as_deref()
-                        .and_then(crate::sinks::rmw_zenoh::attachment_source_timestamp_ns);
-                    let _ = tx.try_send((name.clone(), payload, sent, received));
-                })
-                .map_err(|e| format!("subscribing to {key}: {e}"))?,
-        );
-    }
-    drop(tx);
+    let mut streams = crate::fuse::live_in::CellStreams::subscribe(
+        &publisher, domain, cells, false,
+    )
+    .map_err(|e| {
+        format!(
+            "subscribing to the cells: {}",
+            crate::error_chain::ErrorChain(&e)
+        )
+    })?;
     locked(shared).open = true;
     let mut fuser = Fuser::new(FuseConfig::default());
-    let mut clocks: BTreeMap<String, crate::fuse::clock::ClockOffset> = BTreeMap::new();
     while !stop.load(Ordering::Relaxed) {
-        let Ok((cell, payload, sent_ns, received_ns)) = rx.recv_timeout(Duration::from_millis(100))
-        else {
-            continue;
+        use crate::fuse::live_in::Received;
+        let frame = match streams.next(Duration::from_millis(100)) {
+            Some((Received::Detections(frame), _)) => frame,
+            Some((Received::Bad { .. }, _)) => {
+                locked(shared).bad += 1;
+                continue;
+            }
+            Some((Received::Hands(_), _)) | None => continue,
         };
-        let Ok(mut frame) = crate::fuse::mcap_in::decode_detections(&cell, &payload) else {
-            locked(shared).bad += 1;
-            continue;
-        };
-        if let Some(sent) = sent_ns {
-            frame.stamp_s += clocks
-                .entry(cell.clone())
-                .or_default()
-                .update(received_ns - sent);
-        }
+        let cell = frame.cell.clone();
         let fused = fuser.push(frame.clone());
         let mut s = locked(shared);
         *s.received.entry(cell.clone()).or_default() += 1;
@@ -269,7 +252,7 @@ fn work(
             s.fused = Some((Instant::now(), f));
         }
     }
-    drop(subscribers);
+    drop(streams);
     Ok(())
 }
 

@@ -604,20 +604,8 @@ fn offline_fusion_shows_every_cells_camera_and_its_frames_in_rerun() {
         );
     }
     // The frames are on the `time` timeline (a cell's frame has no fused frame number).
-    let images_of = |cell: &str| -> Vec<Vec<u8>> {
-        let entity = format!("/world/cells/{cell}/camera/image");
-        chunks
-            .iter()
-            .filter(|c| c.entity_path().to_string() == entity)
-            .flat_map(|c| {
-                c.iter_component::<rerun::components::Blob>(
-                    rerun::EncodedImage::descriptor_blob().component,
-                )
-                .map(|b| b.iter().map(|blob| blob.0.to_vec()).collect::<Vec<_>>())
-                .collect::<Vec<_>>()
-            })
-            .flatten()
-            .collect()
+    let images_of = |cell: &str| {
+        crate::rerun::encoded_images(&chunks, &format!("/world/cells/{cell}/camera/image"))
     };
     let a = images_of("a");
     assert_eq!(a.len(), 12, "one image per frame");

@@ -314,11 +314,14 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
     let fuse = crate::helpers::spawn_announcing(
         bin()
             .args(["fuse", "--zenoh-connect", &endpoint, "--cells", "a,b"])
-            // The objects stand still: a cell slowed by a busy machine is still fresh (the
-            // test must not depend on the machine's speed).
+            // The objects stand still: a cell slowed by a busy machine is still fresh, and its
+            // objects' tracks kept (the test must not depend on the machine's speed: starved of
+            // the cores for over a second, the cells gave the bottle 15 fused ids).
             .args([
                 "--cell-timeout",
                 "5",
+                "--track-memory",
+                "10",
                 "--frames",
                 "120",
                 "--seconds",
@@ -392,19 +395,8 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
         }
     }
     // b's frames, as its camera took them (JPEG, 640×400); none of a's.
-    let images_of = |cell: &str| -> Vec<Vec<u8>> {
-        let entity = format!("/world/cells/{cell}/camera/image");
-        chunks
-            .iter()
-            .filter(|c| c.entity_path().to_string() == entity)
-            .flat_map(|c| {
-                c.iter_component::<deskrange::rerun_log::sdk::components::Blob>(
-                    deskrange::rerun_log::sdk::EncodedImage::descriptor_blob().component,
-                )
-                .flat_map(|b| b.iter().map(|blob| blob.0.to_vec()).collect::<Vec<_>>())
-                .collect::<Vec<_>>()
-            })
-            .collect()
+    let images_of = |cell: &str| {
+        crate::rerun::encoded_images(&chunks, &format!("/world/cells/{cell}/camera/image"))
     };
     let b_images = images_of("b");
     assert!(!b_images.is_empty(), "b's frames in Rerun: {stderr}");

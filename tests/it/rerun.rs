@@ -68,6 +68,21 @@ pub(crate) fn chunks(path: &Path) -> Vec<Chunk> {
         .collect()
 }
 
+/// Every encoded image (`EncodedImage`'s blob) logged at `entity` (e.g. `/world/camera/image`).
+pub(crate) fn encoded_images(chunks: &[Chunk], entity: &str) -> Vec<Vec<u8>> {
+    chunks
+        .iter()
+        .filter(|c| c.entity_path().to_string() == entity)
+        .flat_map(|c| {
+            c.iter_component::<rerun::components::Blob>(
+                rerun::EncodedImage::descriptor_blob().component,
+            )
+            .flat_map(|b| b.iter().map(|blob| blob.0.to_vec()).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
 /// The rows of one component: `entity → [(frame, or None when static; the row's values)]`.
 pub(crate) type Rows<C> = HashMap<String, Vec<(Option<i64>, Vec<C>)>>;
 
