@@ -104,14 +104,11 @@ impl FusedLogger {
         if let Some(k) = &camera.pinhole {
             self.rec.log_static(
                 path.as_str(),
-                &rerun::Pinhole::new([
-                    [k.fx_px as f32, 0.0, 0.0],
-                    [0.0, k.fy_px as f32, 0.0],
-                    [k.cx_px as f32, k.cy_px as f32, 1.0],
-                ])
-                .with_resolution([k.width_px as f32, k.height_px as f32])
-                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
-                .with_image_plane_distance(0.2)
+                &super::pinhole_of(
+                    [k.fx_px, k.fy_px],
+                    [k.cx_px, k.cy_px],
+                    [k.width_px, k.height_px],
+                )
                 .with_color(colour),
             )?;
         }

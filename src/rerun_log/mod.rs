@@ -453,20 +453,29 @@ pub(crate) fn transform_of(t: &crate::solver::transform::RigidTransform) -> reru
     rerun::Transform3D::from_translation_mat3x3(f32x3(t.translation_m), columns)
 }
 
+/// A camera's `Pinhole` (image plane 0.2 m out, RDF: x right, y down, z forward) from its
+/// focal lengths and principal point (pixels) and its image size.
+pub(crate) fn pinhole_of(f_px: [f64; 2], c_px: [f64; 2], size_px: [u32; 2]) -> rerun::Pinhole {
+    rerun::Pinhole::new([
+        [f_px[0] as f32, 0.0, 0.0],
+        [0.0, f_px[1] as f32, 0.0],
+        [c_px[0] as f32, c_px[1] as f32, 1.0],
+    ])
+    .with_resolution([size_px[0] as f32, size_px[1] as f32])
+    .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
+    .with_image_plane_distance(0.2)
+}
+
 fn log_scene(rec: &rerun::RecordingStream, scene: &Scene) -> Result<(), RerunError> {
     rec.log_static("world/camera", &transform_of(&scene.world_from_camera))?;
     if let Some(k) = &scene.intrinsics {
-        let image_from_camera = [
-            [k.fx_px as f32, 0.0, 0.0],
-            [0.0, k.fy_px as f32, 0.0],
-            [k.cx_px as f32, k.cy_px as f32, 1.0],
-        ];
         rec.log_static(
             "world/camera",
-            &rerun::Pinhole::new(image_from_camera)
-                .with_resolution([k.width_px as f32, k.height_px as f32])
-                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
-                .with_image_plane_distance(0.2),
+            &pinhole_of(
+                [k.fx_px, k.fy_px],
+                [k.cx_px, k.cy_px],
+                [k.width_px, k.height_px],
+            ),
         )?;
     }
     if let Some([a, b]) = scene.marker_raw_px {
