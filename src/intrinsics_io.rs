@@ -286,6 +286,7 @@ fn camera_from_k(
         cy_px: cy,
         distortion: Some(distortion),
         calibration: None,
+        frame_id: None,
     })
 }
 

@@ -41,6 +41,7 @@ pub fn camera_section(
             sigma_px: Some([s.fx_px, s.fy_px, s.cx_px, s.cy_px]),
             sigma_distortion: Some(s.distortion),
         }),
+        frame_id: None,
     }
 }
 

@@ -226,7 +226,7 @@ fn write_calibration(
             ..Profile::default()
         }
     };
-    profile.camera = Some(crate::calib::camera_section(
+    profile.set_camera(crate::calib::camera_section(
         &fit,
         &board,
         [width_px, height_px],

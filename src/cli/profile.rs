@@ -151,7 +151,7 @@ pub(super) fn run(cmd: ProfileCommand) -> Result<()> {
             let fallback = p.camera.as_ref().map(|c| (c.width_px, c.height_px));
             let (camera, format) = intrinsics_io::import_intrinsics(&text, fallback)
                 .with_context(|| format!("importing intrinsics from {}", file.display()))?;
-            p.camera = Some(camera);
+            p.set_camera(camera);
             // The profile must stay loadable with the new intrinsics (the marker is undistorted
             // with them).
             p.validate().with_context(|| {

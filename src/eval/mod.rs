@@ -170,6 +170,7 @@ fn camera_section(c: &FrameCamera) -> CameraSection {
         cy_px: c.cy_px,
         distortion: None,
         calibration: None,
+        frame_id: None,
     }
 }
 

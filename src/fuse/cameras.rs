@@ -110,14 +110,21 @@ pub fn pinhole_of_camera_info(cdr_bytes: &[u8]) -> Option<Pinhole> {
         .and_then(pinhole_of)
 }
 
-/// The pose of `deskrange_camera_optical` in a CDR `tf2_msgs/msg/TFMessage` (a cell's
-/// `/tf_static`); `None` when it has none or does not decode.
+/// The camera's pose in a CDR `tf2_msgs/msg/TFMessage` (a cell's `/tf_static`): that of
+/// `deskrange_camera_optical`, or the message's one transform (a cell whose profile names its
+/// camera's frame, `[camera] frame_id`, sends only that); `None` when there is neither or it does
+/// not decode.
 pub fn camera_pose_of_tf(cdr_bytes: &[u8]) -> Option<RigidTransform> {
     let tf = cdr::deserialize::<TfMessage>(cdr_bytes).ok()?;
-    tf.transforms
+    let named = tf
+        .transforms
         .iter()
-        .find(|t| t.child_frame_id.trim_start_matches('/') == crate::sinks::ros2::CAMERA_FRAME_ID)
-        .and_then(|t| bag::transform_of(&t.transform))
+        .find(|t| t.child_frame_id.trim_start_matches('/') == crate::sinks::ros2::CAMERA_FRAME_ID);
+    let only = match tf.transforms.as_slice() {
+        [t] => Some(t),
+        _ => None,
+    };
+    named.or(only).and_then(|t| bag::transform_of(&t.transform))
 }
 
 /// The cameras and (when `images`) the frames of the MCAP file at `path`: one camera per cell
@@ -187,4 +194,35 @@ pub fn cameras_of_recording(
         camera.world_from_camera = pose;
     }
     Ok((cameras, frames))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::sinks::ros2::{CellGeometry, RosMessage as _};
+
+    /// A cell's `/tf_static` gives its camera's pose whether the camera keeps the default frame
+    /// name or the profile names it (`[camera] frame_id`): deskrange sends the one transform.
+    #[test]
+    fn the_cameras_pose_is_read_under_its_own_frame_name_too() {
+        const DEMO: &str = include_str!("../../assets/demo/profile.toml");
+        for profile in [
+            DEMO.to_owned(),
+            DEMO.replacen(
+                "[camera]\n",
+                "[camera]\nframe_id = \"b_camera_optical\"\n",
+                1,
+            ),
+        ] {
+            let (_, cal) = crate::solver::Profile::load_str(&profile).unwrap();
+            let tf = CellGeometry::from_calibration(&cal).tf_static(5.0);
+            let pose = camera_pose_of_tf(&tf.to_cdr().unwrap()).unwrap();
+            let want = cal.world_from_camera();
+            for i in 0..3 {
+                assert!((pose.translation_m[i] - want.translation_m[i]).abs() < 1e-9);
+            }
+        }
+        assert!(camera_pose_of_tf(&[0, 1, 0, 0, 9]).is_none());
+    }
 }

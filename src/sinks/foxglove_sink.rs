@@ -383,7 +383,11 @@ impl FoxgloveSink {
         // The JPEG only when someone is watching: it costs the pipeline ~10 ms a frame.
         if let Some(frame) = image
             && self.client_count() > 0
-            && let Ok(message) = CompressedImage::jpeg(stamp_s, frame)
+            && let Ok(message) = CompressedImage::jpeg(
+                stamp_s,
+                crate::sinks::ros2::camera_frame_of(self.geometry.as_ref()),
+                frame,
+            )
         {
             Self::send(&self.image, stamp_s, &message)?;
         }

@@ -22,11 +22,12 @@ pub struct JpegWorker {
 }
 
 impl JpegWorker {
-    /// Start the thread (named `name`).
+    /// Start the thread (named `name`); the images are in camera frame `frame_id`.
     ///
     /// # Errors
     /// The thread could not be started.
-    pub fn start(name: &str) -> std::io::Result<Self> {
+    pub fn start(name: &str, frame_id: &str) -> std::io::Result<Self> {
+        let frame_id = frame_id.to_owned();
         let (frames, inbox) = sync_channel::<(f64, Arc<Frame>)>(1);
         // Two frames at most are ever in flight, so the worker never blocks on this one.
         let (outbox, encoded) = sync_channel::<Encoded>(4);
@@ -34,7 +35,10 @@ impl JpegWorker {
             .name(name.to_owned())
             .spawn(move || {
                 for (stamp_s, frame) in inbox {
-                    if outbox.send(CompressedImage::jpeg(stamp_s, &frame)).is_err() {
+                    if outbox
+                        .send(CompressedImage::jpeg(stamp_s, &frame_id, &frame))
+                        .is_err()
+                    {
                         return;
                     }
                 }
@@ -104,7 +108,7 @@ mod tests {
     /// `finish` gives back the ones still on their way.
     #[test]
     fn every_frame_is_encoded_in_order_or_counted_as_skipped() {
-        let mut w = JpegWorker::start("jpeg-test").unwrap();
+        let mut w = JpegWorker::start("jpeg-test", "cam_t").unwrap();
         let mut encoded = Vec::new();
         let mut offered = 0;
         for k in 0..50u8 {
@@ -123,6 +127,7 @@ mod tests {
         for e in &encoded {
             let m = e.as_ref().unwrap();
             assert_eq!(m.format, "jpeg");
+            assert_eq!(m.header.frame_id, "cam_t");
             let shade = u8::try_from(m.header.stamp.sec).unwrap() * 5;
             let px = image::load_from_memory(&m.data).unwrap().to_rgb8();
             assert_eq!(px.dimensions(), (32, 24));

@@ -266,14 +266,16 @@ impl McapSink {
             },
         };
         if let (Some(channel), Some(frame)) = (self.channels.image, image) {
-            let message =
-                crate::sinks::ros2::CompressedImage::jpeg(stamp_s, frame).map_err(|source| {
-                    McapError::Jpeg {
-                        path: self.path.clone(),
-                        frame: self.frames,
-                        source,
-                    }
-                })?;
+            let message = crate::sinks::ros2::CompressedImage::jpeg(
+                stamp_s,
+                crate::sinks::ros2::camera_frame_of(self.geometry.as_ref()),
+                frame,
+            )
+            .map_err(|source| McapError::Jpeg {
+                path: self.path.clone(),
+                frame: self.frames,
+                source,
+            })?;
             self.write(channel, stamp_s, &message)?;
         }
         self.write(self.channels.detections, stamp_s, &array)?;

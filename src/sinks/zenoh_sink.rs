@@ -146,12 +146,13 @@ impl ZenohSink {
             COMPRESSED_IMAGE.type_hash,
             Qos::STREAM,
         )?;
-        let worker = super::jpeg_worker::JpegWorker::start("zenoh-jpeg").map_err(|source| {
-            ZenohSinkError::Image {
+        let camera_frame = crate::sinks::ros2::camera_frame_of(self.geometry.as_ref());
+        let worker = super::jpeg_worker::JpegWorker::start("zenoh-jpeg", camera_frame).map_err(
+            |source| ZenohSinkError::Image {
                 cell: self.cell.clone(),
                 source: image::ImageError::IoError(source),
-            }
-        })?;
+            },
+        )?;
         self.image = Some((handle, worker));
         Ok(self)
     }

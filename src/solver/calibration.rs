@@ -57,6 +57,8 @@ pub struct Calibration {
     pub(super) table_world_from_camera: RigidTransform,
     /// `[robot]`, when given.
     pub(super) robot: Option<RobotFrame>,
+    /// `[camera] frame_id`, when given.
+    pub(super) camera_frame: Option<String>,
     /// The camera's pose in the frame outputs are given in: `robot_from_world ·
     /// table_world_from_camera` with `[robot]`, else `table_world_from_camera`.
     pub(super) output_from_camera: RigidTransform,
@@ -348,6 +350,12 @@ impl Calibration {
             _ => world_from_camera,
         };
         let robot = profile.robot.as_ref().map(validate_robot).transpose()?;
+        let camera_frame = profile
+            .camera
+            .as_ref()
+            .and_then(|c| c.frame_id.as_deref())
+            .map(|name| crate::solver::validate::validate_frame_name("camera.frame_id", name))
+            .transpose()?;
         let output_from_camera = robot.as_ref().map_or(world_from_camera, |r| {
             r.robot_from_world.compose(&world_from_camera)
         });
@@ -361,6 +369,7 @@ impl Calibration {
             marker,
             table_world_from_camera: world_from_camera,
             robot,
+            camera_frame,
             output_from_camera,
             sigma_tilt_rad: uncertainty.camera_tilt_deg.to_radians(),
             roll_rad,
@@ -451,6 +460,11 @@ impl Calibration {
     /// `[robot]`: the robot's base frame, when the profile gives one.
     pub fn robot(&self) -> Option<&RobotFrame> {
         self.robot.as_ref()
+    }
+
+    /// The camera's ROS frame name when the profile gives one (`[camera] frame_id`).
+    pub fn camera_frame(&self) -> Option<&str> {
+        self.camera_frame.as_deref()
     }
 
     /// The transform from the World frame (the table's) to the output frame: `robot_from_world`

@@ -172,6 +172,11 @@ pub struct CameraSection {
     /// How these intrinsics were measured (`deskrange calibrate intrinsics`), when they were.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CameraCalibrationSection>,
+    /// The camera's ROS frame (`/tf_static`'s child, `camera_info`'s and the images'
+    /// `frame_id`); default `deskrange_camera_optical`. Give each camera of a multi-camera cell
+    /// its own (`a_camera_optical`, …), or tf2 sees one frame published by all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_id: Option<String>,
 }
 
 impl CameraSection {
@@ -311,6 +316,15 @@ impl Default for UncertaintySection {
 }
 
 impl Profile {
+    /// Replace `[camera]` with new intrinsics (a calibration, an import), keeping the camera's
+    /// ROS frame name (`frame_id`) when the new section gives none.
+    pub fn set_camera(&mut self, mut camera: CameraSection) {
+        if camera.frame_id.is_none() {
+            camera.frame_id = self.camera.as_ref().and_then(|c| c.frame_id.clone());
+        }
+        self.camera = Some(camera);
+    }
+
     /// Parse TOML text (syntax and types only; call [`Profile::validate`] for the rules).
     ///
     /// # Errors

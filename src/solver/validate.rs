@@ -298,6 +298,19 @@ pub(super) fn tag_world_is_tag(tag: &TagSection) -> Result<bool, ProfileError> {
     }
 }
 
+/// A ROS frame name given in field `field`: not empty, no spaces, no leading `/` (tf2 refuses
+/// one).
+pub(super) fn validate_frame_name(field: &str, name: &str) -> Result<String, ProfileError> {
+    if name.is_empty() || name.chars().any(char::is_whitespace) || name.starts_with('/') {
+        return Err(ProfileError::invalid(
+            field,
+            "a frame name without spaces or a leading / (e.g. \"a_camera_optical\")",
+            format!("\"{name}\""),
+        ));
+    }
+    Ok(name.to_owned())
+}
+
 /// `[robot]`: a frame name and a rigid `robot_from_world`, each refusal naming its field.
 pub(super) fn validate_robot(robot: &RobotSection) -> Result<RobotFrame, ProfileError> {
     let frame = robot.frame.trim();

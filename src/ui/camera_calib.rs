@@ -317,7 +317,7 @@ impl App {
         };
         let before = self.work.eval.profile.clone();
         let mut after = before.clone();
-        after.camera = Some(crate::calib::camera_section(
+        after.set_camera(crate::calib::camera_section(
             fit,
             &board,
             size,

@@ -165,7 +165,7 @@ impl App {
                 let (camera, format) = crate::intrinsics_io::import_intrinsics(&text, fallback)
                     .with_context(|| format!("importing {}", path.display()))?;
                 let mut p = self.work.eval.profile.clone();
-                p.camera = Some(camera);
+                p.set_camera(camera);
                 let mut form = ProfileForm::from_profile(&p);
                 form.camera_height.clone_from(&self.work.form.camera_height);
                 form.camera_tilt.clone_from(&self.work.form.camera_tilt);

@@ -220,6 +220,11 @@ impl ProfileForm {
                 .camera
                 .as_ref()
                 .and_then(|c| c.calibration.clone()),
+            frame_id: self
+                .passthrough
+                .camera
+                .as_ref()
+                .and_then(|c| c.frame_id.clone()),
         }))
     }
 

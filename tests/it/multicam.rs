@@ -301,6 +301,18 @@ fn two_live_cells_through_a_router_keep_the_hidden_cup() {
             .arg("--out")
             .arg(dir.path()),
     );
+    // Each camera its own ROS frame (`[camera] frame_id`), as tf2 needs with several cells.
+    for v in ["a", "b"] {
+        let path = dir.path().join(v).join("profile.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let named = text.replacen(
+            "[camera]\n",
+            &format!("[camera]\nframe_id = \"{v}_camera_optical\"\n"),
+            1,
+        );
+        assert_ne!(named, text);
+        std::fs::write(&path, named).unwrap();
+    }
     // The hand, close to camera a, is far larger than any object: dropped as too large (with
     // whatever it covers), so a loses the cup behind it.
     let settings = dir.path().join("detect.toml");

@@ -49,6 +49,8 @@ pub struct CellGeometry {
     /// The frame the positions are in: `[robot] frame` with a registered robot, else
     /// [`WORLD_FRAME_ID`].
     frame_id: String,
+    /// The camera's frame: `[camera] frame_id`, else [`CAMERA_FRAME_ID`].
+    camera_frame_id: String,
 }
 
 impl CellGeometry {
@@ -70,7 +72,17 @@ impl CellGeometry {
             frame_id: calibration
                 .robot()
                 .map_or_else(|| WORLD_FRAME_ID.to_owned(), |r| r.frame.clone()),
+            camera_frame_id: calibration
+                .camera_frame()
+                .unwrap_or(CAMERA_FRAME_ID)
+                .to_owned(),
         }
+    }
+
+    /// The camera's frame (`/tf_static`'s child, `camera_info`'s and the images' `frame_id`):
+    /// the profile's `[camera] frame_id`, else `deskrange_camera_optical`.
+    pub fn camera_frame_id(&self) -> &str {
+        &self.camera_frame_id
     }
 
     /// The frame the positions are in (`header.frame_id`, the `/tf_static` parent): the
@@ -235,7 +247,7 @@ impl CellGeometry {
         Some(CameraInfo {
             header: Header {
                 stamp: Time::from_unix_s(stamp_s),
-                frame_id: CAMERA_FRAME_ID.to_owned(),
+                frame_id: self.camera_frame_id.clone(),
             },
             height: h,
             width: w,
@@ -251,7 +263,7 @@ impl CellGeometry {
     }
 
     /// `/tf_static`: `deskrange_world` (or the robot's base frame) → `deskrange_camera_optical`
-    /// (world_from_camera: the output frame's).
+    /// (or `[camera] frame_id`; world_from_camera: the output frame's).
     pub fn tf_static(&self, stamp_s: f64) -> TfMessage {
         TfMessage {
             transforms: vec![TransformStamped {
@@ -259,7 +271,7 @@ impl CellGeometry {
                     stamp: Time::from_unix_s(stamp_s),
                     frame_id: self.frame_id.clone(),
                 },
-                child_frame_id: CAMERA_FRAME_ID.to_owned(),
+                child_frame_id: self.camera_frame_id.clone(),
                 transform: Transform {
                     translation: self.camera_in_world_m.into(),
                     rotation: quaternion_from_rotation(self.world_from_camera_rotation),

@@ -4,8 +4,6 @@
 use serde::Serialize;
 use serde::ser::SerializeTuple as _;
 
-use super::CAMERA_FRAME_ID;
-
 /// `builtin_interfaces/msg/Time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
 pub struct Time {
@@ -199,7 +197,7 @@ pub struct RegionOfInterest {
 /// `sensor_msgs/msg/CameraInfo`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CameraInfo {
-    /// Capture time and [`CAMERA_FRAME_ID`].
+    /// Capture time and [`super::CAMERA_FRAME_ID`].
     pub header: Header,
     /// Image height, px.
     pub height: u32,
@@ -264,7 +262,7 @@ pub struct PointStamped {
 /// `image_transport`'s compressed transport publishes), beside `/<cell>/camera_info`.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct CompressedImage {
-    /// Capture time and [`CAMERA_FRAME_ID`].
+    /// Capture time and [`super::CAMERA_FRAME_ID`].
     pub header: Header,
     /// `jpeg`.
     pub format: String,
@@ -273,15 +271,20 @@ pub struct CompressedImage {
 }
 
 impl CompressedImage {
-    /// The frame as a JPEG stamped `stamp_s` in the camera's optical frame.
+    /// The frame as a JPEG stamped `stamp_s` in the camera's optical frame `frame_id`
+    /// ([`super::CAMERA_FRAME_ID`] unless the profile names another).
     ///
     /// # Errors
     /// The frame cannot be encoded as a JPEG.
-    pub fn jpeg(stamp_s: f64, frame: &crate::source::Frame) -> Result<Self, image::ImageError> {
+    pub fn jpeg(
+        stamp_s: f64,
+        frame_id: &str,
+        frame: &crate::source::Frame,
+    ) -> Result<Self, image::ImageError> {
         Ok(Self {
             header: Header {
                 stamp: Time::from_unix_s(stamp_s),
-                frame_id: CAMERA_FRAME_ID.to_owned(),
+                frame_id: frame_id.to_owned(),
             },
             format: "jpeg".to_owned(),
             data: frame.jpeg(crate::rerun_log::JPEG_QUALITY)?,

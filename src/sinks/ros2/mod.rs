@@ -25,8 +25,14 @@ pub fn frame_id_of(geometry: Option<&CellGeometry>) -> &str {
     geometry.map_or(WORLD_FRAME_ID, CellGeometry::frame_id)
 }
 
-/// The camera's optical frame (RDF) as `/tf_static` names it.
+/// The camera's optical frame (RDF) as `/tf_static` names it unless the profile names another
+/// (`[camera] frame_id`).
 pub const CAMERA_FRAME_ID: &str = "deskrange_camera_optical";
+
+/// The camera frame of a cell's messages: its geometry's, else [`CAMERA_FRAME_ID`].
+pub fn camera_frame_of(geometry: Option<&CellGeometry>) -> &str {
+    geometry.map_or(CAMERA_FRAME_ID, CellGeometry::camera_frame_id)
+}
 
 /// A message could not be encoded.
 #[derive(Debug, thiserror::Error)]

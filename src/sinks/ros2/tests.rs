@@ -158,3 +158,58 @@ fn schemas_name_every_dependency_once() {
         assert_eq!(s.matches(dep).count(), 1, "{dep}");
     }
 }
+
+/// `[camera] frame_id` names the camera's frame in `/tf_static`, `camera_info` and the images
+/// (the default `deskrange_camera_optical` otherwise); a name tf2 would refuse is refused,
+/// naming the field.
+#[test]
+fn the_profile_names_the_cameras_frame() {
+    const DEMO: &str = include_str!("../../../assets/demo/profile.toml");
+    let (_, demo) = crate::solver::Profile::load_str(DEMO).unwrap();
+    let g = CellGeometry::from_calibration(&demo);
+    assert_eq!(g.camera_frame_id(), CAMERA_FRAME_ID);
+    assert_eq!(camera_frame_of(None), CAMERA_FRAME_ID);
+    let named = DEMO.replacen(
+        "[camera]\n",
+        "[camera]\nframe_id = \"a_camera_optical\"\n",
+        1,
+    );
+    assert_ne!(named, DEMO, "the demo profile has a [camera]");
+    let (profile, cal) = crate::solver::Profile::load_str(&named).unwrap();
+    let g = CellGeometry::from_calibration(&cal);
+    assert_eq!(camera_frame_of(Some(&g)), "a_camera_optical");
+    let tf = g.tf_static(1.0);
+    assert_eq!(tf.transforms[0].child_frame_id, "a_camera_optical");
+    assert_eq!(tf.transforms[0].header.frame_id, WORLD_FRAME_ID);
+    assert_eq!(
+        g.camera_info(1.0).unwrap().header.frame_id,
+        "a_camera_optical"
+    );
+    // Written back as it was read.
+    assert!(
+        profile
+            .to_toml_string()
+            .unwrap()
+            .contains("frame_id = \"a_camera_optical\"")
+    );
+    // New intrinsics (a calibration, an import) keep the name.
+    let mut recalibrated = profile.clone();
+    let mut camera = profile.camera.clone().unwrap();
+    camera.frame_id = None;
+    camera.fx_px += 1.0;
+    recalibrated.set_camera(camera);
+    let kept = recalibrated.camera.unwrap();
+    assert_eq!(kept.frame_id.as_deref(), Some("a_camera_optical"));
+    assert_eq!(kept.fx_px, profile.camera.as_ref().unwrap().fx_px + 1.0);
+    for bad in ["", "a camera", "/a_camera_optical"] {
+        let text = DEMO.replacen(
+            "[camera]\n",
+            &format!("[camera]\nframe_id = \"{bad}\"\n"),
+            1,
+        );
+        let err = crate::solver::Profile::load_str(&text)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("camera.frame_id"), "{bad:?}: {err}");
+    }
+}
