@@ -78,8 +78,9 @@ pub enum DetectionError {
         /// What is wrong with it.
         reason: &'static str,
     },
-    /// The box's bottom edge has no width after undistortion (Eq. 11 would divide by zero).
-    #[error("box bottom edge has zero width after undistortion")]
+    /// The box's bottom edge has no width after undistortion (under
+    /// [`crate::solver::plane::MIN_BOX_WIDTH_PX`]: Eq. 11 would divide by it).
+    #[error("box bottom edge is narrower than 0.001 px after undistortion (no width for Eq. 11)")]
     ZeroWidth,
     /// The iterative inverse of the lens distortion did not converge at this pixel.
     #[error(

@@ -21,6 +21,11 @@ pub const HORIZON_MARGIN_PX: f64 = 1e-3;
 /// coordinates overflow (found by fuzzing: a box edge at 1.2e237 px gave an infinite range).
 pub const MAX_BOX_COORD_PX: f64 = 1e7;
 
+/// A box whose bottom edge is narrower than this after undistortion (pixels) is refused: no
+/// detector draws one, and Eq. 11's width ratio against it underflows (found by fuzzing: a desk
+/// reference 6.6e-322 px wide gave a lifted object a depth of 0 ± 0).
+pub const MIN_BOX_WIDTH_PX: f64 = 1e-3;
+
 /// One box measured for the geometry: its contact point and bottom-edge width, undistorted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxMeasurement {
@@ -143,7 +148,7 @@ impl Calibration {
         let left = self.undistort([x0, y1])?;
         let right = self.undistort([x1, y1])?;
         let bottom_width_px = right.pixel_px[0] - left.pixel_px[0];
-        if !(bottom_width_px > 0.0) {
+        if !(bottom_width_px >= MIN_BOX_WIDTH_PX) {
             return Err(DetectionError::ZeroWidth);
         }
         let var = uncertainty::box_edge_variances(
@@ -202,7 +207,7 @@ impl Calibration {
     /// relative variances of the desk reading and of both widths added (first order).
     ///
     /// # Errors
-    /// [`DetectionError::ZeroWidth`] for a non-positive width.
+    /// [`DetectionError::ZeroWidth`] for a width under [`MIN_BOX_WIDTH_PX`].
     #[inline]
     pub fn depth_in_air(
         desk: DepthReading,
@@ -211,7 +216,7 @@ impl Calibration {
         air_width_px: f64,
         var_air_width_px2: f64,
     ) -> Result<DepthReading, DetectionError> {
-        if !(desk_width_px > 0.0 && air_width_px > 0.0) {
+        if !(desk_width_px >= MIN_BOX_WIDTH_PX && air_width_px >= MIN_BOX_WIDTH_PX) {
             return Err(DetectionError::ZeroWidth);
         }
         let depth_m = desk.depth_m * desk_width_px / air_width_px;

@@ -204,4 +204,21 @@ fn hostile_inputs_are_refused_with_their_reason() {
     let mjpeg =
         (target("mjpeg_stream").run)(&read("mjpeg_stream-endless-header-line")).unwrap_err();
     assert!(mjpeg.contains("longer than 65536 bytes"), "{mjpeg}");
+    // A desk reading from a box 6.6e-322 px wide, then the object lifted: Eq. 11's width ratio
+    // underflowed to a depth of 0 ± 0. A box under 0.001 px wide is now no detection.
+    let narrow = (target("solver").run)(&read("solver-desk-reference-6e-322-px-wide")).unwrap_err();
+    assert!(!narrow.starts_with(VIOLATION), "{narrow}");
+    let mut solver = deskrange::solver::Solver::new(
+        deskrange::solver::Profile::load_str(include_str!("../../assets/demo/profile.toml"))
+            .unwrap()
+            .1,
+    );
+    let err = solver
+        .solve(&deskrange::solver::Detection {
+            track_id: Some(1),
+            bbox_xyxy_px: [600.0, 500.0, 600.0 + 1e-10, 700.0],
+            support: Some(deskrange::solver::Support::Desk),
+        })
+        .unwrap_err();
+    assert!(err.to_string().contains("narrower than 0.001 px"), "{err}");
 }
