@@ -35,23 +35,26 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
             k.distortion.undistort(xd, yd).map(|(p, _)| p)
         }
     };
-    // The shared World's table point a normalised ray meets (the view's own frame moved).
-    let table_point = |x: f64, y: f64| -> Option<[f64; 2]> {
+    // Where a normalised ray meets the table: in the view's own frame (its marker is there) and
+    // in the shared World (the table, its grid and the tag are there).
+    let world_from_view = scene.world_from_view.map(|pose| pose.transform());
+    let table_hit = |x: f64, y: f64| -> Option<([f64; 2], [f64; 2])> {
         let ray = [
             r[0][0] * x + r[0][1] * y + r[0][2],
             r[1][0] * x + r[1][1] * y + r[1][2],
             r[2][0] * x + r[2][1] * y + r[2][2],
         ];
-        if ray[2] >= 0.0 {
+        if !(ray[2] < 0.0) {
             return None;
         }
         let t = -c[2] / ray[2];
         let (px, py) = (c[0] + t * ray[0], c[1] + t * ray[1]);
-        let [tx, ty, _] = scene.world_from_view.map_or([px, py, 0.0], |pose| {
-            pose.transform().transform_point([px, py, 0.0])
-        });
-        Some([tx, ty])
+        let [tx, ty, _] = world_from_view
+            .as_ref()
+            .map_or([px, py, 0.0], |w| w.transform_point([px, py, 0.0]));
+        Some(([px, py], [tx, ty]))
     };
+    let table_point = |x: f64, y: f64| table_hit(x, y).map(|(_, world)| world);
     let tag = scene
         .tag
         .as_ref()
@@ -64,23 +67,11 @@ pub fn render_frame(scene: &Scene, camera: &SceneCamera, frame: usize) -> RgbIma
             continue;
         };
         // The background: wall, table, marker.
-        let ray_world = [
-            r[0][0] * x + r[0][1] * y + r[0][2],
-            r[1][0] * x + r[1][1] * y + r[1][2],
-            r[2][0] * x + r[2][1] * y + r[2][2],
-        ];
         let mut rgb = shade(
             style.wall_rgb,
             1.0 - 0.15 * (f64::from(v) / f64::from(k.height_px)),
         );
-        if ray_world[2] < 0.0 {
-            let t = -c[2] / ray_world[2];
-            let (px, py) = (c[0] + t * ray_world[0], c[1] + t * ray_world[1]);
-            // The table and its grid where they are in the shared World (a view's own frame
-            // turned and moved); the marker is the view's own.
-            let [tx, ty, _] = scene.world_from_view.map_or([px, py, 0.0], |pose| {
-                pose.transform().transform_point([px, py, 0.0])
-            });
+        if let Some(([px, py], [tx, ty])) = table_hit(x, y) {
             let on_table = tx >= style.table_x_m[0]
                 && tx <= style.table_x_m[1]
                 && ty >= style.table_y_m[0]
