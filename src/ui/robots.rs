@@ -234,14 +234,11 @@ fn open_sinks(
         ));
     }
     if let Some(z) = &plan.zenoh {
-        let ZenohPlan {
-            connect, bridge, ..
-        } = z;
         let mut config = crate::sinks::zenoh_pub::ZenohConfig::new(
             &crate::sinks::zenoh_sink::default_node_name(&plan.cell),
-            connect.clone(),
+            z.connect.clone(),
         );
-        if *bridge {
+        if z.bridge {
             config.keys = crate::sinks::rmw_zenoh::KeyScheme::Ros2Dds;
         }
         config.config_file.clone_from(&z.config);
@@ -249,15 +246,15 @@ fn open_sinks(
         if z.images {
             sink = sink.with_images()?;
         }
-        let keys = if *bridge {
+        let keys = if z.bridge {
             ", zenoh-bridge-ros2dds keys"
         } else {
             ""
         };
-        names.push(if connect.is_empty() {
+        names.push(if z.connect.is_empty() {
             format!("ROS 2 over Zenoh (peer mode{keys})")
         } else {
-            format!("ROS 2 over Zenoh (router {}{keys})", connect.join(", "))
+            format!("ROS 2 over Zenoh (router {}{keys})", z.connect.join(", "))
         });
         sinks.push(Box::new(sink));
     }
