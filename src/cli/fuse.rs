@@ -17,6 +17,7 @@ use crate::fuse::hands::{FusedHand, HandFuser, HandsFrame};
 use crate::fuse::mcap_in::read_recording_with_hands;
 use crate::fuse::output::{detections_array, hand_rows, hands_array, rows};
 use crate::fuse::{CellFrame, FuseConfig, FusedFrame, Fuser};
+use crate::rerun_log::fused_worker::{FusedItem, FusedLogWorker};
 use crate::sinks::ros2::{Detection3DArray, RosMessage as _};
 
 /// `deskrange fuse`.
@@ -156,19 +157,25 @@ struct Outputs {
     ids: std::collections::BTreeSet<u64>,
     hand_ids: std::collections::BTreeSet<u64>,
     seen_by_many: u64,
-    rerun: Option<crate::rerun_log::fused::FusedLogger>,
+    rerun: Option<FusedLogWorker>,
 }
 
 impl Outputs {
     /// A cell's frame as it came (Rerun's `world/cells/<cell>`).
     fn cell(&mut self, f: &CellFrame) -> Result<()> {
         if let Some(r) = self.rerun.as_mut() {
-            r.log_cell(f)?;
+            r.log(FusedItem::Cell(f.clone()))?;
         }
         Ok(())
     }
 
-    fn frame(&mut self, f: &FusedFrame) -> Result<Detection3DArray> {
+    /// A fused frame as the robot gets it.
+    fn array(&self, f: &FusedFrame) -> Detection3DArray {
+        detections_array(f, Some(&self.frame_id))
+    }
+
+    /// A fused frame to the rows, MCAP and Rerun (after `array` went out).
+    fn frame(&mut self, f: &FusedFrame, array: &Detection3DArray) -> Result<()> {
         let first = *self.first_stamp_s.get_or_insert(f.stamp_s);
         for row in rows(f, first) {
             serde_json::to_writer(&mut self.rows, &row)?;
@@ -177,15 +184,14 @@ impl Outputs {
             self.ids.insert(row.track_id);
             self.seen_by_many += u64::from(row.cells.len() > 1);
         }
-        let array = detections_array(f, Some(&self.frame_id));
         if let Some(m) = self.mcap.as_mut() {
-            m.write(&array)?;
+            m.write(array)?;
         }
         if let Some(r) = self.rerun.as_mut() {
-            r.log_fused(f)?;
+            r.log(FusedItem::Fused(f.clone()))?;
         }
         self.fused_frames += 1;
-        Ok(array)
+        Ok(())
     }
 
     /// A fused hands frame: its rows (label `hand`) and `/<cell>/hands` in the MCAP file; the
@@ -263,7 +269,11 @@ pub(super) fn run(args: &FuseArgs) -> Result<()> {
             .filter(|_| args.from_mcap.is_empty())
             .map(|t| {
                 eprintln!("logging to Rerun: {t}");
-                crate::rerun_log::fused::FusedLogger::start(t, true, &args.cells)
+                FusedLogWorker::spawn(crate::rerun_log::fused::FusedLogger::start(
+                    t,
+                    true,
+                    &args.cells,
+                )?)
             })
             .transpose()?,
     };
@@ -308,13 +318,13 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
     if let Some(target) = &args.rerun {
         eprintln!("logging to Rerun: {target}");
         let cells: Vec<String> = per_cell.keys().cloned().collect();
-        outputs.rerun = Some(rerun_with_cameras(
+        outputs.rerun = Some(FusedLogWorker::spawn(rerun_with_cameras(
             target,
             &cells,
             &args.from_mcap,
             frames.first().map(|f| f.stamp_s),
             &offsets,
-        )?);
+        )?)?);
     }
     hands.sort_by(|a, b| a.frame.stamp_s.total_cmp(&b.frame.stamp_s));
     // Frames with one stamp (captured together) go in together; each cell's hands after the
@@ -333,7 +343,8 @@ fn from_recordings(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) ->
             outputs.cell(f)?;
         }
         if let Some(out) = fuser.push_all(batch) {
-            outputs.frame(&out)?;
+            let array = outputs.array(&out);
+            outputs.frame(&out, &array)?;
         }
         let next_objects = frames.peek().map_or(f64::INFINITY, |f| f.stamp_s);
         while let Some(h) = hands.next_if(|h| h.frame.stamp_s < next_objects) {
@@ -501,15 +512,15 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
     {
         if let (Some(watch), Some(r)) = (&cameras, outputs.rerun.as_mut()) {
             for camera in watch.take_new() {
-                r.log_camera(&camera)?;
+                r.log(FusedItem::Camera(camera))?;
             }
             let (images, skipped) = watch.take_images();
-            for image in &images {
-                // On this machine's clock, as the cell's objects are.
-                let shift = streams.offset_s(&image.cell);
-                r.log_image(image, image.stamp_s + shift)?;
-            }
             images_logged += images.len() as u64;
+            for image in images {
+                // On this machine's clock, as the cell's objects are.
+                let stamp_s = image.stamp_s + streams.offset_s(&image.cell);
+                r.log(FusedItem::Image(image, stamp_s))?;
+            }
             images_skipped = skipped;
         }
         let Some((message, received)) = streams.next(Duration::from_millis(100)) else {
@@ -535,14 +546,16 @@ fn live(args: &FuseArgs, config: FuseConfig, mut outputs: Outputs) -> Result<()>
             }
         };
         outputs.cell(&frame)?;
+        // The robot's stream first; the recordings and the viewer after it.
         if let Some(out) = fuser.push(frame) {
-            let array = outputs.frame(&out)?;
+            let array = outputs.array(&out);
             publisher.publish(
                 &handle,
                 &array.to_cdr()?,
                 crate::sinks::zenoh_pub::now_unix_ns(),
             )?;
             latencies_ms.push(1e3 * received.elapsed().as_secs_f64());
+            outputs.frame(&out, &array)?;
         }
     }
     let offsets: Vec<String> = streams

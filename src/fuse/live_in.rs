@@ -35,8 +35,9 @@ pub enum Received {
     },
 }
 
-/// (cell, whether `/<cell>/hands`, payload, the publisher's clock at publish, ours at receipt)
-type Sample = (String, bool, Vec<u8>, Option<i64>, i64);
+/// (cell, whether `/<cell>/hands`, payload, the publisher's clock at publish, ours at receipt,
+/// the receipt's instant)
+type Sample = (String, bool, Vec<u8>, Option<i64>, i64, Instant);
 
 /// The subscriptions and each cell's clock offset; they last as long as it does.
 pub struct CellStreams {
@@ -77,12 +78,13 @@ impl CellStreams {
                 let (tx, name) = (tx.clone(), cell.clone());
                 let key = format!("{domain}/{cell}/{topic}/**");
                 subscribers.push(publisher.subscribe(&key, move |payload, attachment| {
+                    let arrived = Instant::now();
                     let received = i64::try_from(now_unix_ns()).unwrap_or(0);
                     let sent = attachment
                         .as_deref()
                         .and_then(attachment_source_timestamp_ns);
                     // A full queue drops the newest sample: the reader is behind.
-                    let _ = tx.try_send((name.clone(), is_hands, payload, sent, received));
+                    let _ = tx.try_send((name.clone(), is_hands, payload, sent, received, arrived));
                 })?);
             }
         }
@@ -98,11 +100,12 @@ impl CellStreams {
         self.subscribers.len()
     }
 
-    /// The next message within `timeout`, its stamp on this machine's clock, and when it was
-    /// taken from the queue; `None` when none came.
+    /// The next message within `timeout`, its stamp on this machine's clock, and when it
+    /// arrived at the subscriber (its wait in the queue counts in whatever is timed from it);
+    /// `None` when none came.
     pub fn next(&mut self, timeout: Duration) -> Option<(Received, Instant)> {
-        let (cell, is_hands, payload, sent_ns, received_ns) = self.rx.recv_timeout(timeout).ok()?;
-        let taken = Instant::now();
+        let (cell, is_hands, payload, sent_ns, received_ns, arrived) =
+            self.rx.recv_timeout(timeout).ok()?;
         let offset_s = sent_ns.map_or(0.0, |s| {
             self.clocks
                 .entry(cell.clone())
@@ -132,7 +135,7 @@ impl CellStreams {
                 },
             }
         };
-        Some((received, taken))
+        Some((received, arrived))
     }
 
     /// Cell `cell`'s clock offset against this machine's, seconds (0 before its first stamped

@@ -13,7 +13,8 @@
 //! The layout ([`crate::rerun_log::fused_blueprint`]) has the 3D world and one image view per
 //! cell, every object projected into it. A fused track that is gone is cleared on the next fused
 //! frame. Logging is the recording
-//! stream's own (batched on its thread): a call never waits for the viewer or the disk.
+//! stream's own (batched on its thread): a call never waits for the viewer or the disk; `fuse`
+//! calls it from [`super::fused_worker`]'s thread, so even the calls are out of its latency.
 
 use std::collections::{BTreeMap, BTreeSet};
 

@@ -57,6 +57,7 @@ mod blueprint;
 mod error;
 mod frame;
 pub mod fused;
+pub mod fused_worker;
 mod hands;
 mod target;
 
