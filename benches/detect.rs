@@ -1,6 +1,7 @@
 //! Detector speed on this machine's CPU: the workspace background model on a 1280×800 frame
 //! (goal ≤ 12 ms, beside the legacy options as baseline), the palm detector, a YOLOv8n-size model at 640×640 through ONNX Runtime
-//! (goal ≤ 83 ms, the paper's GPU figure) and tract, tracking, and the letterbox alone.
+//! (goal ≤ 83 ms, the paper's GPU figure) and tract, its decoding and NMS alone (goal ≤ 5 ms), the
+//! hand path tracked and detected on every frame, tracking, and the letterbox alone.
 //!
 //! The YOLOv8n-size model is not committed (12 MB of random weights): make it with
 //! `tools/make-yolov8n-random.py` (default `~/.cache/deskrange/bench/yolov8n-random.onnx`, or
@@ -17,10 +18,10 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use deskrange::detect::boxes::{BoxDetection, Letterbox, PixelsRef};
-use deskrange::detect::engine::{EngineChoice, find_ort_library};
+use deskrange::detect::engine::{EngineChoice, Model, find_ort_library};
 use deskrange::detect::palm::PalmDetector;
 use deskrange::detect::workspace::{WorkspaceDetector, WorkspaceOptions};
-use deskrange::detect::yolo::{YoloDetector, YoloOptions};
+use deskrange::detect::yolo::{YoloDetector, YoloOptions, decode, detect_layout, nms_by_class};
 use deskrange::detect::{Detector, Tracker, TrackerOptions};
 use deskrange::synth::{Scene, render};
 
@@ -88,23 +89,35 @@ fn hands(c: &mut Criterion) {
     let mut frame = image::RgbImage::from_pixel(1280, 800, image::Rgb([128, 128, 128]));
     image::imageops::replace(&mut frame, &photo, 400, 80);
     for (engine, name) in engines() {
-        let settings = DetectSettings {
-            backend: BackendKind::Palm,
-            engine,
-            ..DetectSettings::default()
-        };
-        let mut p = settings.build_pipeline(None, None).unwrap();
-        let found = p.process(0, &PixelsRef::rgb(&frame)).unwrap();
-        assert_eq!(found.hands.iter().flatten().count(), 1, "one hand");
-        let mut group = c.benchmark_group("hands");
-        group.sample_size(20);
-        group.bench_function(
-            format!("palm + landmarks, one hand, 1280x800 {name}"),
-            |b| {
-                b.iter(|| p.process(0, &PixelsRef::rgb(&frame)).unwrap());
-            },
-        );
-        group.finish();
+        // Every frame detected (tracking off) and the tracked path: the landmark model on the
+        // region the last frame's landmarks give, the palm detector every `redetect_every`
+        // frames while a second hand may come (in line here, as `detect` runs it).
+        for (tracking, what) in [(false, "every frame detected"), (true, "tracked")] {
+            let mut settings = DetectSettings {
+                backend: BackendKind::Palm,
+                engine,
+                ..DetectSettings::default()
+            };
+            settings.palm.tracking = Some(tracking);
+            let mut p = settings.build_pipeline(None, None).unwrap();
+            assert_eq!(p.tracks_hands(), tracking);
+            let found = p.process(0, &PixelsRef::rgb(&frame)).unwrap();
+            assert_eq!(found.hands.iter().flatten().count(), 1, "one hand");
+            let mut group = c.benchmark_group("hands");
+            group.sample_size(20);
+            let mut next = 1u64;
+            group.bench_function(
+                format!("palm + landmarks, one hand, 1280x800, {what}, {name}"),
+                |b| {
+                    b.iter(|| {
+                        let out = p.process(next, &PixelsRef::rgb(&frame)).unwrap();
+                        next += 1;
+                        out
+                    });
+                },
+            );
+            group.finish();
+        }
     }
 }
 
@@ -140,6 +153,38 @@ fn yolo(c: &mut Criterion) {
         });
         group.finish();
     }
+    // The YOLO path's own work after the engine: the model's real output on the frame decoded
+    // at the default 0.25 threshold (random weights: thousands of candidates), back to image
+    // pixels, per-class NMS.
+    let engine = engines()[0].0;
+    let mut model = Model::load(&path, engine, [640, 640]).unwrap();
+    let lb = Letterbox::fit([1280, 800], [640, 640]);
+    let outputs = model
+        .run(lb.tensor(&PixelsRef::rgb(&frame), [640, 640], false, 114.0 / 255.0))
+        .unwrap();
+    let output = outputs
+        .iter()
+        .find(|o| o.squeezed_shape().len() == 2)
+        .unwrap();
+    let (layout, candidates, classes) = detect_layout(&output.squeezed_shape(), None).unwrap();
+    let o = YoloOptions::default();
+    let over = decode(&output.data, layout, candidates, classes, o.score_min).len();
+    eprintln!(
+        "yolo postprocess: {over} of {candidates} candidates over {}",
+        o.score_min
+    );
+    c.bench_function(
+        "yolo decode + NMS, random weights' output, score 0.25",
+        |b| {
+            b.iter(|| {
+                let mut raw = decode(&output.data, layout, candidates, classes, o.score_min);
+                for (_, _, bbox) in &mut raw {
+                    *bbox = lb.to_image(*bbox, [1280, 800]);
+                }
+                nms_by_class(raw, o.iou_max, o.max_boxes)
+            });
+        },
+    );
 }
 
 fn tracking(c: &mut Criterion) {

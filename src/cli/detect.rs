@@ -303,6 +303,8 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
     let (mut dropped, mut skipped, mut detect_s) = (0usize, 0usize, 0.0f64);
     let mut first_s: Option<f64> = None;
     let mut detector_frames = 0usize;
+    // The model's stages (YOLO), summed over frames 2–N.
+    let mut stages = (crate::detect::StageTimes::default(), 0u32);
     match images.as_mut() {
         Some(source) => {
             let n = source.frame_count().unwrap_or(0);
@@ -334,6 +336,13 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
                     first_s = Some(out.detect_time.as_secs_f64());
                 } else {
                     detect_s += out.detect_time.as_secs_f64();
+                    if let Some(st) = pipeline.detector_stages().filter(|_| out.detector_ran) {
+                        stages.0.preprocess += st.preprocess;
+                        stages.0.inference += st.inference;
+                        stages.0.postprocess += st.postprocess;
+                        stages.0.candidates += st.candidates;
+                        stages.1 += 1;
+                    }
                 }
                 let mut rec = out.record(time_of(frame));
                 if args.no_track {
@@ -434,6 +443,19 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
             None => String::new(),
         }
     );
+    if stages.1 > 0 {
+        let (st, n) = stages;
+        let ms = |d: std::time::Duration| 1e3 * d.as_secs_f64() / f64::from(n);
+        eprintln!(
+            "the model's stages per frame (mean of {n} frames after the first): preprocess \
+             {:.2} ms (letterbox), inference {:.2} ms (the engine's run), postprocess {:.2} ms \
+             (decoding {:.0} boxes over the score threshold, NMS)",
+            ms(st.preprocess),
+            ms(st.inference),
+            ms(st.postprocess),
+            st.candidates as f64 / f64::from(n)
+        );
+    }
     if pipeline.tracks_hands() {
         eprintln!(
             "hands tracked by their landmarks: the palm detector ran on {detector_frames} of \

@@ -157,6 +157,25 @@ pub trait Detector: Send {
     fn hands_only(&self) -> bool {
         false
     }
+
+    /// Where the last [`Self::detect`] spent its time, for a detector that runs one model on a
+    /// resampled frame (YOLO): Ultralytics' "preprocess, inference, postprocess" split.
+    fn last_stages(&self) -> Option<StageTimes> {
+        None
+    }
+}
+
+/// One frame of a model-running detector, by stage.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageTimes {
+    /// The frame resampled into the model's input (letterbox, scaling, layout).
+    pub preprocess: std::time::Duration,
+    /// The engine's own run of the model.
+    pub inference: std::time::Duration,
+    /// The model's output decoded into boxes, back to image pixels, and NMS.
+    pub postprocess: std::time::Duration,
+    /// The candidate boxes over the score threshold, before NMS.
+    pub candidates: usize,
 }
 
 /// Schema tag of detector settings files.
@@ -678,6 +697,11 @@ impl Pipeline {
         if let Some(w) = self.palm_worker.as_mut() {
             w.forget();
         }
+    }
+
+    /// Where the detector's last run spent its time, if it says ([`Detector::last_stages`]).
+    pub fn detector_stages(&self) -> Option<StageTimes> {
+        self.detector.last_stages()
     }
 
     /// The detector's description (and the landmark model's).

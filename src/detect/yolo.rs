@@ -2,10 +2,11 @@
 //! (`[1, 4 + C, N]`), letterboxed input, per-class NMS, boxes back in image pixels.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use super::boxes::{BoxDetection, Letterbox, PixelsError, PixelsRef, nms};
+use super::boxes::{BoxDetection, Letterbox, PixelsError, PixelsRef, iou};
 use super::engine::{EngineChoice, Model, ModelError};
-use super::{DetectError, Detector};
+use super::{DetectError, Detector, StageTimes};
 
 /// Why a YOLO model, its class names or its output were refused.
 #[derive(Debug, thiserror::Error)]
@@ -267,6 +268,7 @@ pub struct YoloDetector {
     options: YoloOptions,
     layout: Option<(Layout, usize, usize)>,
     description: String,
+    stages: Option<StageTimes>,
 }
 
 impl YoloDetector {
@@ -316,6 +318,7 @@ impl YoloDetector {
             options,
             layout: None,
             description,
+            stages: None,
         })
     }
 
@@ -341,11 +344,14 @@ impl Detector for YoloDetector {
         image: &PixelsRef<'_>,
     ) -> Result<Vec<BoxDetection>, DetectError> {
         image.check()?;
+        let started = Instant::now();
         let [mh, mw] = self.model.input_hw();
         let image_wh = [image.width_px, image.height_px];
         let lb = Letterbox::fit(image_wh, [mw, mh]);
         let input = lb.tensor(image, [mw, mh], false, 114.0 / 255.0);
+        let preprocessed = Instant::now();
         let outputs = self.model.run(input)?;
+        let inferred = Instant::now();
         let output = outputs
             .iter()
             .find(|o| o.squeezed_shape().len() == 2)
@@ -363,27 +369,66 @@ impl Detector for YoloDetector {
             }
         };
         let (layout, candidates, classes) = layout;
-        let raw = decode(
+        let mut raw = decode(
             &output.data,
             layout,
             candidates,
             classes,
             self.options.score_min,
         );
-        let boxes = raw
+        let over_threshold = raw.len();
+        for (_, _, bbox) in &mut raw {
+            *bbox = lb.to_image(*bbox, image_wh);
+        }
+        // NMS on class indices; a label is made only for the boxes kept.
+        let boxes = nms_by_class(raw, self.options.iou_max, self.options.max_boxes)
             .into_iter()
-            .map(|(class, score, bbox)| BoxDetection {
+            .map(|(class, score, bbox_xyxy_px)| BoxDetection {
                 label: self
                     .names
                     .get(class)
                     .cloned()
                     .unwrap_or_else(|| format!("class{class}")),
                 score,
-                bbox_xyxy_px: lb.to_image(bbox, image_wh),
+                bbox_xyxy_px,
             })
             .collect();
-        Ok(nms(boxes, self.options.iou_max, self.options.max_boxes))
+        self.stages = Some(StageTimes {
+            preprocess: preprocessed - started,
+            inference: inferred - preprocessed,
+            postprocess: inferred.elapsed(),
+            candidates: over_threshold,
+        });
+        Ok(boxes)
     }
+
+    fn last_stages(&self) -> Option<StageTimes> {
+        self.stages
+    }
+}
+
+/// Per-class NMS over decoded `(class, score, box)` candidates, strongest first: a box is dropped
+/// when a kept box of its class overlaps it by more than `iou_max`; at most `max_out` kept (the
+/// same boxes as [`super::boxes::nms`] on their labelled boxes, without a label per candidate).
+pub fn nms_by_class(
+    mut boxes: Vec<(usize, f64, [f64; 4])>,
+    iou_max: f64,
+    max_out: usize,
+) -> Vec<(usize, f64, [f64; 4])> {
+    boxes.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut kept: Vec<(usize, f64, [f64; 4])> = Vec::new();
+    for candidate in boxes {
+        if kept.len() >= max_out {
+            break;
+        }
+        let clash = kept
+            .iter()
+            .any(|k| k.0 == candidate.0 && iou(&k.2, &candidate.2) > iou_max);
+        if !clash {
+            kept.push(candidate);
+        }
+    }
+    kept
 }
 
 #[cfg(test)]
@@ -429,5 +474,48 @@ mod tests {
         );
         assert!(detect_layout(&[6, 5], Some(3)).is_err());
         assert!(detect_layout(&[1, 2, 3], None).is_err());
+    }
+
+    #[test]
+    fn nms_by_class_keeps_the_boxes_labelled_nms_keeps() {
+        // Clustered boxes of three classes, scores in a scrambled order (a small LCG).
+        let mut state = 7u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let raw: Vec<(usize, f64, [f64; 4])> = (0..2000)
+            .map(|_| {
+                let (x, y) = (40.0 * (next() * 8.0).floor(), 40.0 * (next() * 6.0).floor());
+                let (dx, dy, w) = (10.0 * next(), 10.0 * next(), 30.0 + 20.0 * next());
+                (
+                    (next() * 3.0) as usize,
+                    next(),
+                    [x + dx, y + dy, x + dx + w, y + dy + w],
+                )
+            })
+            .collect();
+        let labelled: Vec<BoxDetection> = raw
+            .iter()
+            .map(|&(c, score, bbox_xyxy_px)| BoxDetection {
+                label: format!("class{c}"),
+                score,
+                bbox_xyxy_px,
+            })
+            .collect();
+        for max_out in [5, 300] {
+            let ours = nms_by_class(raw.clone(), 0.45, max_out);
+            let theirs = super::super::boxes::nms(labelled.clone(), 0.45, max_out);
+            assert!(ours.len() > 3 && ours.len() <= max_out, "{}", ours.len());
+            assert_eq!(ours.len(), theirs.len());
+            for (o, t) in ours.iter().zip(&theirs) {
+                assert_eq!(format!("class{}", o.0), t.label);
+                // The very same candidates, so the same bits.
+                assert_eq!(o.1.to_bits(), t.score.to_bits());
+                assert_eq!(o.2.map(f64::to_bits), t.bbox_xyxy_px.map(f64::to_bits));
+            }
+        }
     }
 }

@@ -75,6 +75,8 @@ fn yolo_constant_models_decode_exactly(engine: EngineChoice) {
             assert_eq!(d.names(), ["hand", "cup"]);
             let boxes = d.detect(0, &PixelsRef::rgb(&image)).unwrap();
             assert_eq!(d.layout(), Some(layout), "{file}");
+            // Four over the threshold: the cup's duplicate goes in NMS.
+            assert_eq!(d.last_stages().map(|s| s.candidates), Some(4), "{file}");
             let want = expected_model_boxes();
             assert_eq!(boxes.len(), want.len(), "{file} on {engine:?}: {boxes:?}");
             for (got, (label, score, m)) in boxes.iter().zip(want) {
@@ -744,6 +746,28 @@ fn cli_detect_converts_mot_and_reports_bad_input() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs a model"));
+    // With one, the model's stages are reported apart (tract: no ONNX Runtime needed).
+    let out = bin()
+        .args([
+            "detect",
+            "--backend",
+            "yolo",
+            "--engine",
+            "tract",
+            "--model",
+        ])
+        .arg(root().join("tests/models/yolov8-const.onnx"))
+        .arg("--images")
+        .arg(root().join("assets/demo"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("the model's stages per frame (mean of 11 frames after the first)")
+            && stderr.contains("(decoding 4 boxes over the score threshold, NMS)"),
+        "{stderr}"
+    );
     let out = bin()
         .args(["detect", "--exclude", "5,5,1,1", "--backend", "palm"])
         .output()
