@@ -213,37 +213,64 @@ impl Letterbox {
             .collect();
         let c = image.channels;
         let row_bytes = iw * c;
-        for my in 0..mh {
+        if c < 3 {
+            return out;
+        }
+        // Byte offsets of each column's two source pixels.
+        let cols: Vec<Option<(usize, usize, f32)>> = cols
+            .into_iter()
+            .map(|col| col.map(|(x0, x1, t)| (x0 * c, x1 * c, t)))
+            .collect();
+        // Per model row: its two source rows and the weight of the second.
+        let rows = |my: usize| -> Option<(&[u8], &[u8], f32)> {
             let sy = (my as f64 + 0.5 - self.pad_y) * inv - 0.5;
             if sy < -0.5 || sy > ih as f64 - 0.5 {
-                continue;
+                return None;
             }
             let y0f = sy.floor().clamp(0.0, (ih - 1) as f64);
             let ty = (sy - y0f).clamp(0.0, 1.0) as f32;
             let y0 = y0f as usize;
             let y1 = (y0 + 1).min(ih - 1);
-            let (Some(r0), Some(r1)) = (
-                image.bytes.get(y0 * row_bytes..(y0 + 1) * row_bytes),
-                image.bytes.get(y1 * row_bytes..(y1 + 1) * row_bytes),
-            ) else {
-                continue;
-            };
-            for (mx, col) in cols.iter().enumerate() {
-                let Some((x0, x1, tx)) = *col else { continue };
-                for ch in 0..3 {
-                    let p =
-                        |row: &[u8], x: usize| f32::from(row.get(x * c + ch).copied().unwrap_or(0));
-                    let top = p(r0, x0) + (p(r0, x1) - p(r0, x0)) * tx;
-                    let bottom = p(r1, x0) + (p(r1, x1) - p(r1, x0)) * tx;
-                    let v = (top + (bottom - top) * ty) * (1.0 / 255.0);
-                    let at = if nhwc {
-                        (my * mw + mx) * 3 + ch
-                    } else {
-                        ch * plane + my * mw + mx
-                    };
-                    if let Some(slot) = out.get_mut(at) {
-                        *slot = v;
+            Some((
+                image.bytes.get(y0 * row_bytes..(y0 + 1) * row_bytes)?,
+                image.bytes.get(y1 * row_bytes..(y1 + 1) * row_bytes)?,
+                ty,
+            ))
+        };
+        let rgb = |row: &[u8], at: usize| -> [f32; 3] {
+            row.get(at..at + 3)
+                .map_or([0.0; 3], |p| [p[0], p[1], p[2]].map(f32::from))
+        };
+        let sample = |(r0, r1, ty): (&[u8], &[u8], f32), (a, b, tx): (usize, usize, f32)| {
+            let (ta, tb, ba, bb) = (rgb(r0, a), rgb(r0, b), rgb(r1, a), rgb(r1, b));
+            std::array::from_fn::<f32, 3, _>(|ch| {
+                let top = ta[ch] + (tb[ch] - ta[ch]) * tx;
+                let bottom = ba[ch] + (bb[ch] - ba[ch]) * tx;
+                (top + (bottom - top) * ty) * (1.0 / 255.0)
+            })
+        };
+        if nhwc {
+            for (my, row) in out.chunks_exact_mut(3 * mw).enumerate() {
+                let Some(source) = rows(my) else { continue };
+                for (px, col) in row.chunks_exact_mut(3).zip(&cols) {
+                    if let Some(col) = *col {
+                        px.copy_from_slice(&sample(source, col));
                     }
+                }
+            }
+            return out;
+        }
+        let (red, rest) = out.split_at_mut(plane);
+        let (green, blue) = rest.split_at_mut(plane);
+        let planes = red
+            .chunks_exact_mut(mw)
+            .zip(green.chunks_exact_mut(mw))
+            .zip(blue.chunks_exact_mut(mw));
+        for (my, ((r, g), b)) in planes.enumerate() {
+            let Some(source) = rows(my) else { continue };
+            for (((col, r), g), b) in cols.iter().zip(r).zip(g).zip(b) {
+                if let Some(col) = *col {
+                    [*r, *g, *b] = sample(source, col);
                 }
             }
         }
@@ -275,6 +302,89 @@ mod tests {
         let b = lb.to_image([50.0, 140.0, 150.0, 170.0], [640, 480]);
         for (got, want) in b.iter().zip([99.5, 199.5, 299.5, 259.5]) {
             assert!((got - want).abs() < 1e-9, "{b:?}");
+        }
+    }
+
+    /// The resampling as it was written first (one bounds-checked read per channel and
+    /// neighbour): the faster one must give the very same tensor.
+    fn tensor_by_the_book(
+        lb: &Letterbox,
+        image: &PixelsRef<'_>,
+        model_wh: [usize; 2],
+        nhwc: bool,
+        pad: f32,
+    ) -> Vec<f32> {
+        let [mw, mh] = model_wh;
+        let plane = mw * mh;
+        let mut out = vec![pad; plane * 3];
+        let (iw, ih) = (image.width_px as usize, image.height_px as usize);
+        let inv = 1.0 / lb.scale;
+        let c = image.channels;
+        for my in 0..mh {
+            let sy = (my as f64 + 0.5 - lb.pad_y) * inv - 0.5;
+            if sy < -0.5 || sy > ih as f64 - 0.5 {
+                continue;
+            }
+            let y0f = sy.floor().clamp(0.0, (ih - 1) as f64);
+            let ty = (sy - y0f).clamp(0.0, 1.0) as f32;
+            let (y0, y1) = (y0f as usize, (y0f as usize + 1).min(ih - 1));
+            for mx in 0..mw {
+                let sx = (mx as f64 + 0.5 - lb.pad_x) * inv - 0.5;
+                if sx < -0.5 || sx > iw as f64 - 0.5 {
+                    continue;
+                }
+                let x0f = sx.floor().clamp(0.0, (iw - 1) as f64);
+                let tx = (sx - x0f).clamp(0.0, 1.0) as f32;
+                let (x0, x1) = (x0f as usize, (x0f as usize + 1).min(iw - 1));
+                for ch in 0..3 {
+                    let p = |y: usize, x: usize| f32::from(image.bytes[(y * iw + x) * c + ch]);
+                    let top = p(y0, x0) + (p(y0, x1) - p(y0, x0)) * tx;
+                    let bottom = p(y1, x0) + (p(y1, x1) - p(y1, x0)) * tx;
+                    let at = if nhwc {
+                        (my * mw + mx) * 3 + ch
+                    } else {
+                        ch * plane + my * mw + mx
+                    };
+                    out[at] = (top + (bottom - top) * ty) * (1.0 / 255.0);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_tensor_is_the_bilinear_resampling_bit_for_bit() {
+        let mut state = 1u32;
+        for (iw, ih, channels, mw, mh) in [
+            (1280u32, 800u32, 4usize, 640usize, 640usize),
+            (640, 480, 3, 192, 192),
+            (37, 91, 3, 64, 48),
+            (5, 3, 4, 16, 16),
+            (1, 1, 3, 4, 4),
+        ] {
+            let bytes: Vec<u8> = (0..iw as usize * ih as usize * channels)
+                .map(|_| {
+                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                    (state >> 16) as u8
+                })
+                .collect();
+            let image = PixelsRef {
+                width_px: iw,
+                height_px: ih,
+                channels,
+                bytes: &bytes,
+            };
+            let lb = Letterbox::fit([iw, ih], [mw, mh]);
+            for nhwc in [false, true] {
+                let fast = lb.tensor(&image, [mw, mh], nhwc, 0.25);
+                let slow = tensor_by_the_book(&lb, &image, [mw, mh], nhwc, 0.25);
+                assert_eq!(fast.len(), slow.len());
+                let same = fast
+                    .iter()
+                    .zip(&slow)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{iw}x{ih}x{channels} into {mw}x{mh}, nhwc {nhwc}");
+            }
         }
     }
 
