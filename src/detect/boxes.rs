@@ -239,15 +239,16 @@ impl Letterbox {
         };
         let rgb = |row: &[u8], at: usize| -> [f32; 3] {
             row.get(at..at + 3)
-                .map_or([0.0; 3], |p| [p[0], p[1], p[2]].map(f32::from))
+                .and_then(|p| <[u8; 3]>::try_from(p).ok())
+                .map_or([0.0; 3], |p| p.map(f32::from))
+        };
+        let lerp = |[a0, a1, a2]: [f32; 3], [b0, b1, b2]: [f32; 3], t: f32| {
+            [a0 + (b0 - a0) * t, a1 + (b1 - a1) * t, a2 + (b2 - a2) * t]
         };
         let sample = |(r0, r1, ty): (&[u8], &[u8], f32), (a, b, tx): (usize, usize, f32)| {
-            let (ta, tb, ba, bb) = (rgb(r0, a), rgb(r0, b), rgb(r1, a), rgb(r1, b));
-            std::array::from_fn::<f32, 3, _>(|ch| {
-                let top = ta[ch] + (tb[ch] - ta[ch]) * tx;
-                let bottom = ba[ch] + (bb[ch] - ba[ch]) * tx;
-                (top + (bottom - top) * ty) * (1.0 / 255.0)
-            })
+            let top = lerp(rgb(r0, a), rgb(r0, b), tx);
+            let bottom = lerp(rgb(r1, a), rgb(r1, b), tx);
+            lerp(top, bottom, ty).map(|v| v * (1.0 / 255.0))
         };
         if nhwc {
             for (my, row) in out.chunks_exact_mut(3 * mw).enumerate() {
