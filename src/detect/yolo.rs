@@ -232,6 +232,11 @@ pub fn decode(
         Layout::V5 => 5,
         Layout::V8 => 4,
     };
+    // v8's classes are rows of `candidates` values: their best per candidate in one pass along
+    // each row (a column at a time would read one value per cache line).
+    let best_v8 = (layout == Layout::V8 && classes > 0)
+        .then(|| best_class_by_rows(data, candidates, classes))
+        .flatten();
     let mut out = Vec::new();
     for n in 0..candidates {
         let objectness = match layout {
@@ -241,10 +246,13 @@ pub fn decode(
         if !(objectness >= score_min) {
             continue;
         }
-        let Some((class, best)) = (0..classes)
-            .map(|c| (c, at(n, first_class + c)))
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-        else {
+        let best = match &best_v8 {
+            Some(b) => b.get(n).copied(),
+            None => (0..classes)
+                .map(|c| (c, at(n, first_class + c)))
+                .max_by(|a, b| a.1.total_cmp(&b.1)),
+        };
+        let Some((class, best)) = best else {
             continue;
         };
         let score = objectness * best;
@@ -258,6 +266,31 @@ pub fn decode(
         }
     }
     out
+}
+
+/// For a v8 output (`[4 + classes, candidates]`, row-major): each candidate's best class and its
+/// score, as `max_by(total_cmp)` over its column picks them (the last of equal maxima); `None`
+/// when `data` is shorter than the shape says.
+fn best_class_by_rows(
+    data: &[f32],
+    candidates: usize,
+    classes: usize,
+) -> Option<Vec<(usize, f64)>> {
+    let rows = data.get(4 * candidates..(4 + classes) * candidates)?;
+    let mut best: Vec<(usize, f64)> = Vec::new();
+    for (class, row) in rows.chunks_exact(candidates.max(1)).enumerate() {
+        if class == 0 {
+            best = row.iter().map(|&v| (0, f64::from(v))).collect();
+            continue;
+        }
+        for (b, &v) in best.iter_mut().zip(row) {
+            let v = f64::from(v);
+            if v.total_cmp(&b.1) != std::cmp::Ordering::Less {
+                *b = (class, v);
+            }
+        }
+    }
+    Some(best)
 }
 
 /// A YOLO model as a [`Detector`].
@@ -517,5 +550,55 @@ mod tests {
                 assert_eq!(o.2.map(f64::to_bits), t.bbox_xyxy_px.map(f64::to_bits));
             }
         }
+    }
+
+    #[test]
+    fn v8_classes_read_by_rows_pick_what_a_column_at_a_time_picks() {
+        let (candidates, classes) = (97, 6);
+        let mut state = 3u32;
+        let mut data: Vec<f32> = (0..(4 + classes) * candidates)
+            .map(|_| {
+                state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                // Few distinct scores, so equal maxima are common.
+                f32::from(((state >> 16) % 8) as u8) / 8.0
+            })
+            .collect();
+        // Boxes of a sensible size; a NaN and an infinity among the scores.
+        for n in 0..candidates {
+            data[n] = 100.0;
+            data[candidates + n] = 100.0;
+            data[2 * candidates + n] = 20.0;
+            data[3 * candidates + n] = 20.0;
+        }
+        data[5 * candidates + 7] = f32::NAN;
+        data[6 * candidates + 9] = f32::INFINITY;
+        let fast = decode(&data, Layout::V8, candidates, classes, 0.25);
+        let by_column = {
+            let at = |row: usize, col: usize| f64::from(data[col * candidates + row]);
+            (0..candidates)
+                .filter_map(|n| {
+                    let (class, best) = (0..classes)
+                        .map(|c| (c, at(n, 4 + c)))
+                        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+                    (best >= 0.25).then_some((class, best))
+                })
+                .collect::<Vec<_>>()
+        };
+        assert!(fast.len() > candidates / 2, "{}", fast.len());
+        assert_eq!(fast.len(), by_column.len());
+        for (f, c) in fast.iter().zip(&by_column) {
+            assert_eq!((f.0, f.1.to_bits()), (c.0, c.1.to_bits()));
+        }
+        // A short buffer decodes as before (the missing values are NaN: nothing kept).
+        assert!(
+            decode(
+                &data[..5 * candidates],
+                Layout::V8,
+                candidates,
+                classes,
+                0.25
+            )
+            .is_empty()
+        );
     }
 }
