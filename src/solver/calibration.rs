@@ -354,7 +354,13 @@ impl Calibration {
             .camera
             .as_ref()
             .and_then(|c| c.frame_id.as_deref())
-            .map(|name| crate::solver::validate::validate_frame_name("camera.frame_id", name))
+            .map(|name| {
+                crate::solver::validate::validate_frame_name(
+                    "camera.frame_id",
+                    name,
+                    "a_camera_optical",
+                )
+            })
             .transpose()?;
         let output_from_camera = robot.as_ref().map_or(world_from_camera, |r| {
             r.robot_from_world.compose(&world_from_camera)

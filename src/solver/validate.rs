@@ -299,12 +299,16 @@ pub(super) fn tag_world_is_tag(tag: &TagSection) -> Result<bool, ProfileError> {
 }
 
 /// A ROS frame name given in field `field`: not empty, no spaces, no leading `/` (tf2 refuses
-/// one).
-pub(super) fn validate_frame_name(field: &str, name: &str) -> Result<String, ProfileError> {
+/// one); the refusal shows `example`. `[camera] frame_id` and `[robot] frame` both.
+pub(super) fn validate_frame_name(
+    field: &str,
+    name: &str,
+    example: &str,
+) -> Result<String, ProfileError> {
     if name.is_empty() || name.chars().any(char::is_whitespace) || name.starts_with('/') {
         return Err(ProfileError::invalid(
             field,
-            "a frame name without spaces or a leading / (e.g. \"a_camera_optical\")",
+            format!("a frame name without spaces or a leading / (e.g. \"{example}\")"),
             format!("\"{name}\""),
         ));
     }
@@ -313,21 +317,14 @@ pub(super) fn validate_frame_name(field: &str, name: &str) -> Result<String, Pro
 
 /// `[robot]`: a frame name and a rigid `robot_from_world`, each refusal naming its field.
 pub(super) fn validate_robot(robot: &RobotSection) -> Result<RobotFrame, ProfileError> {
-    let frame = robot.frame.trim();
-    if frame.is_empty() || frame.chars().any(char::is_whitespace) {
-        return Err(ProfileError::invalid(
-            "robot.frame",
-            "a frame name without spaces (e.g. \"base_link\")",
-            format!("\"{}\"", robot.frame),
-        ));
-    }
+    let frame = validate_frame_name("robot.frame", robot.frame.trim(), "base_link")?;
     let robot_from_world = validate_rigid("robot.robot_from_world", &robot.robot_from_world)?;
     let residual_m = robot
         .residual_m
         .map(|r| non_negative("robot.residual_m", r))
         .transpose()?;
     Ok(RobotFrame {
-        frame: frame.to_owned(),
+        frame,
         robot_from_world,
         residual_m,
     })
