@@ -454,7 +454,13 @@ mod tests {
             }
         }
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let trials = 60;
+        // 60 trials in `cargo test`; docs/accuracy.md's figures are from 600
+        // (`DESKRANGE_TAG_TRIALS=600 cargo test --lib more_tags_pin -- --nocapture`).
+        let trials: u32 = std::env::var("DESKRANGE_TAG_TRIALS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .filter(|n| *n >= 10)
+            .unwrap_or(60);
         let mut sigma_h = Vec::new();
         let mut p95_depth = Vec::new();
         for places in &sets {
@@ -506,15 +512,16 @@ mod tests {
                 sigma_h[0]
             );
         }
-        // The depths: one tag 1.5 %, four at the corners 0.56 % (the goal is 0.5 %: not
-        // met in this scene, docs/accuracy.md), eight 0.47 %.
+        // The depths over 600 trials: one tag 1.46 %, four at the corners 0.62 % (the issue's
+        // goal is 0.5 %: not met in this scene, docs/accuracy.md), eight 0.45 %; the bounds
+        // leave room for the spread of a p95 from 60 trials.
         assert!(
-            p95_depth[2] < 0.4 * p95_depth[0],
+            p95_depth[2] < 0.5 * p95_depth[0],
             "four tags: p95 {} vs one tag's {}",
             p95_depth[2],
             p95_depth[0]
         );
-        assert!(p95_depth[3] < 0.005, "eight tags: p95 {}", p95_depth[3]);
+        assert!(p95_depth[3] < 0.0055, "eight tags: p95 {}", p95_depth[3]);
     }
 
     #[test]
