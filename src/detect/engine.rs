@@ -211,7 +211,8 @@ pub struct Model {
     pub input_shape: Vec<usize>,
     /// `metadata_props` of the model (Ultralytics exports keep `names`, `imgsz`, `stride`).
     pub metadata: BTreeMap<String, String>,
-    /// "ONNX Runtime 1.32.0 (/path/libonnxruntime.so)" or "tract 0.23 (pure Rust)".
+    /// "ONNX Runtime 1.32.0 (/path/libonnxruntime.so), 2 threads, spinning" (or "…, blocking
+    /// when idle": [`ThreadPolicy`]) or "tract 0.23 (pure Rust)".
     pub engine: String,
 }
 
@@ -511,11 +512,18 @@ impl Model {
             // Two threads, blocking when idle unless the workload has the cores to itself
             // ([`ThreadPolicy`]).
             let builder = builder.with_intra_threads(2).map_err(|e| refuse(&e))?;
+            let spin = thread_policy() == ThreadPolicy::Batch;
             let mut builder = builder
-                .with_intra_op_spinning(thread_policy() == ThreadPolicy::Batch)
+                .with_intra_op_spinning(spin)
                 .map_err(|e| refuse(&e))?;
             let session = builder.commit_from_file(path).map_err(|e| refuse(&e))?;
-            (Inner::Ort(Box::new(session)), name.clone())
+            // The options, as the description says them (and `detect`/`live` print them).
+            let threads = if spin {
+                "2 threads, spinning"
+            } else {
+                "2 threads, blocking when idle"
+            };
+            (Inner::Ort(Box::new(session)), format!("{name}, {threads}"))
         } else {
             let fact = tract_onnx::prelude::InferenceFact::dt_shape(
                 tract_onnx::prelude::DatumType::F32,

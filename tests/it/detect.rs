@@ -54,6 +54,68 @@ fn yolo_constant_models_decode_exactly_on_tract() {
     yolo_constant_models_decode_exactly(EngineChoice::Tract);
 }
 
+/// ONNX Runtime's thread policy as docs/benchmarks.md gives it: a batch `detect --backend yolo`
+/// spins (it has the cores to itself), `detect --no-spin`, the palm models and `live` block when
+/// idle; each says so on its `detector:` line, from the options the session was built with.
+#[test]
+#[ignore = "needs the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
+fn detect_and_live_build_their_sessions_with_the_documented_thread_policy() {
+    require_ort();
+    let model = root().join("tests/models/yolov8-const.onnx");
+    let demo = root().join("assets/demo");
+    let detector_line = |args: &[&str]| -> String {
+        let out = bin().args(args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{args:?}: {stderr}");
+        stderr
+            .lines()
+            .find(|l| l.starts_with("detector: "))
+            .unwrap_or_else(|| panic!("{args:?}: no detector line in {stderr}"))
+            .to_owned()
+    };
+    let (m, d) = (model.to_str().unwrap(), demo.to_str().unwrap());
+    let yolo = ["--backend", "yolo", "--engine", "ort", "--model", m];
+    let detect: Vec<&str> = ["detect", "--images", d, "--output", "-"]
+        .into_iter()
+        .chain(yolo)
+        .collect();
+    let spin = detector_line(&detect);
+    assert!(
+        spin.contains("ONNX Runtime") && spin.ends_with("2 threads, spinning"),
+        "{spin}"
+    );
+    let no_spin = detector_line(&[detect.as_slice(), &["--no-spin"]].concat());
+    assert!(
+        no_spin.ends_with("2 threads, blocking when idle"),
+        "{no_spin}"
+    );
+    let palm = detector_line(&[
+        "detect",
+        "--images",
+        d,
+        "--backend",
+        "palm",
+        "--engine",
+        "ort",
+    ]);
+    assert!(
+        palm.contains("2 threads, blocking when idle") && !palm.contains("spinning"),
+        "{palm}"
+    );
+    let profile = root().join("assets/demo/profile.toml");
+    let live: Vec<&str> = ["live", "--replay", d, "--frames", "3", "--output", "-"]
+        .into_iter()
+        .chain(["--profile", profile.to_str().unwrap()])
+        .chain(["--backend", "yolo", "--model", m])
+        .collect();
+    // `live` takes ONNX Runtime whenever its library is found.
+    let live = detector_line(&live);
+    assert!(
+        live.contains("ONNX Runtime") && live.ends_with("2 threads, blocking when idle"),
+        "{live}"
+    );
+}
+
 #[test]
 #[ignore = "needs the onnxruntime library (the onnxruntime wheel, or ORT_DYLIB_PATH)"]
 fn yolo_constant_models_decode_exactly_on_onnx_runtime() {
