@@ -622,3 +622,95 @@ fn on_the_real_handover_the_palm_search_thread_finds_the_hands_the_inline_search
         assert!(b <= a + 2, "{view}: first hand at {b}, in line at {a}");
     }
 }
+
+/// Two hands crossing (#27): a right hand (the photo) moving right and a left one (the photo
+/// mirrored) moving left, 150 px lower, past each other in front of a grey wall, the left one in
+/// front where they overlap. Each hand keeps its track id through the crossing (the ids follow
+/// the hands, not the sides), and a hand hidden while they overlap is found again within 3
+/// frames of being clear.
+#[test]
+fn two_hands_crossing_keep_their_track_ids() {
+    use deskrange::detect::{BackendKind, DetectSettings};
+    let photo = image::open(root().join("tests/data/hands/nocurl.jpg"))
+        .unwrap()
+        .to_rgb8();
+    let scale = 360.0 / f64::from(photo.height());
+    let (w, h) = (
+        (f64::from(photo.width()) * scale).round() as u32,
+        (f64::from(photo.height()) * scale).round() as u32,
+    );
+    let right = image::imageops::resize(&photo, w, h, image::imageops::FilterType::Triangle);
+    let left = image::imageops::flip_horizontal(&right);
+    let settings = DetectSettings {
+        backend: BackendKind::Palm,
+        engine: EngineChoice::Tract,
+        ..DetectSettings::default()
+    };
+    let mut p = settings.build_pipeline(None, None).unwrap();
+    assert!(p.tracks_hands());
+    let frames = 18u32;
+    let step = (1280 - w) / (frames - 1);
+    // (frame, the right hand's x centre, the left hand's, the ids by x: left to right)
+    let mut seen: Vec<(u32, f64, f64, Vec<(f64, u64)>)> = Vec::new();
+    for i in 0..frames {
+        let mut canvas = image::RgbImage::from_pixel(1280, 800, image::Rgb([128; 3]));
+        let (xr, xl) = (i * step, 1280 - w - i * step);
+        image::imageops::replace(&mut canvas, &right, i64::from(xr), 40);
+        image::imageops::replace(&mut canvas, &left, i64::from(xl), 190);
+        let out = p.process(u64::from(i), &PixelsRef::rgb(&canvas)).unwrap();
+        let mut ids: Vec<(f64, u64)> = out
+            .boxes
+            .iter()
+            .zip(&out.track_ids)
+            .map(|(b, id)| (0.5 * (b.bbox_xyxy_px[0] + b.bbox_xyxy_px[2]), *id))
+            .collect();
+        ids.sort_by(|a, b| a.0.total_cmp(&b.0));
+        eprintln!("frame {i}: hands at x {ids:?} (right hand's photo at {xr}, left's at {xl})");
+        let half = f64::from(w) / 2.0;
+        seen.push((i, f64::from(xr) + half, f64::from(xl) + half, ids));
+    }
+    // The two photos apart by more than a photo's width: both hands are found.
+    let apart = |s: &(u32, f64, f64, Vec<(f64, u64)>)| (s.1 - s.2).abs() > f64::from(w);
+    let id_near = |s: &(u32, f64, f64, Vec<(f64, u64)>), x: f64| {
+        s.3.iter()
+            .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
+            .map(|&(_, id)| id)
+    };
+    let first = &seen[0];
+    assert_eq!(
+        first.3.len(),
+        2,
+        "both hands on the first frame: {:?}",
+        first.3
+    );
+    let (id_right, id_left) = (id_near(first, first.1), id_near(first, first.2));
+    assert_ne!(id_right, id_left);
+    let mut clear_for = 0;
+    for s in &seen {
+        if !apart(s) {
+            clear_for = 0;
+            continue;
+        }
+        clear_for += 1;
+        if s.1 < s.2 || clear_for > 3 {
+            assert_eq!(s.3.len(), 2, "frame {}: both hands: {:?}", s.0, s.3);
+        }
+        if s.3.len() == 2 {
+            assert_eq!(
+                id_near(s, s.1),
+                id_right,
+                "frame {}: the right hand's id",
+                s.0
+            );
+            assert_eq!(
+                id_near(s, s.2),
+                id_left,
+                "frame {}: the left hand's id",
+                s.0
+            );
+        }
+    }
+    // They did cross, and were seen apart after it.
+    let last = seen.last().unwrap();
+    assert!(last.1 > last.2 && apart(last));
+}
