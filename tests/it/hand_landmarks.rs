@@ -651,7 +651,8 @@ fn two_hands_crossing_keep_their_track_ids() {
     let frames = 18u32;
     let step = (1280 - w) / (frames - 1);
     // (frame, the right hand's x centre, the left hand's, the ids by x: left to right)
-    let mut seen: Vec<(u32, f64, f64, Vec<(f64, u64)>)> = Vec::new();
+    type Seen = (u32, f64, f64, Vec<(f64, u64)>);
+    let mut seen: Vec<Seen> = Vec::new();
     for i in 0..frames {
         let mut canvas = image::RgbImage::from_pixel(1280, 800, image::Rgb([128; 3]));
         let (xr, xl) = (i * step, 1280 - w - i * step);
@@ -670,8 +671,8 @@ fn two_hands_crossing_keep_their_track_ids() {
         seen.push((i, f64::from(xr) + half, f64::from(xl) + half, ids));
     }
     // The two photos apart by more than a photo's width: both hands are found.
-    let apart = |s: &(u32, f64, f64, Vec<(f64, u64)>)| (s.1 - s.2).abs() > f64::from(w);
-    let id_near = |s: &(u32, f64, f64, Vec<(f64, u64)>), x: f64| {
+    let apart = |s: &Seen| (s.1 - s.2).abs() > f64::from(w);
+    let id_near = |s: &Seen, x: f64| {
         s.3.iter()
             .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
             .map(|&(_, id)| id)
