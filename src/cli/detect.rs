@@ -88,7 +88,7 @@ pub struct DetectArgs {
     /// Output format.
     #[arg(long, value_enum, default_value = "jsonl")]
     pub format: crate::detect::external::ExternalFormat,
-    /// Output file (a folder for `--format yolo`); standard output when absent.
+    /// Output file (a folder for `--format yolo`); standard output when absent or `-`.
     #[arg(long)]
     pub output: Option<PathBuf>,
     /// Frame rate for `time_s`, Hz (0: leave it out).

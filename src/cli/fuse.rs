@@ -249,7 +249,7 @@ pub(super) fn run(args: &FuseArgs) -> Result<()> {
         ..FuseConfig::default()
     };
     let outputs = Outputs {
-        rows: super::open_output(args.output.as_deref().filter(|p| *p != Path::new("-")))?,
+        rows: super::open_output(args.output.as_deref())?,
         mcap: args
             .mcap
             .as_deref()

@@ -157,7 +157,7 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 /// A buffered writer to `path`, or to standard output when `None`.
 fn open_output(path: Option<&Path>) -> Result<Box<dyn Write + Send>> {
-    Ok(match path {
+    Ok(match path.filter(|p| *p != Path::new("-")) {
         None => Box::new(BufWriter::new(io::stdout())),
         Some(p) => Box::new(BufWriter::with_capacity(
             1 << 16,

@@ -37,7 +37,7 @@ pub struct SolveArgs {
     /// Detections, one frame per line; `-` reads standard input.
     #[arg(long)]
     pub detections: PathBuf,
-    /// Results file; standard output when absent.
+    /// Results file; standard output when absent or `-`.
     #[arg(long)]
     pub output: Option<PathBuf>,
     /// Rerun logging (no frame is dropped: the solve waits for the logger).

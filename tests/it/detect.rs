@@ -808,8 +808,10 @@ fn cli_detect_converts_mot_and_reports_bad_input() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs a model"));
-    // With one, the model's stages are reported apart (tract: no ONNX Runtime needed).
+    // With one, the model's stages are reported apart (tract: no ONNX Runtime needed); `-` is
+    // standard output, not a file of that name.
     let out = bin()
+        .current_dir(dir.path())
         .args([
             "detect",
             "--backend",
@@ -821,10 +823,18 @@ fn cli_detect_converts_mot_and_reports_bad_input() {
         .arg(root().join("tests/models/yolov8-const.onnx"))
         .arg("--images")
         .arg(root().join("assets/demo"))
+        .args(["--output", "-"])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
+    assert_eq!(
+        external::read_jsonl(out.stdout.as_slice(), "stdout")
+            .unwrap()
+            .len(),
+        12
+    );
+    assert!(!dir.path().join("-").exists());
     assert!(
         stderr.contains("the model's stages per frame (mean of 11 frames after the first)")
             && stderr.contains("(decoding 4 boxes over the score threshold, NMS)"),
