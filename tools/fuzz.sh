@@ -2,7 +2,8 @@
 # Long fuzzing runs on the stable toolchain (cargo fuzz needs nightly): the havoc-style mutation
 # fuzzer of src/bin/fuzz_drive.rs over every target of tests/fuzz_targets (profile TOML,
 # detections JSONL, MOT, YOLO txt, ROS camera_info, OpenCV YAML, the solver on arbitrary floats),
-# EXECS executions each (default 10 000 000), two targets at a time (two cores). Crashes go to
+# EXECS executions each (default 10 000 000), two targets at a time (two cores); by default only
+# YOLO txt, the one target where it still finds what libFuzzer does not. Crashes go to
 # tests/fuzz-crashes/, new error classes to tests/fuzz-corpus/ with --save-corpus; both are
 # replayed by every `cargo test --test fuzz`.
 #   tools/fuzz.sh [EXECS] [--save-corpus]
@@ -15,7 +16,10 @@ extra="${2:-}"
 cargo build --release --no-default-features --features fuzzing --bin fuzz_drive
 bin="$CARGO_TARGET_DIR/release/fuzz_drive"
 log="$(mktemp -d)"
-targets=(profile detections_jsonl mot yolo_txt ros_camera_info opencv_yaml solver)
+# Only YOLO txt by default: on every other target libFuzzer's corpus (tools/fuzz-cov.sh) already
+# covers all this driver's corpus does (docs/robustness.md, "The havoc driver");
+# FUZZ_TARGETS="profile mot …" runs others.
+read -r -a targets <<<"${FUZZ_TARGETS:-yolo_txt}"
 pids=()
 start=$(date +%s)
 for i in "${!targets[@]}"; do
