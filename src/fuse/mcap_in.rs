@@ -504,7 +504,7 @@ fn recording(
 }
 
 /// Every message of the MCAP `bytes` (read from `path`, which the errors name), in the file's
-/// order, to `on_message`; every record length and chunk checked as [`recording`] needs (the
+/// order, to `on_message`; every record length and chunk checked as `recording` needs (the
 /// readers of `fuse --from-mcap` and `calibrate robot --bag`).
 ///
 /// # Errors

@@ -288,7 +288,7 @@ fn token_matches(sent: &str, token: &str) -> bool {
     diff == 0
 }
 
-/// A client's first line, read from `client` (at most [`TOKEN_LINE_MAX`] bytes), checked against
+/// A client's first line, read from `client` (at most `TOKEN_LINE_MAX` bytes), checked against
 /// `token`: `Err` says why it is refused. The TCP server's only parser of client input (fuzzed
 /// by `fuzz/`).
 ///

@@ -162,7 +162,7 @@ pub fn default_layout() -> Result<Vec<rerun::log::LogMsg>, RerunError> {
 }
 
 /// A user's layout, saved from the viewer (*Save blueprint*, `.rbl`): its messages, to be sent
-/// on a recording with [`send_layout`].
+/// on a recording with `send_layout`.
 ///
 /// # Errors
 /// The file cannot be read, is not an `.rbl`/`.rrd` stream, or holds no blueprint.

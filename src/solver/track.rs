@@ -46,7 +46,7 @@ pub const REFRESH_FRACTION: f64 = 1.0;
 /// How many desk observations the desk reference averages (a running mean, then exponential).
 pub const REFERENCE_MEMORY: u32 = 30;
 /// A track on the desk goes into the air only when its contact point (the box's bottom-centre)
-/// has moved the way a lift moves it ([`rise_px`]) by at least this share of its desk width from
+/// has moved the way a lift moves it (`rise_px`) by at least this share of its desk width from
 /// where the object last rested. A lift raises the box bottom first (at an 11° tilt and 1.6 m, 2 cm of lift raise
 /// an 8 cm cup's bottom by a quarter of its width); an object turned, tipped or rolled on the
 /// table changes its box width while its bottom stays (or comes nearer: lower in the image), so

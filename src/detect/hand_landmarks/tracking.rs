@@ -52,7 +52,7 @@ pub fn hand_size_px(hand: &Hand) -> f64 {
     (x1 - x0).max(y1 - y0)
 }
 
-/// Whether `a` and `b` are the same hand: their landmarks a mean [`SAME_HAND_SHARE`] of a hand
+/// Whether `a` and `b` are the same hand: their landmarks a mean `SAME_HAND_SHARE` of a hand
 /// size or less apart.
 pub fn same_hand(a: &Hand, b: &Hand) -> bool {
     let mean = a

@@ -173,7 +173,7 @@ pub struct Detection3D {
 /// `vision_msgs/msg/Detection3DArray`: one frame's results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Detection3DArray {
-    /// Capture time and [`WORLD_FRAME_ID`].
+    /// Capture time and [`WORLD_FRAME_ID`](super::WORLD_FRAME_ID).
     pub header: Header,
     /// One per solved detection, in input order (empty for a frame with none: a heartbeat).
     pub detections: Vec<Detection3D>,
