@@ -21,7 +21,7 @@ use deskrange::detect::boxes::{BoxDetection, Letterbox, PixelsRef};
 use deskrange::detect::engine::{EngineChoice, Model, find_ort_library};
 use deskrange::detect::palm::PalmDetector;
 use deskrange::detect::workspace::{WorkspaceDetector, WorkspaceOptions};
-use deskrange::detect::yolo::{YoloDetector, YoloOptions, decode, detect_layout, nms_by_class};
+use deskrange::detect::yolo::{YoloDetector, YoloOptions, detect_layout, postprocess};
 use deskrange::detect::{Detector, Tracker, TrackerOptions};
 use deskrange::synth::{Scene, render};
 
@@ -166,23 +166,17 @@ fn yolo(c: &mut Criterion) {
         .iter()
         .find(|o| o.squeezed_shape().len() == 2)
         .unwrap();
-    let (layout, candidates, classes) = detect_layout(&output.squeezed_shape(), None).unwrap();
+    let layout = detect_layout(&output.squeezed_shape(), None).unwrap();
     let o = YoloOptions::default();
-    let over = decode(&output.data, layout, candidates, classes, o.score_min).len();
+    let (over, _) = postprocess(&output.data, layout, &o, &lb, [1280, 800]);
     eprintln!(
-        "yolo postprocess: {over} of {candidates} candidates over {}",
-        o.score_min
+        "yolo postprocess: {over} of {} candidates over {}",
+        layout.1, o.score_min
     );
     c.bench_function(
         "yolo decode + NMS, random weights' output, score 0.25",
         |b| {
-            b.iter(|| {
-                let mut raw = decode(&output.data, layout, candidates, classes, o.score_min);
-                for (_, _, bbox) in &mut raw {
-                    *bbox = lb.to_image(*bbox, [1280, 800]);
-                }
-                nms_by_class(raw, o.iou_max, o.max_boxes)
-            });
+            b.iter(|| postprocess(&output.data, layout, &o, &lb, [1280, 800]));
         },
     );
 }

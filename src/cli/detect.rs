@@ -337,10 +337,7 @@ pub(super) fn run(args: &DetectArgs) -> Result<()> {
                 } else {
                     detect_s += out.detect_time.as_secs_f64();
                     if let Some(st) = pipeline.detector_stages().filter(|_| out.detector_ran) {
-                        stages.0.preprocess += st.preprocess;
-                        stages.0.inference += st.inference;
-                        stages.0.postprocess += st.postprocess;
-                        stages.0.candidates += st.candidates;
+                        stages.0 += st;
                         stages.1 += 1;
                     }
                 }

@@ -129,19 +129,24 @@ pub fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     if union > 0.0 { inter / union } else { 0.0 }
 }
 
-/// Greedy non-maximum suppression per label: highest score first, dropping boxes of the same
-/// label that overlap a kept one by more than `iou_max`. Keeps at most `max_out` boxes, best
-/// first.
-pub fn nms(mut boxes: Vec<BoxDetection>, iou_max: f64, max_out: usize) -> Vec<BoxDetection> {
-    boxes.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let mut kept: Vec<BoxDetection> = Vec::new();
+/// Greedy non-maximum suppression per class over `(class, score, box)` candidates: highest score
+/// first, dropping boxes of the same class that overlap a kept one by more than `iou_max`. Keeps
+/// at most `max_out` boxes, best first. (On class indices, so a detector makes a label only for
+/// the boxes kept.)
+pub fn nms(
+    mut boxes: Vec<(usize, f64, [f64; 4])>,
+    iou_max: f64,
+    max_out: usize,
+) -> Vec<(usize, f64, [f64; 4])> {
+    boxes.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut kept: Vec<(usize, f64, [f64; 4])> = Vec::new();
     for candidate in boxes {
         if kept.len() >= max_out {
             break;
         }
-        let clash = kept.iter().any(|k| {
-            k.label == candidate.label && iou(&k.bbox_xyxy_px, &candidate.bbox_xyxy_px) > iou_max
-        });
+        let clash = kept
+            .iter()
+            .any(|k| k.0 == candidate.0 && iou(&k.2, &candidate.2) > iou_max);
         if !clash {
             kept.push(candidate);
         }

@@ -178,6 +178,16 @@ pub struct StageTimes {
     pub candidates: usize,
 }
 
+impl std::ops::AddAssign for StageTimes {
+    /// Sums, for a mean over frames.
+    fn add_assign(&mut self, other: Self) {
+        self.preprocess += other.preprocess;
+        self.inference += other.inference;
+        self.postprocess += other.postprocess;
+        self.candidates += other.candidates;
+    }
+}
+
 /// Schema tag of detector settings files.
 pub const DETECT_SCHEMA: &str = "deskrange/detect@1";
 

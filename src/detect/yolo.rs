@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::boxes::{BoxDetection, Letterbox, PixelsError, PixelsRef, iou};
+use super::boxes::{BoxDetection, Letterbox, PixelsError, PixelsRef, nms};
 use super::engine::{EngineChoice, Model, ModelError};
 use super::{DetectError, Detector, StageTimes};
 
@@ -268,6 +268,24 @@ pub fn decode(
     out
 }
 
+/// A raw output's boxes: decoded at `options.score_min` ([`decode`]), back to the image's pixels
+/// through `lb`, per-class NMS; how many were over the threshold, and the kept ones (class
+/// index, score, box in image pixels), best first. What the detector does after the engine.
+pub fn postprocess(
+    data: &[f32],
+    (layout, candidates, classes): (Layout, usize, usize),
+    options: &YoloOptions,
+    lb: &Letterbox,
+    image_wh: [u32; 2],
+) -> (usize, Vec<(usize, f64, [f64; 4])>) {
+    let mut raw = decode(data, layout, candidates, classes, options.score_min);
+    let over_threshold = raw.len();
+    for (_, _, bbox) in &mut raw {
+        *bbox = lb.to_image(*bbox, image_wh);
+    }
+    (over_threshold, nms(raw, options.iou_max, options.max_boxes))
+}
+
 /// For a v8 output (`[4 + classes, candidates]`, row-major): each candidate's best class and its
 /// score, as `max_by(total_cmp)` over its column picks them (the last of equal maxima); `None`
 /// when `data` is shorter than the shape says.
@@ -401,20 +419,10 @@ impl Detector for YoloDetector {
                 l
             }
         };
-        let (layout, candidates, classes) = layout;
-        let mut raw = decode(
-            &output.data,
-            layout,
-            candidates,
-            classes,
-            self.options.score_min,
-        );
-        let over_threshold = raw.len();
-        for (_, _, bbox) in &mut raw {
-            *bbox = lb.to_image(*bbox, image_wh);
-        }
-        // NMS on class indices; a label is made only for the boxes kept.
-        let boxes = nms_by_class(raw, self.options.iou_max, self.options.max_boxes)
+        let (over_threshold, kept) =
+            postprocess(&output.data, layout, &self.options, &lb, image_wh);
+        // A label made only for the boxes kept.
+        let boxes = kept
             .into_iter()
             .map(|(class, score, bbox_xyxy_px)| BoxDetection {
                 label: self
@@ -438,30 +446,6 @@ impl Detector for YoloDetector {
     fn last_stages(&self) -> Option<StageTimes> {
         self.stages
     }
-}
-
-/// Per-class NMS over decoded `(class, score, box)` candidates, strongest first: a box is dropped
-/// when a kept box of its class overlaps it by more than `iou_max`; at most `max_out` kept (the
-/// same boxes as [`super::boxes::nms`] on their labelled boxes, without a label per candidate).
-pub fn nms_by_class(
-    mut boxes: Vec<(usize, f64, [f64; 4])>,
-    iou_max: f64,
-    max_out: usize,
-) -> Vec<(usize, f64, [f64; 4])> {
-    boxes.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let mut kept: Vec<(usize, f64, [f64; 4])> = Vec::new();
-    for candidate in boxes {
-        if kept.len() >= max_out {
-            break;
-        }
-        let clash = kept
-            .iter()
-            .any(|k| k.0 == candidate.0 && iou(&k.2, &candidate.2) > iou_max);
-        if !clash {
-            kept.push(candidate);
-        }
-    }
-    kept
 }
 
 #[cfg(test)]
@@ -509,8 +493,32 @@ mod tests {
         assert!(detect_layout(&[1, 2, 3], None).is_err());
     }
 
+    /// NMS on labelled boxes, as the detector ran it before it worked on class indices: the
+    /// reference the one NMS must agree with.
+    fn labelled_nms(
+        mut boxes: Vec<BoxDetection>,
+        iou_max: f64,
+        max_out: usize,
+    ) -> Vec<BoxDetection> {
+        boxes.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let mut kept: Vec<BoxDetection> = Vec::new();
+        for candidate in boxes {
+            if kept.len() >= max_out {
+                break;
+            }
+            let clash = kept.iter().any(|k| {
+                k.label == candidate.label
+                    && super::super::boxes::iou(&k.bbox_xyxy_px, &candidate.bbox_xyxy_px) > iou_max
+            });
+            if !clash {
+                kept.push(candidate);
+            }
+        }
+        kept
+    }
+
     #[test]
-    fn nms_by_class_keeps_the_boxes_labelled_nms_keeps() {
+    fn nms_on_class_indices_keeps_the_boxes_labelled_nms_keeps() {
         // Clustered boxes of three classes, scores in a scrambled order (a small LCG).
         let mut state = 7u64;
         let mut next = || {
@@ -539,8 +547,8 @@ mod tests {
             })
             .collect();
         for max_out in [5, 300] {
-            let ours = nms_by_class(raw.clone(), 0.45, max_out);
-            let theirs = super::super::boxes::nms(labelled.clone(), 0.45, max_out);
+            let ours = nms(raw.clone(), 0.45, max_out);
+            let theirs = labelled_nms(labelled.clone(), 0.45, max_out);
             assert!(ours.len() > 3 && ours.len() <= max_out, "{}", ours.len());
             assert_eq!(ours.len(), theirs.len());
             for (o, t) in ours.iter().zip(&theirs) {
